@@ -23,15 +23,16 @@ class EnvConfig:
     command_resample_s: float = 5.0  # s between command draws inside an episode
     zero_command_prob: float = 0.15  # share of all-zero commands: the policy must learn to stand (brief 10-20 %)
     small_command: float = 0.05      # |v| (m/s) and |wz| (rad/s) below which a command axis counts as zero
-    fall_height: float = 0.12        # m base clearance; same as ScoutLocomotion-v0's fall test
+    fall_height: float = 0.12        # m base clearance: stands in for trunk-ground contact (the trunk does not collide in MJX)
     fall_tilt_deg: float = 60.0      # base tilt; same as ScoutLocomotion-v0's fall test
     spawn_clearance: float = 0.03    # m feet above the highest ground under the footprint at reset
     spawn_jitter: float = 0.4        # m random offset of the spawn point from the tile centre
     contact_distance: float = 0.005  # m; a foot sphere closer than this to the ground counts as in contact
     # geoms that touch the hfield in training (MJX speed: the rest pass through it; falls end episodes).
-    # The shipped policies trained with the feet only; `--calf-contact` (CALF_CONTACT) adds the shank capsules,
-    # which touch 0.15 m rocks in CPU MuJoCo (untrained: no device time was left to run it).
-    ground_contact_geoms: tuple[str, ...] = ("FL_foot", "FR_foot", "RL_foot", "RR_foot")
+    # Feet and shank capsules: in CPU MuJoCo the shanks hit 0.15 m rocks, so the policy must feel them too.
+    # `--feet-only-contact` (FEET_CONTACT) is the run-1 recipe (faster, but the shanks pass through rocks).
+    ground_contact_geoms: tuple[str, ...] = ("FL_foot", "FR_foot", "RL_foot", "RR_foot",
+                                             "FL_calf", "FR_calf", "RL_calf", "RR_calf")
 
 
 @dataclass(frozen=True)
@@ -39,6 +40,9 @@ class RewardConfig:
     tracking_sigma: float = 0.25     # Playground / legged_gym exp kernel width (m/s)^2 and (rad/s)^2
     base_height_target: float = 0.27  # m above the ground under the base: the home pose of assets/go2.xml
     air_time_target: float = 0.4     # s; legged_gym rewards swings longer than 0.5 s on Earth, shorter steps on slopes
+    # swing-foot clearance: foot-site (sphere centre, 0.022 m above the sole) height over the ground under it.
+    # Playground's Go1 swing target is 0.1 m; one-sided here so that higher swings over rocks cost nothing.
+    feet_clearance_target: float = 0.10
     # weights (multiplied by ctrl_dt, summed, clipped at 0 like legged_gym's only_positive_rewards)
     tracking_lin_vel: float = 1.5
     tracking_ang_vel: float = 0.75
@@ -52,6 +56,7 @@ class RewardConfig:
     joint_acc: float = -2.5e-7       # legged_gym
     feet_air_time: float = 0.5
     feet_slip: float = -0.1          # Playground
+    feet_clearance: float = -2.0     # Playground's weight on |h - target| sqrt|v_xy|; run-1 policies had none
     stand_still: float = -0.5        # pose deviation under a zero command
     pose: float = -0.05              # weak pull towards the home pose at all times
     termination: float = -1.0        # added after clipping, not dt-scaled: one-off penalty for a fall
@@ -114,7 +119,7 @@ class TrainConfig:
         return asdict(self)
 
 
-CALF_CONTACT = ("FL_foot", "FR_foot", "RL_foot", "RR_foot", "FL_calf", "FR_calf", "RL_calf", "RR_calf")
+FEET_CONTACT = ("FL_foot", "FR_foot", "RL_foot", "RR_foot")  # run-1 recipe: only the feet touch the ground
 
 # A few-second terrain for CPU smoke tests: 2 x 2 tiles of 2 m at 0.1 m.
 TINY_TERRAIN = CurriculumTerrainConfig(levels=2, columns=2, tile_size=2.0, resolution=0.1, border=1.0,

@@ -41,7 +41,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--save-every", type=int, default=50)
     p.add_argument("--steps-per-env", type=int, default=None, help="override PPO rollout length")
     p.add_argument("--tiny-terrain", action="store_true", help="2 x 2 tiles at 0.1 m (CPU smoke tests)")
-    p.add_argument("--calf-contact", action="store_true", help="shank capsules touch the ground too (slower)")
+    p.add_argument("--feet-only-contact", action="store_true",
+                   help="only the feet touch the ground (run-1 recipe; faster, shanks pass through rocks)")
     p.add_argument("--quiet", action="store_true", help="no per-iteration progress bar")
     p.add_argument("--distributed", action="store_true",
                    help="one rank of a torchrun job (NCCL on cuda, gloo on cpu); --num-envs is per rank")
@@ -64,10 +65,10 @@ def _setup_jax_env(device: str, out: Path) -> None:
 
 
 def make_config(args):
-    from train.config import CALF_CONTACT, GRAVITY, TINY_TERRAIN, EnvConfig, TrainConfig
+    from train.config import FEET_CONTACT, GRAVITY, TINY_TERRAIN, EnvConfig, TrainConfig
     env = EnvConfig(gravity=GRAVITY[args.gravity])
-    if args.calf_contact:
-        env = dataclasses.replace(env, ground_contact_geoms=CALF_CONTACT)
+    if args.feet_only_contact:
+        env = dataclasses.replace(env, ground_contact_geoms=FEET_CONTACT)
     cfg = TrainConfig(env=env)
     if args.tiny_terrain:
         cfg = dataclasses.replace(cfg, terrain=TINY_TERRAIN)

@@ -240,7 +240,9 @@ class MjxLocomotionEnv:
         data, (tau2, power) = jax.lax.scan(substep, data, None, length=e.n_substeps)
         tau2, power = jnp.mean(tau2), jnp.mean(power)
         qpos, qvel = data.qpos, data.qvel
-        foot_vel = (data.site_xpos[self.foot_sites] - feet0) / dt
+        feet1 = data.site_xpos[self.foot_sites]
+        foot_vel = (feet1 - feet0) / dt
+        foot_h = feet1[:, 2] - height_at(heights, self.origin, self.terrain.resolution, feet1[:, 0], feet1[:, 1], jnp)
         dist = jnp.min(jnp.where(self.foot_slots, data._impl.contact.dist[:, None], jnp.inf), axis=0)
         contact = dist < e.contact_distance
 
@@ -271,6 +273,9 @@ class MjxLocomotionEnv:
             "joint_acc": r.joint_acc * jnp.sum(jnp.square((qvel[6:] - st.last_qvel) / dt)),
             "feet_air_time": r.feet_air_time * moving * jnp.sum((air_time - r.air_time_target) * first_contact),
             "feet_slip": r.feet_slip * jnp.sum(contact * jnp.sum(jnp.square(foot_vel[:, :2]), axis=-1)),
+            "feet_clearance": r.feet_clearance * moving * jnp.sum(
+                jnp.maximum(r.feet_clearance_target - foot_h, 0.0)
+                * jnp.sqrt(jnp.linalg.norm(foot_vel[:, :2], axis=-1) + 1e-9)),
             "stand_still": r.stand_still * (~moving) * jnp.sum(jnp.abs(dq)),
             "pose": r.pose * jnp.sum(jnp.square(dq)),
         }

@@ -30,8 +30,10 @@ OBS_DIM = 52
 @dataclass(frozen=True)
 class LocomotionConfig:
     control_dt: float = 0.02          # 50 Hz, the policy's control rate (issue #3)
-    fall_height: float = 0.12         # m of base clearance above the terrain: below it the trunk is on the ground
     fall_tilt_deg: float = 60.0       # base tilt beyond which the robot cannot recover
+    # a fall is also the trunk or head touching the ground (terrain or a rock). Base clearance over the ground
+    # (session 1's test, < 0.12 m) also fired when the legs straddled a rock and the trunk was still free.
+    fall_contact_geoms: tuple[str, ...] = ("trunk", "head")
     spawn_clearance: float = 0.02     # m between feet and ground at reset (home pose feet at z_base - 0.27)
     spawn_radius: float = 8.0         # m around the DEM centre for random resets
     spawn_max_slope_deg: float = 12.0  # random resets avoid steep ground and rocks
@@ -94,6 +96,7 @@ class ScoutLocomotionEnv(gym.Env):
         self.sensor_noise = sensor_noise
         self._cam = self.model.site("depth_camera").id
         self._feet = np.array([self.model.site(f"{leg}_foot").id for leg in LEGS])
+        self._fall_geoms = np.array([self.model.geom(g).id for g in config.fall_contact_geoms], dtype=np.int64)
         self._depth_every = max(1, int(round(1.0 / (config.depth.rate_hz * config.control_dt))))
         self.mass = float(self.model.body_subtreemass[1])
         self.home_qpos = self.model.key("home").qpos.copy()
@@ -178,10 +181,19 @@ class ScoutLocomotionEnv(gym.Env):
         x, y, z = d.qpos[:3]
         if not bool(self.terrain.contains(np.array([x]), np.array([y]))[0]):
             return True  # walked off the DEM
-        clearance = z - float(self.terrain.height_at(np.array([x]), np.array([y]))[0])
         up_z = d.xmat[1].reshape(3, 3)[2, 2]
-        return bool(clearance < self.config.fall_height or up_z < np.cos(np.deg2rad(self.config.fall_tilt_deg))
+        return bool(up_z < np.cos(np.deg2rad(self.config.fall_tilt_deg)) or self._body_on_ground()
                     or not np.all(np.isfinite(d.qpos)))
+
+    def _body_on_ground(self) -> bool:
+        """Is a `fall_contact_geoms` geom in contact with a world geom (terrain hfield or rock)?"""
+        d, m = self.data, self.model
+        if d.ncon == 0:
+            return False
+        g = d.contact.geom[: d.ncon]
+        world = m.geom_bodyid[g] == 0
+        mine = np.isin(g, self._fall_geoms)
+        return bool(np.any((mine[:, 0] & world[:, 1]) | (mine[:, 1] & world[:, 0])))
 
     def _reward(self) -> float:
         """Velocity-tracking reward (the env is mostly a sensor/physics platform; PPO trains in MJX)."""
