@@ -86,3 +86,27 @@ def test_depth_points_on_sensor_frames_lie_on_the_terrain(terrain):
     pts_w = pts_b @ R.T + env.data.xpos[1]
     assert len(pts_w) > 500
     assert np.abs(pts_w[:, 2] - terrain.height_at(pts_w[:, 0], pts_w[:, 1])).max() < 2e-3
+
+
+def test_fall_is_trunk_on_the_ground_or_tilt_not_low_clearance():
+    from scout_env.terrain import flat_terrain
+    env = ScoutLocomotionEnv(terrain=flat_terrain(size=8.0), controller="stance")
+    env.reset(seed=0, options={"pose": (0.0, 0.0, 0.0)})
+    # crouched: base 0.10 m over the ground (below session 1's 0.12 m clearance test), trunk still free
+    env.data.qpos[2] = 0.057 + 0.045
+    env.data.qpos[7:] = np.tile([0.0, 1.4, -2.7], 4)
+    env.data.qvel[:] = 0.0
+    _, _, term, _, _ = env.step(np.zeros(3, np.float32))
+    assert not term
+    # belly on the ground: the trunk box (half height 0.057 m) touches the terrain
+    env.reset(seed=0, options={"pose": (0.0, 0.0, 0.0)})
+    env.data.qpos[2] = 0.05
+    _, _, term, _, info = env.step(np.zeros(3, np.float32))
+    assert term and info["fallen"]
+    # tipped over by 70 deg about x, high above the ground: the tilt test fires
+    env.reset(seed=0, options={"pose": (0.0, 0.0, 0.0)})
+    a = np.deg2rad(70.0)
+    env.data.qpos[2] = 1.0
+    env.data.qpos[3:7] = [np.cos(a / 2), np.sin(a / 2), 0.0, 0.0]
+    _, _, term, _, _ = env.step(np.zeros(3, np.float32))
+    assert term
