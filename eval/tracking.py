@@ -22,6 +22,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from scout_env.envs.locomotion import fall_geom_ids, fall_reason
 from scout_env.locomotion import spec
 from scout_env.scene import build_model, resolve_gravity
 
@@ -69,6 +70,7 @@ class Rollout:
         self.n_sub = int(round(0.02 / model.opt.timestep))
         self.mass = float(model.body_subtreemass[model.body("base").id])
         self.start_xy = start_xy
+        self._fall_geoms = fall_geom_ids(model)
         self.reset()
 
     def ground(self, x, y) -> float:
@@ -87,15 +89,8 @@ class Rollout:
         self.ctrl.reset(m, d)
 
     def fall_reason(self) -> str | None:
-        """ScoutLocomotion-v0's fall test (tilt > 60 deg or base < 0.12 m above the ground under it), with the cause."""
-        d = self.d
-        if not np.all(np.isfinite(d.qpos)):
-            return "non-finite"
-        if d.xmat[self.m.body("base").id].reshape(3, 3)[2, 2] < np.cos(np.deg2rad(60.0)):
-            return "tilt"
-        if d.qpos[2] - self.ground(d.qpos[0], d.qpos[1]) < 0.12:
-            return "clearance"
-        return None
+        """ScoutLocomotion-v0's fall test (tilt > 60 deg, or trunk / head touching the ground), with the cause."""
+        return fall_reason(self.m, self.d, self._fall_geoms)
 
     def fallen(self) -> bool:
         return self.fall_reason() is not None

@@ -68,6 +68,26 @@ def make_controller(controller, gravity: float):
     raise ValueError(f"controller={controller!r}: expected 'policy', 'stance' or a controller object")
 
 
+def fall_geom_ids(model, names=LocomotionConfig.fall_contact_geoms) -> np.ndarray:
+    return np.array([model.geom(g).id for g in names], dtype=np.int64)
+
+
+def fall_reason(model, data, body_geoms: np.ndarray, max_tilt_deg: float = 60.0) -> str | None:
+    """Why the robot counts as fallen: 'non-finite', 'tilt' (base z axis beyond `max_tilt_deg` from vertical),
+    'body contact' (a `body_geoms` geom touching a world geom: terrain or rock), or None."""
+    if not np.all(np.isfinite(data.qpos)):
+        return "non-finite"
+    if data.xmat[1].reshape(3, 3)[2, 2] < np.cos(np.deg2rad(max_tilt_deg)):
+        return "tilt"
+    if data.ncon:
+        g = data.contact.geom[: data.ncon]
+        world = model.geom_bodyid[g] == 0
+        mine = np.isin(g, body_geoms)
+        if np.any((mine[:, 0] & world[:, 1]) | (mine[:, 1] & world[:, 0])):
+            return "body contact"
+    return None
+
+
 def yaw_of(quat_wxyz: np.ndarray) -> float:
     w, x, y, z = quat_wxyz
     return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
@@ -96,7 +116,7 @@ class ScoutLocomotionEnv(gym.Env):
         self.sensor_noise = sensor_noise
         self._cam = self.model.site("depth_camera").id
         self._feet = np.array([self.model.site(f"{leg}_foot").id for leg in LEGS])
-        self._fall_geoms = np.array([self.model.geom(g).id for g in config.fall_contact_geoms], dtype=np.int64)
+        self._fall_geoms = fall_geom_ids(self.model, config.fall_contact_geoms)
         self._depth_every = max(1, int(round(1.0 / (config.depth.rate_hz * config.control_dt))))
         self.mass = float(self.model.body_subtreemass[1])
         self.home_qpos = self.model.key("home").qpos.copy()
@@ -177,23 +197,10 @@ class ScoutLocomotionEnv(gym.Env):
         return self._obs(r), self._reward(), fallen, False, info
 
     def _fallen(self) -> bool:
-        d = self.data
-        x, y, z = d.qpos[:3]
+        x, y = self.data.qpos[:2]
         if not bool(self.terrain.contains(np.array([x]), np.array([y]))[0]):
             return True  # walked off the DEM
-        up_z = d.xmat[1].reshape(3, 3)[2, 2]
-        return bool(up_z < np.cos(np.deg2rad(self.config.fall_tilt_deg)) or self._body_on_ground()
-                    or not np.all(np.isfinite(d.qpos)))
-
-    def _body_on_ground(self) -> bool:
-        """Is a `fall_contact_geoms` geom in contact with a world geom (terrain hfield or rock)?"""
-        d, m = self.data, self.model
-        if d.ncon == 0:
-            return False
-        g = d.contact.geom[: d.ncon]
-        world = m.geom_bodyid[g] == 0
-        mine = np.isin(g, self._fall_geoms)
-        return bool(np.any((mine[:, 0] & world[:, 1]) | (mine[:, 1] & world[:, 0])))
+        return fall_reason(self.model, self.data, self._fall_geoms, self.config.fall_tilt_deg) is not None
 
     def _reward(self) -> float:
         """Velocity-tracking reward (the env is mostly a sensor/physics platform; PPO trains in MJX)."""
