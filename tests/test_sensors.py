@@ -94,3 +94,47 @@ def test_noise_grows_with_depth_squared(terrain):
 def test_bad_config_names_the_value(kw, msg):
     with pytest.raises(ValueError, match=msg):
         DepthSensorConfig(**kw)
+
+
+def _cells_hit(pts, res=0.1):
+    return set(zip(np.floor(pts[:, 0] / res).astype(int), np.floor(pts[:, 1] / res).astype(int)))
+
+
+def test_ground_pattern_uses_full_resolution_pixels_and_covers_the_far_field():
+    flat = flat_terrain(size=24.0)
+    grid_cfg = DepthSensorConfig(noise_sigma0=0.0, noise_k=0.0)
+    ground_cfg = DepthSensorConfig(noise_sigma0=0.0, noise_k=0.0, pattern="ground")
+    d = camera_ray_directions(ground_cfg)
+    assert np.allclose(np.linalg.norm(d, axis=1), 1)
+    u, v = d[:, 1] / d[:, 0], d[:, 2] / d[:, 0]
+    tu, tv = np.tan(np.deg2rad(43.5)), np.tan(np.deg2rad(29.0))
+    assert np.abs(u).max() <= tu + 1e-9 and np.abs(v).max() <= tv + 1e-9   # inside the 87 x 58 deg field of view
+    band = v < np.sort(np.unique(np.round(v, 9)))[-ground_cfg.height // 2]  # well below the grid rows
+    px = (u[band] + tu) / (2 * tu / 848) - 0.5                     # ground rays sit on D455 pixel centres
+    assert np.allclose(px, np.round(px), atol=1e-6)
+    # nominal mount on flat ground: hits one cell apart; the 3-6 m band seen ~10x better than by the grid
+    pos, rot = look_down_pose(flat, x=0.037, y=0.061, height=ground_cfg.mount_height_m)  # off the cell edges
+    out = {}
+    for name, cfg in (("grid", grid_cfg), ("ground", ground_cfg)):
+        pts, _, _ = DepthSensor(flat, cfg).capture(pos, rot)
+        r = np.hypot(pts[:, 0] - pos[0], pts[:, 1] - pos[1])
+        out[name] = {"near": _cells_hit(pts[(r > 1) & (r < 3)]), "far": _cells_hit(pts[(r > 3) & (r < 5.5)])}
+    ideal = lambda lo, hi: np.deg2rad(87) / 2 * (hi ** 2 - lo ** 2) / 0.01
+    assert len(out["ground"]["near"]) > 0.85 * ideal(1, 3)
+    assert len(out["ground"]["far"]) > 0.75 * ideal(3, 5.5)
+    assert len(out["ground"]["far"]) > 5 * len(out["grid"]["far"])
+    assert DepthSensor(flat, ground_cfg).config.n_rays < 1.2 * grid_cfg.n_rays   # about the same ray budget
+
+
+def test_ground_pattern_mount_matches_the_robot_model():
+    from scout_env.scene import build_model as build
+    m = build(flat_terrain(size=8.0))
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
+    mujoco.mj_forward(m, d)
+    cam = m.site("depth_camera").id
+    cfg = DepthSensorConfig()
+    ground_below_feet = d.site_xpos[m.site("FL_foot").id][2] - 0.022
+    assert d.site_xpos[cam][2] - ground_below_feet == pytest.approx(cfg.mount_height_m, abs=0.02)
+    fwd = d.site_xmat[cam].reshape(3, 3)[:, 0]
+    assert np.rad2deg(np.arcsin(-fwd[2])) == pytest.approx(cfg.mount_pitch_deg, abs=0.5)

@@ -23,6 +23,19 @@ class DepthSensorConfig:
     rate_hz: float = 5.0         # mapping update rate; the D455 streams at up to 90 Hz
     noise_sigma0: float = 0.002  # m, range noise at zero depth
     noise_k: float = 0.005       # 1/m; sigma = sigma0 + k d^2 gives ~2 % at 4 m (D455: < 2 % at 4 m)
+    # Which pixels become rays. "grid": a uniform width x height pinhole grid. "ground": pixels of the
+    # full-resolution D455 depth image (full_width x full_height) picked so that on flat ground they land
+    # ground_spacing_m apart, i.e. the full frame after a voxel-grid downsample at the map cell size
+    # (elevation mappers filter clouds that way): a uniform grid spends most rays on the first metre and
+    # leaves the 3-6 m band ~90 % unseen at 0.1 m cells. Above the ground band (rocks, crater walls rising
+    # over the horizon) the "grid" rows are kept.
+    pattern: str = "grid"
+    full_width: int = 848        # D455 depth resolution
+    full_height: int = 480
+    ground_spacing_m: float = 0.1  # = the global map resolution (MappingConfig.global_resolution)
+    # nominal mount for the "ground" pattern: assets/go2.xml's depth_camera site at the home pose
+    mount_height_m: float = 0.32
+    mount_pitch_deg: float = 25.0
 
     def __post_init__(self):
         for name in ("width", "height"):
@@ -39,10 +52,16 @@ class DepthSensorConfig:
             raise ValueError(f"DepthSensorConfig.rate_hz={self.rate_hz!r}: must be > 0")
         if self.noise_sigma0 < 0 or self.noise_k < 0:
             raise ValueError(f"DepthSensorConfig noise ({self.noise_sigma0}, {self.noise_k}): must be >= 0")
+        if self.pattern not in ("grid", "ground"):
+            raise ValueError(f"DepthSensorConfig.pattern={self.pattern!r}: expected 'grid' or 'ground'")
+        if not (self.ground_spacing_m > 0 and self.mount_height_m > 0 and 0 < self.mount_pitch_deg < 90):
+            raise ValueError(f"DepthSensorConfig ground pattern: ground_spacing_m={self.ground_spacing_m}, "
+                             f"mount_height_m={self.mount_height_m} must be > 0 and mount_pitch_deg="
+                             f"{self.mount_pitch_deg} in (0, 90)")
 
     @property
     def n_rays(self) -> int:
-        return self.width * self.height
+        return len(camera_ray_directions(self))
 
     def noise_std(self, depth: np.ndarray) -> np.ndarray:
         """Range noise standard deviation (m) at `depth` (m): sigma0 + k d^2."""
@@ -50,12 +69,63 @@ class DepthSensorConfig:
 
 
 def camera_ray_directions(config: DepthSensorConfig) -> np.ndarray:
-    """(N, 3) unit ray directions in the camera frame (x forward, y left, z up), pinhole grid."""
-    u = np.tan(np.deg2rad(config.hfov_deg) / 2) * np.linspace(1.0, -1.0, config.width)   # left -> right
-    v = np.tan(np.deg2rad(config.vfov_deg) / 2) * np.linspace(1.0, -1.0, config.height)  # top -> bottom
+    """(N, 3) unit ray directions in the camera frame (x forward, y left, z up), per `config.pattern`."""
+    tu, tv = np.tan(np.deg2rad(config.hfov_deg) / 2), np.tan(np.deg2rad(config.vfov_deg) / 2)
+    v = tv * np.linspace(1.0, -1.0, config.height)  # top -> bottom
+    if config.pattern == "ground":
+        v_ground, rows = ground_pattern_pixels(config)
+        v = v[v > v_ground]  # grid rows above the ground band only
+    u = tu * np.linspace(1.0, -1.0, config.width)   # left -> right
     vv, uu = np.meshgrid(v, u, indexing="ij")
     d = np.stack([np.ones_like(uu), uu, vv], axis=-1).reshape(-1, 3)
+    if config.pattern == "ground":
+        d = np.concatenate([rows, d])
     return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def ground_pattern_pixels(config: DepthSensorConfig) -> tuple[float, np.ndarray]:
+    """Pixels of the full-resolution image spaced `ground_spacing_m` apart on flat ground.
+
+    Pinhole with normalised image coordinates (u left, v up); camera pitched down by p at height h:
+    pixel row v meets flat ground at range t = h / (sin p - v cos p) and forward distance
+    X = t (cos p + v sin p); pixel column u lies t u to the side. Rows are stepped so that X grows
+    by one spacing, columns so that t u does, both snapped to pixel centres. Returns the top row's v
+    (the ground band's upper edge) and the (M, 3) unnormalised directions (1, u, v).
+    """
+    h, p, dx = config.mount_height_m, np.deg2rad(config.mount_pitch_deg), config.ground_spacing_m
+    tu, tv = np.tan(np.deg2rad(config.hfov_deg) / 2), np.tan(np.deg2rad(config.vfov_deg) / 2)
+    pu, pv = 2 * tu / config.full_width, 2 * tv / config.full_height  # one pixel in u, v
+
+    def snap(x, pitch, lim):  # nearest pixel centre inside the image
+        return np.clip((np.floor(x / pitch) + 0.5) * pitch, -lim + pitch / 2, lim - pitch / 2)
+
+    def range_of(v):
+        return h / (np.sin(p) - v * np.cos(p))
+
+    def forward_of(v):
+        return range_of(v) * (np.cos(p) + v * np.sin(p))
+
+    # flat-ground hits beyond max_range are invalid: the band ends where the slant range reaches it
+    v_far = (np.sin(p) - h / config.max_range) / np.cos(p)
+    v_top = min(v_far, tv)
+    x = max(forward_of(-tv), 0.0)
+    rows, v_used = [], []
+    while True:
+        # solve forward_of(v) = x for v (monotone in v below the horizon)
+        v = (x * np.sin(p) - h * np.cos(p)) / (x * np.cos(p) + h * np.sin(p))
+        if v > v_top:
+            break
+        v = float(snap(v, pv, tv))
+        if not v_used or v > v_used[-1]:
+            v_used.append(v)
+            t = range_of(v)
+            n_half = int(np.floor(tu * t / dx))
+            u = snap(np.arange(-n_half, n_half + 1) * dx / t, pu, tu)
+            u = np.unique(u)
+            rows.append(np.stack([np.ones_like(u), u, np.full_like(u, v)], axis=1))
+        x += dx
+    top = v_used[-1] if v_used else -tv
+    return top, (np.concatenate(rows) if rows else np.zeros((0, 3)))
 
 
 @numba.njit(cache=True, inline="always")
