@@ -98,3 +98,43 @@ def test_onnx_matches_torchscript():
     np.testing.assert_allclose(y, ref, rtol=1e-4, atol=1e-5)
     card = json.loads((POLICY_DIR / "go2_moon.json").read_text())
     assert card["act_dim"] == 12 and card["obs_dim"] == spec.OBS_DIM
+
+
+def test_observation_one_matches_spec_observation():
+    from scout_env.locomotion.policy import observation_one
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        qpos, qvel = rng.normal(size=19), rng.normal(size=18) * 3
+        quat = rng.normal(size=4)
+        qpos[3:7] = quat / np.linalg.norm(quat)
+        cmd, last = rng.normal(size=3), rng.normal(size=12).astype(np.float32)
+        ref = spec.observation(qpos.astype(np.float32), qvel.astype(np.float32), cmd.astype(np.float32), last, np)
+        np.testing.assert_allclose(observation_one(qpos, qvel, cmd, last), ref, rtol=1e-6, atol=1e-5)
+
+
+@pytest.mark.skipif(not (POLICY_DIR / "go2_moon.pt").is_file(), reason="no shipped lunar policy")
+def test_numpy_backend_matches_torch():
+    ctrl, ref = load_policy(backend="numpy"), load_policy(backend="torch")
+    assert (ctrl.backend, ref.backend) == ("numpy", "torch")
+    x = np.random.default_rng(1).normal(scale=2.0, size=(32, spec.OBS_DIM)).astype(np.float32)
+    with torch.inference_mode():
+        np.testing.assert_allclose(ctrl._forward(x), ref.actor(torch.from_numpy(x)).numpy(), rtol=0, atol=1e-5)
+    m = build_model(None, "moon")
+    d = _home(m)
+    ctrl.reset(m, d)
+    ref.reset(m, d)
+    cmd = np.array([0.4, 0.1, -0.2])
+    np.testing.assert_allclose(ctrl.compute(m, d, cmd), ref.compute(m, d, cmd), rtol=0, atol=1e-5)
+
+
+def test_numpy_backend_converts_activations_and_refuses_other_modules():
+    from scout_env.locomotion.policy import NumpyActor, PolicyController
+    net = torch.nn.Sequential(torch.nn.Linear(spec.OBS_DIM, 16), torch.nn.ELU(0.5), torch.nn.Linear(16, 8),
+                              torch.nn.Tanh(), torch.nn.Linear(8, 8), torch.nn.ReLU(), torch.nn.Linear(8, 12))
+    ctrl = PolicyController(torch.jit.script(net), backend="numpy")  # checked against torch to 1e-5 inside
+    assert ctrl.backend == "numpy"
+    odd = torch.nn.Sequential(torch.nn.Linear(spec.OBS_DIM, 12), torch.nn.LayerNorm(12))
+    assert NumpyActor.from_torch(odd) is None
+    assert PolicyController(odd).backend == "torch"  # auto falls back
+    with pytest.raises(ValueError, match="not a Linear/activation Sequential"):
+        PolicyController(odd, backend="numpy")

@@ -22,18 +22,43 @@ class PolicySizeError(ValueError):
 
 
 def _joint_addresses(model) -> tuple[np.ndarray, np.ndarray]:
+    """qpos and qvel addresses of the spec's state: the free joint's 7 / 6, then the 12 joints in JOINT_NAMES order."""
+    fj = model.joint("root")
+    q0, v0 = int(fj.qposadr[0]), int(fj.dofadr[0])
     qadr = np.array([model.joint(j).qposadr[0] for j in spec.JOINT_NAMES])
     vadr = np.array([model.joint(j).dofadr[0] for j in spec.JOINT_NAMES])
-    return qadr, vadr
+    return np.concatenate([np.arange(q0, q0 + 7), qadr]), np.concatenate([np.arange(v0, v0 + 6), vadr])
 
 
 def _robot_state(model, data, qadr, vadr) -> tuple[np.ndarray, np.ndarray]:
-    """(19,) qpos and (18,) qvel in spec order: free joint first, then the 12 joints in JOINT_NAMES order."""
-    fj = model.joint("root")
-    q0, v0 = fj.qposadr[0], fj.dofadr[0]
-    qpos = np.concatenate([data.qpos[q0:q0 + 7], data.qpos[qadr]])
-    qvel = np.concatenate([data.qvel[v0:v0 + 6], data.qvel[vadr]])
-    return qpos, qvel
+    """(19,) qpos and (18,) qvel in spec order (addresses from _joint_addresses)."""
+    return data.qpos[qadr], data.qvel[vadr]
+
+
+_SLICE = {k: slice(*v) for k, v in spec.OBS_LAYOUT.items()}
+
+
+def observation_one(qpos, qvel, command, last_action) -> np.ndarray:
+    """spec.observation for one robot, as float32 (OBS_DIM,), without the array-module indirection.
+
+    spec.observation's generic xp code costs ~0.1 ms per call at batch 1 (np.cross, moveaxis, ...);
+    this builds R^T once from the quaternion (the same formula: (2w^2 - 1) I - 2w [u]x + 2 u u^T)
+    and fills the layout in place. tests/test_locomotion_policy.py checks it against spec.observation.
+    """
+    w, x, y, z = qpos[3:7].tolist()
+    ww = 2.0 * w * w - 1.0
+    rt = np.array([[ww + 2 * x * x, 2 * (x * y + w * z), 2 * (x * z - w * y)],
+                   [2 * (x * y - w * z), ww + 2 * y * y, 2 * (y * z + w * x)],
+                   [2 * (x * z + w * y), 2 * (y * z - w * x), ww + 2 * z * z]])
+    obs = np.empty(spec.OBS_DIM, dtype=np.float32)
+    obs[_SLICE["base_lin_vel"]] = (rt @ qvel[0:3]) * spec.SCALE_LIN_VEL
+    obs[_SLICE["base_ang_vel"]] = qvel[3:6] * spec.SCALE_ANG_VEL
+    obs[_SLICE["projected_gravity"]] = -rt[:, 2]  # R^T (0, 0, -1)
+    obs[_SLICE["command"]] = command * spec.SCALE_COMMAND
+    obs[_SLICE["joint_pos"]] = qpos[7:19] - spec.DEFAULT_POSE
+    obs[_SLICE["joint_vel"]] = qvel[6:18] * spec.SCALE_JOINT_VEL
+    obs[_SLICE["last_action"]] = last_action
+    return obs
 
 
 class StanceController:
@@ -48,13 +73,93 @@ class StanceController:
         return spec.DEFAULT_POSE.astype(np.float64).copy()
 
 
+def _elu(x: np.ndarray, alpha: float) -> np.ndarray:
+    return np.where(x > 0, x, alpha * np.expm1(np.minimum(x, 0)))
+
+
+_ACTIVATIONS = {
+    "ELU": lambda mod: (lambda x, a=float(mod.alpha): _elu(x, a)),
+    "ReLU": lambda mod: (lambda x: np.maximum(x, 0)),
+    "Tanh": lambda mod: (lambda x: np.tanh(x)),
+}
+
+
+def _module_kind(module) -> str:
+    """Class name of a torch module, scripted (original_name) or not."""
+    return getattr(module, "original_name", None) or type(module).__name__
+
+
+class NumpyActor:
+    """The forward pass of a Sequential actor MLP in float32 numpy.
+
+    At batch 1 the network is a few matrix-vector products; numpy does them ~5x faster than
+    torch's per-call dispatch (eval/bench_mission.py). Built from the same weights as the
+    TorchScript artifact, which stays the shipped file and the reference.
+    """
+
+    def __init__(self, layers):
+        self.layers = layers  # [(weight (out, in), bias (out,)) or activation callable]
+
+    @classmethod
+    def from_torch(cls, module) -> "NumpyActor | None":
+        """Convert a Sequential of Linear / ELU / ReLU / Tanh; None for anything else."""
+        if _module_kind(module) != "Sequential":
+            return None
+        layers = []
+        for child in module.children():
+            kind = _module_kind(child)
+            if kind == "Linear":
+                w = child.weight.detach().cpu().numpy().astype(np.float32)
+                b = child.bias.detach().cpu().numpy().astype(np.float32) if child.bias is not None else \
+                    np.zeros(w.shape[0], np.float32)
+                layers.append((np.ascontiguousarray(w), b))
+            elif kind in _ACTIVATIONS:
+                layers.append(_ACTIVATIONS[kind](child))
+            else:
+                return None
+        return cls(layers)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """(..., in) float32 -> (..., out) float32."""
+        x = np.asarray(obs, dtype=np.float32)
+        for layer in self.layers:
+            if callable(layer):
+                x = layer(x)
+            else:
+                w, b = layer
+                x = x @ w.T + b
+        return x
+
+
+def check_numpy_actor(actor, np_actor: NumpyActor, n: int = 64, atol: float = 1e-5) -> float:
+    """Max |numpy - torch| over `n` random observations; raises if above `atol`."""
+    import torch
+    x = np.random.default_rng(0).normal(scale=2.0, size=(n, spec.OBS_DIM)).astype(np.float32)
+    with torch.inference_mode():
+        ref = actor(torch.from_numpy(x)).numpy()
+    err = float(np.max(np.abs(np_actor(x) - ref)))
+    if not err <= atol:
+        raise RuntimeError(f"numpy actor differs from the torch actor by {err:.3g} (> {atol})")
+    return err
+
+
+BACKENDS = ("auto", "numpy", "torch")
+
+
 class PolicyController:
-    """Runs a trained actor (observation normaliser folded in) on the CPU at the control rate."""
+    """Runs a trained actor (observation normaliser folded in) on the CPU at the control rate.
+
+    backend "numpy" runs the MLP as numpy matrix-vector products (checked against torch to 1e-5
+    at construction), "torch" calls the torch module, "auto" picks numpy when the actor is a
+    plain Sequential MLP.
+    """
 
     name = "policy"
 
-    def __init__(self, actor, card: dict | None = None):
+    def __init__(self, actor, card: dict | None = None, backend: str = "auto"):
         import torch
+        if backend not in BACKENDS:
+            raise ValueError(f"backend={backend!r}: expected one of {BACKENDS}")
         # a 48-in/12-out MLP at batch 1: one thread is fastest, and extra threads spin against the
         # physics on a loaded CPU (measured 124 us vs 280 us per call on 2 cores; 49 ms under load)
         if torch.get_num_threads() != 1:
@@ -64,6 +169,14 @@ class PolicyController:
         self.card = card or {}
         self.last_action = np.zeros(spec.NUM_ACTIONS, dtype=np.float32)
         self._addr = None
+        # a stateful actor (reset()) has no plain-MLP equivalent
+        np_actor = None if (backend == "torch" or hasattr(actor, "reset")) else NumpyActor.from_torch(actor)
+        if backend == "numpy" and np_actor is None:
+            raise ValueError(f"backend='numpy': the actor ({_module_kind(actor)}) is not a Linear/activation Sequential")
+        if np_actor is not None:
+            check_numpy_actor(actor, np_actor)
+        self._np_actor = np_actor
+        self.backend = "numpy" if np_actor is not None else "torch"
 
     def reset(self, model, data) -> None:
         self.last_action[:] = 0.0
@@ -75,13 +188,17 @@ class PolicyController:
         if self._addr is None:
             self._addr = _joint_addresses(model)
         qpos, qvel = _robot_state(model, data, *self._addr)
-        c = np.asarray(command, dtype=np.float32).reshape(3)
-        return spec.observation(qpos.astype(np.float32), qvel.astype(np.float32), c, self.last_action, np).astype(np.float32)
+        return observation_one(qpos, qvel, np.asarray(command, dtype=np.float64).reshape(3), self.last_action)
+
+    def _forward(self, obs: np.ndarray) -> np.ndarray:
+        if self._np_actor is not None:
+            return self._np_actor(obs)
+        with self._torch.inference_mode():
+            return self.actor(self._torch.from_numpy(obs)[None])[0].numpy()
 
     def compute(self, model, data, command: np.ndarray) -> np.ndarray:
         obs = self.observation(model, data, command)
-        with self._torch.inference_mode():
-            a = self.actor(self._torch.from_numpy(obs)[None])[0].numpy()
+        a = self._forward(obs)
         a = spec.clip_action(a.astype(np.float32), np)
         self.last_action = a
         return spec.action_to_target(a, np).astype(np.float64)
@@ -103,8 +220,10 @@ def _linear_sizes(state_dict) -> tuple[int, int]:
     return int(weights[0].shape[1]), int(weights[-1].shape[0])
 
 
-def load_policy(path: str | Path | None = None, gravity: str = "moon") -> PolicyController:
+def load_policy(path: str | Path | None = None, gravity: str = "moon", backend: str = "auto") -> PolicyController:
     """PolicyController from a TorchScript actor (default: the shipped policy for `gravity`).
+
+    `backend`: how the MLP runs (see PolicyController); the TorchScript file is the artifact either way.
 
     Also accepts a training checkpoint (`train.locomotion`'s model.pt). Raises PolicySizeError when
     its observation or action size differs from the spec, FileNotFoundError when the file is missing.
@@ -123,7 +242,7 @@ def load_policy(path: str | Path | None = None, gravity: str = "moon") -> Policy
         card = json.loads(extra["model_card.json"]) if extra["model_card.json"] else {}
         check_sizes(*_linear_sizes(actor.state_dict()), source=str(path))
         actor.eval()
-        return PolicyController(actor, card)
+        return PolicyController(actor, card, backend)
     except RuntimeError as e:
         if "constants.pkl" not in str(e) and "archive" not in str(e).lower() and "PytorchStreamReader" not in str(e):
             raise
@@ -132,4 +251,4 @@ def load_policy(path: str | Path | None = None, gravity: str = "moon") -> Policy
         raise ValueError(f"{path}: neither a TorchScript actor nor a train.locomotion checkpoint")
     check_sizes(*_linear_sizes(ckpt["actor_state_dict"]), source=str(path))
     from train.export import actor_from_checkpoint  # training-side helper, only needed for raw checkpoints
-    return PolicyController(actor_from_checkpoint(ckpt), ckpt.get("infos") or {})
+    return PolicyController(actor_from_checkpoint(ckpt), ckpt.get("infos") or {}, backend)
