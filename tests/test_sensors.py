@@ -77,6 +77,19 @@ def test_agrees_with_mujoco_multiray_and_never_hits_the_robot(terrain):
     assert not inside_body.any()
 
 
+def test_interleaved_rays_equal_one_ray_at_a_time(terrain):
+    """raycast_heightfield marches RAY_LANES rays side by side; each must come out as if cast alone."""
+    from scout_env.sensors.depth import RAY_LANES, raycast_heightfield
+    sensor = DepthSensor(terrain)
+    pos, rot = look_down_pose(terrain, x=1.0, y=-2.0, pitch=np.deg2rad(10))  # hits, misses and max-range rays
+    dirs = np.ascontiguousarray(sensor.rays_camera[::5] @ rot.T)
+    args = (sensor._heights, *map(float, terrain.origin), float(terrain.resolution), pos)
+    together = raycast_heightfield(*args, dirs, 6.0, sensor._step)
+    alone = np.array([raycast_heightfield(*args, dirs[k:k + 1].copy(), 6.0, sensor._step)[0] for k in range(len(dirs))])
+    assert len(dirs) > 10 * RAY_LANES and np.isfinite(together).any() and np.isinf(together).any()
+    np.testing.assert_array_equal(together, alone)
+
+
 def test_noise_grows_with_depth_squared(terrain):
     cfg = DepthSensorConfig()
     assert cfg.noise_std(np.array([4.0]))[0] == pytest.approx(cfg.noise_sigma0 + 16 * cfg.noise_k)
