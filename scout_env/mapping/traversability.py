@@ -108,16 +108,11 @@ def inpaint_harmonic(elevation: np.ndarray, fill: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True, nogil=True)
-def _harmonic_sor_kernel(h, fr, fc, omega, tol, max_iter):
-    """In place: fill cells get the harmonic interpolant of the known cells (Laplace, SOR).
-
-    Start: onion peeling, each pass giving unset fill cells the mean of their set 4-neighbours
-    (components that never touch a known cell stay NaN). Then successive over-relaxation of
-    h = mean of the set 4-neighbours until the largest change is below tol. Returns the
-    number of SOR sweeps.
-    """
-    # the 4-neighbour mean is written out in both loops on purpose: a shared numba helper
-    # measured 2.5x slower (4.7 vs 1.9 ms, 400 x 400 map, 5 % holes)
+def _onion_peel(h, fr, fc):
+    """In place: each pass gives the still-NaN fill cells the mean of their set 4-neighbours,
+    until no cell changes (components that never touch a known cell stay NaN)."""
+    # the 4-neighbour mean is written out on purpose: a shared numba helper measured 2.5x slower
+    # (4.7 vs 1.9 ms, 400 x 400 map, 5 % holes)
     rows, cols = h.shape
     n = fr.shape[0]
     changed = True
@@ -149,45 +144,72 @@ def _harmonic_sor_kernel(h, fr, fc, omega, tol, max_iter):
             if not math.isnan(new_vals[k]):
                 h[fr[k], fc[k]] = new_vals[k]
                 changed = True
+
+
+@numba.njit(cache=True, nogil=True)
+def _neighbour_table(h, fr, fc):
+    """The set fill cells, red ((i + j) even) first, with their set 4-neighbours.
+
+    Returns (cell (m,), neighbours (m, 4), count (m,)) as flat indices into h.ravel() extended
+    by one slot: missing neighbours point at that slot, which holds 0.0. After the onion peel
+    the set cells no longer change, so the table holds for every sweep.
+    """
+    rows, cols = h.shape
+    n = fr.shape[0]
+    pad = rows * cols
+    cell = np.empty(n, np.int64)
+    nb = np.empty((n, 4), np.int64)
+    count = np.empty(n)
+    m = 0
+    for color in range(2):
+        for k in range(n):
+            i = fr[k]
+            j = fc[k]
+            if (i + j) % 2 != color or math.isnan(h[i, j]):
+                continue
+            c = 0
+            nb[m, 0] = (i - 1) * cols + j if i > 0 and not math.isnan(h[i - 1, j]) else pad
+            nb[m, 1] = (i + 1) * cols + j if i < rows - 1 and not math.isnan(h[i + 1, j]) else pad
+            nb[m, 2] = i * cols + j - 1 if j > 0 and not math.isnan(h[i, j - 1]) else pad
+            nb[m, 3] = i * cols + j + 1 if j < cols - 1 and not math.isnan(h[i, j + 1]) else pad
+            for q in range(4):
+                c += nb[m, q] != pad
+            cell[m] = i * cols + j
+            count[m] = c
+            m += 1
+    return cell[:m], nb[:m], count[:m]
+
+
+@numba.njit(cache=True, nogil=True)
+def _sor_sweeps(hf, cell, nb, count, omega, tol, max_iter):
+    """Red-black SOR of h = mean of the set 4-neighbours on the table of _neighbour_table, until
+    the largest change is below tol; returns the number of sweeps. Cells of one colour do not
+    neighbour each other, so their updates are independent and overlap in the CPU (a
+    lexicographic sweep is one dependent chain: 3.4x slower on recorded RoI-A frames)."""
     sweeps = 0
     for it in range(max_iter):
         sweeps = it + 1
         worst = 0.0
-        for k in range(n):
-            i = fr[k]
-            j = fc[k]
-            c = h[i, j]
-            if math.isnan(c):
-                continue
-            acc = 0.0
-            cnt = 0
-            if i > 0 and not math.isnan(h[i - 1, j]):
-                acc += h[i - 1, j]
-                cnt += 1
-            if i < rows - 1 and not math.isnan(h[i + 1, j]):
-                acc += h[i + 1, j]
-                cnt += 1
-            if j > 0 and not math.isnan(h[i, j - 1]):
-                acc += h[i, j - 1]
-                cnt += 1
-            if j < cols - 1 and not math.isnan(h[i, j + 1]):
-                acc += h[i, j + 1]
-                cnt += 1
-            d = omega * (acc / cnt - c)
-            h[i, j] = c + d
-            if abs(d) > worst:
-                worst = abs(d)
+        for k in range(cell.shape[0]):
+            c = hf[cell[k]]
+            d = omega * ((hf[nb[k, 0]] + hf[nb[k, 1]] + hf[nb[k, 2]] + hf[nb[k, 3]]) / count[k] - c)
+            hf[cell[k]] = c + d
+            worst = max(worst, abs(d))
         if worst < tol:
             break
     return sweeps
 
 
-def inpaint_harmonic_sor(elevation: np.ndarray, fill: np.ndarray, omega: float = 1.5, tol: float = 1e-11,
+# SOR relaxation: 1.7 took the fewest sweeps on recorded local maps (66 vs 128 at 1.5, 105 at 1.8)
+SOR_OMEGA = 1.7
+
+
+def inpaint_harmonic_sor(elevation: np.ndarray, fill: np.ndarray, omega: float = SOR_OMEGA, tol: float = 1e-11,
                          max_iter: int = 20000) -> np.ndarray:
     """Same interpolant as inpaint_harmonic, by SOR in numba (fast on many small holes).
 
-    Stops when no cell changes by more than tol (m) in a sweep; raises if max_iter sweeps
-    do not get there.
+    Start: onion peeling; then red-black SOR until no cell changes by more than tol (m) in a
+    sweep; raises if max_iter sweeps do not get there.
     """
     if not 0.0 < omega < 2.0:
         raise ValueError(f"omega must be in (0, 2), got {omega}")
@@ -196,9 +218,14 @@ def inpaint_harmonic_sor(elevation: np.ndarray, fill: np.ndarray, omega: float =
         return out
     out[fill] = np.nan
     fr, fc = np.nonzero(fill)
-    sweeps = _harmonic_sor_kernel(out, fr.astype(np.int64), fc.astype(np.int64), omega, tol, max_iter)
+    fr, fc = fr.astype(np.int64), fc.astype(np.int64)
+    _onion_peel(out, fr, fc)
+    cell, nb, count = _neighbour_table(out, fr, fc)
+    hf = np.append(out.ravel(), 0.0)  # the extra slot: the value of missing neighbours
+    sweeps = _sor_sweeps(hf, cell, nb, count, omega, tol, max_iter)
     if sweeps >= max_iter:
         raise RuntimeError(f"harmonic inpainting did not converge to {tol} m in {max_iter} sweeps")
+    out.ravel()[cell] = hf[cell]
     return out
 
 
