@@ -198,3 +198,41 @@ def test_netcdf_readable_by_scipy(tmp_path):
             np.testing.assert_array_equal(np.isfinite(ref), data != fill)
             np.testing.assert_array_equal(data[data != fill], ref[np.isfinite(ref)])
         assert f.variables["elevation"].units == b"m"
+
+
+def test_deferred_refresh_equals_refreshing_every_step():
+    """refresh_derived_later (the proprioceptive path) gives the eager result at every read."""
+    rng = np.random.default_rng(5)
+    cfg = FusionConfig()
+    eager, lazy = (GlobalGridMap(origin=(0.0, 0.0), shape=(20, 30), resolution=0.1) for _ in range(2))
+    t_g = rng.random(600)
+    for m in (eager, lazy):
+        m.update_layer("traversability_geometric", np.argwhere(np.ones((20, 30), bool)), t_g)
+        m.refresh_derived(cfg)
+    for step in range(60):
+        r0, c0 = rng.integers(0, 18), rng.integers(0, 28)
+        rows, cols = np.array([r0, r0 + 1, r0]), np.array([c0, c0, c0 + 2])
+        vals = {"traversability_proprio": rng.random(), "slip": rng.random()}
+        win = (slice(r0, r0 + 2), slice(c0, c0 + 3))
+        for m in (eager, lazy):
+            m.update_distinct_cells(rows, cols, vals)
+        eager.refresh_derived(cfg, win)
+        lazy.refresh_derived_later(cfg, win)
+        if step % 7 == 0:  # a costmap read in between
+            np.testing.assert_array_equal(lazy.cost_nav_uint8(), eager.cost_nav_uint8())
+    for name in eager.layer_names:
+        np.testing.assert_array_equal(lazy[name], eager[name])
+        np.testing.assert_array_equal(lazy.counts[name], eager.counts[name])
+
+
+def test_uint8_costmap_follows_direct_writes():
+    m = GlobalGridMap(origin=(0.0, 0.0), shape=(2, 3), resolution=0.1)
+    assert (m.cost_nav_uint8() == 255).all()
+    m.layers["cost_nav"][0, 0] = 17.0  # writes through the layers dict or [] must not leave a stale copy
+    assert m.cost_nav_uint8()[0, 0] == 17
+    m["cost_nav"][0, 1] = 3.0
+    m.update_layer("cost_nav", np.array([[1, 2]]), [9.0])
+    assert m.cost_nav_uint8().tolist() == [[17, 3, 255], [255, 255, 9]]
+    out = m.cost_nav_uint8()
+    out[:] = 0  # a copy
+    assert m.cost_nav_uint8()[1, 0] == 255

@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+import numba
 import numpy as np
 
 from .config import FusionConfig
@@ -76,6 +77,32 @@ def incremental_mean(mean_prev, n_prev, value):
     return (n * m + np.asarray(value, dtype=np.float64)) / (n + 1.0)
 
 
+@numba.njit(cache=True, nogil=True)
+def _mean_update_cells(layer, count, rows, cols, values):
+    """Eq. 15 in place, one observation per (row, col), as update_distinct_cells describes.
+
+    The arithmetic is update_layer's (float64 (n phi + v) / (n + 1), stored as float32), one
+    cell at a time: a control step touches a handful of cells, where numpy's per-call overhead
+    is most of the cost. Returns (n_nonfinite, n_off_map, n_cells).
+    """
+    n_rows, n_cols = layer.shape
+    n_nonfinite = n_off = n_cells = 0
+    for k in range(rows.shape[0]):
+        v = values[k]
+        r, c = rows[k], cols[k]
+        if not np.isfinite(v):
+            n_nonfinite += 1
+        elif not (0 <= r < n_rows and 0 <= c < n_cols):
+            n_off += 1
+        else:
+            n = np.float64(count[r, c])
+            prev = np.float64(layer[r, c]) if n > 0 else 0.0
+            layer[r, c] = np.float32((n * prev + v) / (n + 1.0))
+            count[r, c] += 1
+            n_cells += 1
+    return n_nonfinite, n_off, n_cells
+
+
 @dataclass
 class LayerUpdateStats:
     n_values: int = 0
@@ -113,13 +140,32 @@ class GlobalGridMap:
         names = tuple(layers)
         if len(set(names)) != len(names) or "observed" in names:
             raise ValueError(f"layer names must be unique and not 'observed', got {names}")
-        self.layers = {name: np.full(shape, np.nan, dtype=np.float32) for name in names}
-        self.counts = {name: np.zeros(shape, dtype=np.int32) for name in names}
+        self._layers = {name: np.full(shape, np.nan, dtype=np.float32) for name in names}
+        self._counts = {name: np.zeros(shape, dtype=np.int32) for name in names}
+        # derived cells awaiting refresh_derived: (config, [r0, r1, c0, c1]) or None (see refresh_derived_later)
+        self._stale = None
+        # cost_nav as the uint8 costmap, kept by refresh_derived; None = rebuild from the float layer
+        self._cost_u8 = None
+
+    # --- storage --------------------------------------------------------------------------
+    @property
+    def layers(self) -> dict[str, np.ndarray]:
+        """name -> float32 layer. Derived layers are brought up to date first; a caller may write
+        into the arrays, so the uint8 costmap is rebuilt from cost_nav at its next use."""
+        self._refresh_stale()
+        self._cost_u8 = None
+        return self._layers
+
+    @property
+    def counts(self) -> dict[str, np.ndarray]:
+        """name -> int32 observation counts (derived layers brought up to date first)."""
+        self._refresh_stale()
+        return self._counts
 
     # --- geometry -------------------------------------------------------------------------
     @property
     def layer_names(self) -> tuple[str, ...]:
-        return tuple(self.layers)
+        return tuple(self._layers)
 
     @property
     def extent(self) -> tuple[float, float, float, float]:
@@ -140,18 +186,23 @@ class GlobalGridMap:
         return j, i
 
     def __getitem__(self, name: str) -> np.ndarray:
-        return self._layer(name)
+        layer = self._layer(name)
+        if name == "cost_nav":  # the caller may write into it
+            self._cost_u8 = None
+        return layer
 
     def _layer(self, name: str) -> np.ndarray:
-        if name not in self.layers:
+        if name not in self._layers:
             raise KeyError(f"unknown layer {name!r}; layers are {self.layer_names}")
-        return self.layers[name]
+        if name in DERIVED_LAYERS:
+            self._refresh_stale()
+        return self._layers[name]
 
     @property
     def observed(self) -> np.ndarray:
         """Cells with at least one exteroceptive (elevation) observation."""
-        if "elevation" in self.counts:
-            return self.counts["elevation"] > 0
+        if "elevation" in self._counts:
+            return self._counts["elevation"] > 0
         return np.logical_or.reduce([c > 0 for c in self.counts.values()])
 
     # --- updates --------------------------------------------------------------------------
@@ -193,7 +244,7 @@ class GlobalGridMap:
         uniq, inv = np.unique(flat, return_inverse=True)
         s = np.bincount(inv, weights=vals)
         m = np.bincount(inv).astype(np.float64)
-        count = self.counts[name].reshape(-1)
+        count = self._counts[name].reshape(-1)
         data = layer.reshape(-1)
         n = count[uniq].astype(np.float64)
         prev = np.where(n > 0, data[uniq].astype(np.float64), 0.0)
@@ -201,6 +252,8 @@ class GlobalGridMap:
         data[uniq] = ((n * prev + s) / (n + m)).astype(np.float32)
         count[uniq] += m.astype(np.int32)
         stats.n_cells = int(uniq.size)
+        if name == "cost_nav":
+            self._cost_u8 = None
         return stats
 
     def update_distinct_cells(self, rows, cols, values: dict) -> dict[str, LayerUpdateStats]:
@@ -214,27 +267,18 @@ class GlobalGridMap:
         c = np.asarray(cols, dtype=np.int64).ravel()
         if r.shape != c.shape:
             raise ValueError(f"rows and cols differ in length: {r.size} vs {c.size}")
-        flat = r * self.shape[1] + c
-        if np.unique(flat).size != flat.size:
+        flat = (r * self.shape[1] + c).tolist()
+        if len(set(flat)) != len(flat):
             raise ValueError("update_distinct_cells needs distinct cells; use update_layer for repeats")
-        inside = (r >= 0) & (r < self.shape[0]) & (c >= 0) & (c < self.shape[1])
-        ri, ci = r[inside], c[inside]
         out = {}
         for name, val in values.items():
             layer = self._layer(name)
-            v = np.broadcast_to(np.asarray(val, dtype=np.float64), r.shape)
-            ok = np.isfinite(v)
-            st = LayerUpdateStats(n_values=int(r.size), n_nonfinite=int((~ok).sum()),
-                                  n_off_map=int((ok & ~inside).sum()))
-            keep = ok[inside]
-            rr, cc, vv = ri[keep], ci[keep], v[inside][keep]
-            cnt = self.counts[name]
-            n = cnt[rr, cc].astype(np.float64)
-            prev = np.where(n > 0, layer[rr, cc], 0.0)
-            layer[rr, cc] = ((n * prev + vv) / (n + 1.0)).astype(np.float32)
-            cnt[rr, cc] += 1
-            st.n_cells = int(rr.size)
-            out[name] = st
+            v = np.asarray(val, dtype=np.float64)
+            v = np.full(r.size, float(v)) if v.ndim == 0 else np.ascontiguousarray(np.broadcast_to(v.ravel(), r.shape))
+            n_nonfinite, n_off, n_cells = _mean_update_cells(layer, self._counts[name], r, c, v)
+            out[name] = LayerUpdateStats(n_values=int(r.size), n_nonfinite=n_nonfinite, n_off_map=n_off, n_cells=n_cells)
+            if name == "cost_nav":
+                self._cost_u8 = None
         return out
 
     def merge_local(self, local_layers: dict, local_origin, local_resolution: float,
@@ -272,7 +316,7 @@ class GlobalGridMap:
             if r1 > r0 and c1 > c0:
                 sub = a[r0 - dr:r1 - dr, c0 - dc:c1 - dc]
                 fin = np.isfinite(sub)
-                cnt = self.counts[name][r0:r1, c0:c1]
+                cnt = self._counts[name][r0:r1, c0:c1]
                 g = layer[r0:r1, c0:c1]
                 upd = incremental_mean(g, cnt, np.where(fin, sub, 0.0))
                 g[fin] = upd[fin].astype(np.float32)
@@ -287,16 +331,46 @@ class GlobalGridMap:
 
         window: optional (row slice, col slice) to refresh only part of the map.
         """
+        self._refresh_stale()
+        self._refresh_now(config, window)
+
+    def refresh_derived_later(self, config: FusionConfig, window: tuple[slice, slice]) -> None:
+        """refresh_derived(config, window), run when a derived layer is next read.
+
+        Derived cells are a per-cell function of T_g and T_p, so refreshing the bounding box of
+        several such windows at once gives what refreshing each in turn gives. A control step
+        changes a few cells under the feet; the costmap is read a few times per second.
+        """
+        r, c = window
+        box = [r.start, r.stop, c.start, c.stop]
+        if self._stale is not None and self._stale[0] != config:
+            self._refresh_stale()
+        if self._stale is None:
+            self._stale = (config, box)
+        else:
+            b = self._stale[1]
+            b[:] = [min(b[0], box[0]), max(b[1], box[1]), min(b[2], box[2]), max(b[3], box[3])]
+
+    def _refresh_stale(self) -> None:
+        if self._stale is not None:
+            config, (r0, r1, c0, c1) = self._stale
+            self._stale = None
+            self._refresh_now(config, (slice(r0, r1), slice(c0, c1)))
+
+    def _refresh_now(self, config: FusionConfig, window) -> None:
         win = (slice(None), slice(None)) if window is None else tuple(window)
-        t_g = self._layer("traversability_geometric")[win].astype(np.float64)
-        t_p = self._layer("traversability_proprio")[win].astype(np.float64)
+        t_g = self._layers["traversability_geometric"][win].astype(np.float64)
+        t_p = self._layers["traversability_proprio"][win].astype(np.float64)
         t_c = combined_traversability(t_g, t_p, config)
-        cost = cost_from_traversability(t_c).astype(np.float32)
-        cost[cost == COST_UNKNOWN] = np.nan
+        cost_u8 = cost_from_traversability(t_c)
+        cost = cost_u8.astype(np.float32)
+        cost[cost_u8 == COST_UNKNOWN] = np.nan
         for name, arr in (("traversability_combined", t_c), ("cost_nav", cost)):
-            if name in self.layers:
-                self.layers[name][win] = arr
-                self.counts[name][win] = self.counts["traversability_geometric"][win]
+            if name in self._layers:
+                self._layers[name][win] = arr
+                self._counts[name][win] = self._counts["traversability_geometric"][win]
+        if self._cost_u8 is not None:
+            self._cost_u8[win] = cost_u8
 
     def window_of_local(self, local_origin, local_shape) -> tuple[slice, slice]:
         """(row slice, col slice) of the global cells a local grid covers (clipped to the map)."""
@@ -308,9 +382,11 @@ class GlobalGridMap:
         return slice(r0, r1), slice(c0, c1)
 
     def cost_nav_uint8(self) -> np.ndarray:
-        """C_nav as the 8-bit costmap: 0..252 valid, 255 unknown."""
+        """C_nav as the 8-bit costmap: 0..252 valid, 255 unknown (a copy)."""
         c = self._layer("cost_nav")
-        return np.where(np.isfinite(c), c, COST_UNKNOWN).astype(np.uint8)
+        if self._cost_u8 is None:  # kept up to date by refresh_derived from here on
+            self._cost_u8 = np.where(np.isfinite(c), c, COST_UNKNOWN).astype(np.uint8)
+        return self._cost_u8.copy()
 
     # --- I/O ------------------------------------------------------------------------------
     def to_arrays(self) -> dict[str, np.ndarray]:

@@ -79,8 +79,8 @@ class TerrainMapper:
         rows, cols = self.global_map.xy_to_cell(step.footprint_xy)
         r0, r1 = max(int(rows.min()), 0), min(int(rows.max()) + 1, self.global_map.shape[0])
         c0, c1 = max(int(cols.min()), 0), min(int(cols.max()) + 1, self.global_map.shape[1])
-        if r1 > r0 and c1 > c0:
-            self.global_map.refresh_derived(self.config.fusion, (slice(r0, r1), slice(c0, c1)))
+        if r1 > r0 and c1 > c0:  # T_c / C_nav of these cells: refreshed when the costmap is next read
+            self.global_map.refresh_derived_later(self.config.fusion, (slice(r0, r1), slice(c0, c1)))
         return step
 
     def update_from_info(self, info: dict, dt: float) -> tuple[ProprioStep, DepthUpdate | None]:
