@@ -28,8 +28,10 @@ class DepthSensorConfig:
     # ground_spacing_m apart, i.e. the full frame after a voxel-grid downsample at the map cell size
     # (elevation mappers filter clouds that way): a uniform grid spends most rays on the first metre and
     # leaves the 3-6 m band ~90 % unseen at 0.1 m cells. Above the ground band (rocks, crater walls rising
-    # over the horizon) the "grid" rows are kept.
+    # over the horizon) the "grid" rows are kept. "grid+far": the whole grid plus the "ground" rays beyond
+    # ground_min_m (the near field keeps the grid's dense sampling of rocks in front of the feet).
     pattern: str = "grid"
+    ground_min_m: float = 3.0
     full_width: int = 848        # D455 depth resolution
     full_height: int = 480
     ground_spacing_m: float = 0.1  # = the global map resolution (MappingConfig.global_resolution)
@@ -52,8 +54,8 @@ class DepthSensorConfig:
             raise ValueError(f"DepthSensorConfig.rate_hz={self.rate_hz!r}: must be > 0")
         if self.noise_sigma0 < 0 or self.noise_k < 0:
             raise ValueError(f"DepthSensorConfig noise ({self.noise_sigma0}, {self.noise_k}): must be >= 0")
-        if self.pattern not in ("grid", "ground"):
-            raise ValueError(f"DepthSensorConfig.pattern={self.pattern!r}: expected 'grid' or 'ground'")
+        if self.pattern not in ("grid", "ground", "grid+far"):
+            raise ValueError(f"DepthSensorConfig.pattern={self.pattern!r}: expected 'grid', 'ground' or 'grid+far'")
         if not (self.ground_spacing_m > 0 and self.mount_height_m > 0 and 0 < self.mount_pitch_deg < 90):
             raise ValueError(f"DepthSensorConfig ground pattern: ground_spacing_m={self.ground_spacing_m}, "
                              f"mount_height_m={self.mount_height_m} must be > 0 and mount_pitch_deg="
@@ -80,16 +82,20 @@ def camera_ray_directions(config: DepthSensorConfig) -> np.ndarray:
     d = np.stack([np.ones_like(uu), uu, vv], axis=-1).reshape(-1, 3)
     if config.pattern == "ground":
         d = np.concatenate([rows, d])
+    if config.pattern == "grid+far":
+        _, rows = ground_pattern_pixels(config, min_forward_m=config.ground_min_m)
+        d = np.concatenate([d, rows])
     return d / np.linalg.norm(d, axis=1, keepdims=True)
 
 
-def ground_pattern_pixels(config: DepthSensorConfig) -> tuple[float, np.ndarray]:
+def ground_pattern_pixels(config: DepthSensorConfig, min_forward_m: float = 0.0) -> tuple[float, np.ndarray]:
     """Pixels of the full-resolution image spaced `ground_spacing_m` apart on flat ground.
 
     Pinhole with normalised image coordinates (u left, v up); camera pitched down by p at height h:
     pixel row v meets flat ground at range t = h / (sin p - v cos p) and forward distance
     X = t (cos p + v sin p); pixel column u lies t u to the side. Rows are stepped so that X grows
-    by one spacing, columns so that t u does, both snapped to pixel centres. Returns the top row's v
+    by one spacing (from `min_forward_m` on), columns so that t u does, both snapped to pixel centres.
+    Returns the top row's v
     (the ground band's upper edge) and the (M, 3) unnormalised directions (1, u, v).
     """
     h, p, dx = config.mount_height_m, np.deg2rad(config.mount_pitch_deg), config.ground_spacing_m
@@ -108,7 +114,7 @@ def ground_pattern_pixels(config: DepthSensorConfig) -> tuple[float, np.ndarray]
     # flat-ground hits beyond max_range are invalid: the band ends where the slant range reaches it
     v_far = (np.sin(p) - h / config.max_range) / np.cos(p)
     v_top = min(v_far, tv)
-    x = max(forward_of(-tv), 0.0)
+    x = max(forward_of(-tv), min_forward_m)
     rows, v_used = [], []
     while True:
         # solve forward_of(v) = x for v (monotone in v below the horizon)
