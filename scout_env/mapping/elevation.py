@@ -49,7 +49,7 @@ def quat_wxyz_to_matrix(q) -> np.ndarray:
     n = np.linalg.norm(q)
     if abs(n - 1.0) > 1e-3:
         raise ValueError(f"quaternion must be unit length, got norm {n}")
-    w, x, y, z = q / n
+    w, x, y, z = (q / n).tolist()  # Python floats: the same IEEE arithmetic, without numpy scalar overhead
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],

@@ -250,6 +250,61 @@ def stability_margin_numpy(com, a_gia, support_points) -> float:
     return signed_distance_to_polygon(((hit - p0) @ e1, (hit - p0) @ e2), hull)
 
 
+@numba.njit(cache=True, nogil=True)
+def _contact_step_kernel(contact, foot_pos, foot_vel, time, com, a_gia, prev_contact, touchdown, last_pos, last_time,
+                         v_ref, eps_v, eps_p, support_window, margin_ref, w_s, w_g):
+    """One step of eqs. 5, 7 and 8 for ProprioceptiveEstimator.update, numba for the 4 feet.
+
+    The arithmetic is that of slip_deviation, slip_events, slip_ratio, stability_margin,
+    normalized_stability and proprio_traversability (the reference functions, which numpy's
+    per-call overhead makes ~10x slower on 4 feet). Updates the touchdown / last-contact state
+    in place; returns (slip, delta_v, delta_p, slip ratio, n_support, margin, gamma_bar, T_p).
+    """
+    slip = np.zeros(N_FEET, np.bool_)
+    dv = np.empty(N_FEET)
+    dp = np.empty(N_FEET)
+    n_contact = 0
+    n_slip = 0
+    for f in range(N_FEET):
+        if contact[f] and not prev_contact[f]:  # touchdown: the stance reference position
+            touchdown[f] = foot_pos[f]
+        if not contact[f]:
+            touchdown[f] = np.nan
+        prev_contact[f] = contact[f]
+        vx, vy, vz = foot_vel[f, 0], foot_vel[f, 1], foot_vel[f, 2]
+        dv[f] = math.sqrt(vx * vx + vy * vy + vz * vz) / v_ref
+        if contact[f]:
+            ex = foot_pos[f, 0] - touchdown[f, 0]
+            ey = foot_pos[f, 1] - touchdown[f, 1]
+            ez = foot_pos[f, 2] - touchdown[f, 2]
+            dp[f] = math.sqrt(ex * ex + ey * ey + ez * ez)
+            n_contact += 1
+            slip[f] = dv[f] > eps_v and dp[f] > eps_p
+            n_slip += slip[f]
+            last_pos[f] = foot_pos[f]
+            last_time[f] = time
+        else:
+            dp[f] = 0.0
+    rho = n_slip / n_contact if n_contact else np.nan
+    # support polygon: the feet in contact, or (fewer than 3) each foot's latest contact in the window
+    n_support = 0
+    for f in range(N_FEET):
+        n_support += contact[f] if n_contact >= 3 else last_time[f] >= time - support_window - 1e-12
+    pts = np.empty((n_support, 3))
+    k = 0
+    for f in range(N_FEET):
+        if (contact[f] if n_contact >= 3 else last_time[f] >= time - support_window - 1e-12):
+            pts[k] = last_pos[f]
+            k += 1
+    finite = np.all(np.isfinite(pts)) and np.all(np.isfinite(com)) and np.all(np.isfinite(a_gia))
+    margin = _stability_margin_kernel(pts, com, a_gia) if finite else np.nan
+    gamma = margin / margin_ref
+    if not math.isnan(gamma):
+        gamma = min(max(gamma, 0.0), 1.0)
+    t_p = w_s * (1.0 - rho) + w_g * gamma
+    return slip, dv, dp, rho, n_support, margin, gamma, t_p
+
+
 def normalized_stability(margin, margin_ref: float):
     """gamma_bar = clip(margin / margin_ref, 0, 1); NaN stays NaN."""
     if not margin_ref > 0:
@@ -270,6 +325,10 @@ def proprio_traversability(slip_ratio_bar, gamma_bar, w_s: float = 0.5, w_g: flo
 
 
 # --- MuJoCo -> Pinocchio --------------------------------------------------------------------
+# MuJoCo qpos (x, y, z, qw, qx, qy, qz, joints) -> Pinocchio's (x, y, z, qx, qy, qz, qw, joints)
+_PIN_QPOS_ORDER = np.r_[0:3, 4:7, 3, 7:7 + N_JOINTS]
+
+
 def mujoco_to_pinocchio_state(qpos, qvel, qacc):
     """Free-floating MuJoCo state -> Pinocchio (q, v, a).
 
@@ -285,13 +344,12 @@ def mujoco_to_pinocchio_state(qpos, qvel, qacc):
     if qpos.shape != (7 + N_JOINTS,) or qvel.shape != (6 + N_JOINTS,) or qacc.shape != (6 + N_JOINTS,):
         raise ValueError(f"need qpos (19,), qvel (18,), qacc (18,), got {qpos.shape}, {qvel.shape}, {qacc.shape}")
     rot = quat_wxyz_to_matrix(qpos[3:7])
-    q = np.concatenate([qpos[:3], qpos[4:7], qpos[3:4], qpos[7:]])
-    w_b = qvel[3:6]
+    q = qpos[_PIN_QPOS_ORDER]
     v_lin = rot.T @ qvel[:3]
-    v = np.concatenate([v_lin, w_b, qvel[6:]])
-    w_x_v = np.array([w_b[1] * v_lin[2] - w_b[2] * v_lin[1], w_b[2] * v_lin[0] - w_b[0] * v_lin[2],
-                      w_b[0] * v_lin[1] - w_b[1] * v_lin[0]])
-    a = np.concatenate([rot.T @ qacc[:3] - w_x_v, qacc[3:6], qacc[6:]])
+    v = np.concatenate([v_lin, qvel[3:]])
+    (wx, wy, wz), (vx, vy, vz) = qvel[3:6].tolist(), v_lin.tolist()
+    w_x_v = np.array([wy * vz - wz * vy, wz * vx - wx * vz, wx * vy - wy * vx])
+    a = np.concatenate([rot.T @ qacc[:3] - w_x_v, qacc[3:]])
     return q, v, a
 
 
@@ -354,7 +412,7 @@ class ProprioSample:
             a = np.asarray(getattr(self, name), dtype=dtype)
             if a.shape != shape:
                 raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
-            if dtype is not bool and not np.all(np.isfinite(a)):
+            if dtype is not bool and not np.isfinite(a).all():
                 raise ValueError(f"{name} must be finite, got {a}")
             setattr(self, name, a)
         if not (np.isfinite(self.dt) and self.dt > 0):
@@ -398,6 +456,10 @@ class ProprioceptiveEstimator:
             raise ValueError(f"expected a free-flyer 12-joint model, got nq={self.model.nq}, nv={self.model.nv}")
         self.data = self.model.createData()
         self.model_mass = float(pin.computeTotalMass(self.model))
+        # the per-step kernel trusts these; the reference functions raise on bad values
+        slip_deviation(np.zeros(3), np.zeros(3), np.zeros(3), config.slip_v_ref)
+        normalized_stability(0.0, config.margin_ref)
+        proprio_traversability(0.0, 0.0, config.w_s, config.w_g)
         self.reset()
 
     def reset(self) -> None:
@@ -426,29 +488,16 @@ class ProprioceptiveEstimator:
         cfg = self.config
         self.time += s.dt
         contact = s.foot_contact
-        # slip: touchdown position recorded at the first stance sample
-        new_td = contact & ~self._prev_contact
-        self._touchdown[new_td] = s.foot_pos_world[new_td]
-        self._touchdown[~contact] = np.nan
-        self._prev_contact = contact.copy()
-        dv, dp = slip_deviation(s.foot_vel_world, s.foot_pos_world, np.where(contact[:, None], self._touchdown,
-                                                                              s.foot_pos_world), cfg.slip_v_ref)
-        slip = slip_events(dv, dp, contact, cfg.eps_v, cfg.eps_p)
-        rho = slip_ratio(slip, contact)
         # GIA from the Pinocchio CoM acceleration
         q, v, a = mujoco_to_pinocchio_state(s.qpos, s.qvel, s.qacc)
         com, _, com_acc = com_state(self.model, self.data, q, v, a)
         a_gia = gravito_inertial_acceleration(s.gravity, com_acc)
-        # windowed support polygon: each foot's latest contact position
-        self._last_contact_pos[contact] = s.foot_pos_world[contact]
-        self._last_contact_time[contact] = self.time
-        if contact.sum() >= 3:
-            recent = contact.copy()
-        else:  # e.g. a trot: add the feet seen in contact within the window
-            recent = self._last_contact_time >= self.time - cfg.support_window_s - 1e-12
-        margin = stability_margin(com, a_gia, self._last_contact_pos[recent])
-        gamma = float(normalized_stability(margin, cfg.margin_ref))
-        t_p = float(proprio_traversability(rho, gamma, cfg.w_s, cfg.w_g))
+        # slip (eq. 5; touchdown position recorded at the first stance sample), the windowed support
+        # polygon (each foot's latest contact position), stability (eq. 7) and T_p (eq. 8)
+        slip, dv, dp, rho, n_support, margin, gamma, t_p = _contact_step_kernel(
+            contact, s.foot_pos_world, s.foot_vel_world, self.time, com, a_gia, self._prev_contact, self._touchdown,
+            self._last_contact_pos, self._last_contact_time, cfg.slip_v_ref, cfg.eps_v, cfg.eps_p,
+            cfg.support_window_s, cfg.margin_ref, cfg.w_s, cfg.w_g)
         # CoT (eq. 6) over a sliding window and in total
         power = float(joint_power(s.joint_torque, s.joint_vel, cfg.cot_power))
         base_xy = s.qpos[:2].copy()
@@ -469,21 +518,27 @@ class ProprioceptiveEstimator:
         self.distance_total += dist
         self._mg_total = mass * g
         footprint = np.concatenate([base_xy[None], s.foot_pos_world[contact, :2]], axis=0)
-        return ProprioStep(time=self.time, slip=slip, delta_v=dv, delta_p=dp, slip_ratio=rho, com=com,
-                           com_acc=com_acc, gia=a_gia, n_support=int(recent.sum()), margin=margin, gamma_bar=gamma,
-                           t_p=t_p, power=power, cot=float(cot), footprint_xy=footprint)
+        return ProprioStep(time=self.time, slip=slip, delta_v=dv, delta_p=dp, slip_ratio=float(rho), com=com,
+                           com_acc=com_acc, gia=a_gia, n_support=int(n_support), margin=float(margin),
+                           gamma_bar=float(gamma), t_p=float(t_p), power=power, cot=float(cot), footprint_xy=footprint)
 
 
-def attribute_step(global_map, step: ProprioStep, layers=("traversability_proprio", "slip", "stability", "cot")):
+def attribute_step(global_map, step: ProprioStep, layers=("traversability_proprio", "slip", "stability", "cot"),
+                   cells=None):
     """Add one step's values to the distinct footprint cells of a GlobalGridMap (eq. 15).
 
     traversability_proprio <- T_p, slip <- slip ratio, stability <- gamma_bar, cot <- windowed
     CoT. NaN values and cells off the map are skipped and counted in the returned stats.
+    `cells`: footprint_cells(global_map, step.footprint_xy) when the caller has them already.
     Returns {layer: LayerUpdateStats}.
     """
-    rows, cols = global_map.xy_to_cell(step.footprint_xy)
-    cells = sorted(set(zip(rows.tolist(), cols.tolist())))
-    r = np.array([rc[0] for rc in cells], dtype=np.int64)
-    c = np.array([rc[1] for rc in cells], dtype=np.int64)
+    r, c = footprint_cells(global_map, step.footprint_xy) if cells is None else cells
     values = {"traversability_proprio": step.t_p, "slip": step.slip_ratio, "stability": step.gamma_bar, "cot": step.cot}
     return global_map.update_distinct_cells(r, c, {name: values[name] for name in layers})
+
+
+def footprint_cells(global_map, footprint_xy) -> tuple[np.ndarray, np.ndarray]:
+    """Distinct (rows, cols) of the cells under (K, 2) footprint points, in (row, col) order."""
+    rows, cols = global_map.xy_to_cell(footprint_xy)
+    cells = sorted(set(zip(rows.tolist(), cols.tolist())))
+    return np.array([rc[0] for rc in cells], dtype=np.int64), np.array([rc[1] for rc in cells], dtype=np.int64)
