@@ -284,3 +284,41 @@ def test_pinocchio_com_matches_mujoco(seed):
     v_bad = np.concatenate([d.qvel[:3], d.qvel[3:]])
     _, vcom_bad, _ = com_state(model, data, q_bad, v_bad, a)
     assert np.abs(vcom_bad - vcom).max() > 1e-3
+
+
+def test_step_kernel_equals_the_reference_functions():
+    """_contact_step_kernel (the estimator's per-step path) against eqs. 5, 7, 8 composed from the numpy functions."""
+    from scout_env.mapping.proprio import _contact_step_kernel, normalized_stability, slip_ratio
+    cfg = ProprioConfig()
+    rng = np.random.default_rng(3)
+    prev, touchdown = np.zeros(4, bool), np.full((4, 3), np.nan)
+    last_pos, last_time = np.full((4, 3), np.nan), np.full(4, -np.inf)
+    t = 0.0
+    for _ in range(400):
+        t += 0.02
+        contact = rng.random(4) < 0.6
+        pos = _rect(0.19, 0.13) + rng.normal(scale=0.03, size=(4, 3))
+        vel = rng.normal(scale=0.08, size=(4, 3))
+        com, gia = np.array([0.0, 0.0, 0.3]) + rng.normal(scale=0.02, size=3), G_MOON + rng.normal(scale=0.5, size=3)
+        # reference, on copies of the state
+        td = touchdown.copy()
+        td[contact & ~prev] = pos[contact & ~prev]
+        td[~contact] = np.nan
+        dv, dp = slip_deviation(vel, pos, np.where(contact[:, None], td, pos), cfg.slip_v_ref)
+        slip = slip_events(dv, dp, contact, cfg.eps_v, cfg.eps_p)
+        lp, lt = last_pos.copy(), last_time.copy()
+        lp[contact], lt[contact] = pos[contact], t
+        recent = contact if contact.sum() >= 3 else lt >= t - cfg.support_window_s - 1e-12
+        margin = stability_margin(com, gia, lp[recent])
+        gamma = float(normalized_stability(margin, cfg.margin_ref))
+        rho = slip_ratio(slip, contact)
+        t_p = float(proprio_traversability(rho, gamma, cfg.w_s, cfg.w_g))
+        got = _contact_step_kernel(contact, pos, vel, t, com, gia, prev, touchdown, last_pos, last_time, cfg.slip_v_ref,
+                                   cfg.eps_v, cfg.eps_p, cfg.support_window_s, cfg.margin_ref, cfg.w_s, cfg.w_g)
+        np.testing.assert_array_equal(got[0], slip)
+        np.testing.assert_array_equal(got[1], dv)
+        np.testing.assert_array_equal(got[2], dp)
+        np.testing.assert_array_equal(np.array(got[3:]), np.array([rho, recent.sum(), margin, gamma, t_p]))
+        np.testing.assert_array_equal(touchdown, td)
+        np.testing.assert_array_equal(last_pos, lp)
+        np.testing.assert_array_equal(prev, contact)
