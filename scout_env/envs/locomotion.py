@@ -8,6 +8,7 @@ point cloud (on sensor frames) travel in `info`.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import gymnasium as gym
@@ -72,18 +73,23 @@ def fall_geom_ids(model, names=LocomotionConfig.fall_contact_geoms) -> np.ndarra
     return np.array([model.geom(g).id for g in names], dtype=np.int64)
 
 
+@functools.lru_cache(maxsize=8)
+def _cos_deg(deg: float) -> float:
+    return float(np.cos(np.deg2rad(deg)))
+
+
 def fall_reason(model, data, body_geoms: np.ndarray, max_tilt_deg: float = 60.0) -> str | None:
     """Why the robot counts as fallen: 'non-finite', 'tilt' (base z axis beyond `max_tilt_deg` from vertical),
     'body contact' (a `body_geoms` geom touching a world geom: terrain or rock), or None."""
-    if not np.all(np.isfinite(data.qpos)):
+    if not np.isfinite(data.qpos).all():
         return "non-finite"
-    if data.xmat[1].reshape(3, 3)[2, 2] < np.cos(np.deg2rad(max_tilt_deg)):
+    if data.xmat[1, 8] < _cos_deg(max_tilt_deg):  # R[2, 2]: z of the base z axis
         return "tilt"
     if data.ncon:
         g = data.contact.geom[: data.ncon]
         world = model.geom_bodyid[g] == 0
-        mine = np.isin(g, body_geoms)
-        if np.any((mine[:, 0] & world[:, 1]) | (mine[:, 1] & world[:, 0])):
+        mine = (g[..., None] == body_geoms).any(-1)  # a handful of ids: cheaper than np.isin's sort
+        if ((mine[:, 0] & world[:, 1]) | (mine[:, 1] & world[:, 0])).any():
             return "body contact"
     return None
 
@@ -193,18 +199,20 @@ class ScoutLocomotionEnv(gym.Env):
         distance = float(np.hypot(*(d.qpos[:2] - xy0)))
         fallen = self._fallen()
         r = self.proprio.read(d)  # once per step: the contact-force loop is on the hot path
-        info = self._info(r, energy, distance, sensor_frame=self._step_count % self._depth_every == 0, fallen=fallen)
-        return self._obs(r), self._reward(), fallen, False, info
+        v_yaw = self._base_velocity_yaw_frame()  # shared by the reward and the info
+        info = self._info(r, energy, distance, sensor_frame=self._step_count % self._depth_every == 0, fallen=fallen,
+                          v_yaw=v_yaw)
+        return self._obs(r), self._reward(v_yaw), fallen, False, info
 
     def _fallen(self) -> bool:
-        x, y = self.data.qpos[:2]
-        if not bool(self.terrain.contains(np.array([x]), np.array([y]))[0]):
+        x, y = self.data.qpos[:2].tolist()
+        if not bool(self.terrain.contains(x, y)):
             return True  # walked off the DEM
         return fall_reason(self.model, self.data, self._fall_geoms, self.config.fall_tilt_deg) is not None
 
-    def _reward(self) -> float:
+    def _reward(self, v_body=None) -> float:
         """Velocity-tracking reward (the env is mostly a sensor/physics platform; PPO trains in MJX)."""
-        v_body = self._base_velocity_yaw_frame()
+        v_body = self._base_velocity_yaw_frame() if v_body is None else v_body
         err_v = np.sum((v_body[:2] - self._command[:2]) ** 2)
         err_w = (self.data.qvel[5] - self._command[2]) ** 2
         return float(np.exp(-err_v / 0.25) + 0.5 * np.exp(-err_w / 0.25))
@@ -221,7 +229,7 @@ class ScoutLocomotionEnv(gym.Env):
                               r.joint_torque, r.foot_contact.astype(np.float64), self._command])
         return obs.astype(np.float32)
 
-    def _info(self, r, energy: float, distance: float, sensor_frame: bool, fallen: bool) -> dict:
+    def _info(self, r, energy: float, distance: float, sensor_frame: bool, fallen: bool, v_yaw=None) -> dict:
         m, d = self.model, self.data
         foot_vel = np.zeros((4, 3))
         for k, sid in enumerate(self._feet):
@@ -231,7 +239,7 @@ class ScoutLocomotionEnv(gym.Env):
             "sim_time": float(d.time),
             "base_pos": d.qpos[:3].copy(), "base_quat": d.qpos[3:7].copy(), "base_yaw": yaw_of(d.qpos[3:7]),
             "base_lin_vel": d.qvel[:3].copy(), "base_ang_vel": d.qvel[3:6].copy(),
-            "base_vel_yaw_frame": self._base_velocity_yaw_frame(),
+            "base_vel_yaw_frame": self._base_velocity_yaw_frame() if v_yaw is None else v_yaw.copy(),
             "com_pos": d.subtree_com[1].copy(),
             "qpos": d.qpos.copy(), "qvel": d.qvel.copy(), "qacc": d.qacc.copy(),
             "joint_pos": r.joint_pos, "joint_vel": r.joint_vel, "joint_torque": r.joint_torque,

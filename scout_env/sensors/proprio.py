@@ -36,21 +36,23 @@ class ProprioSensors:
         self._qadr = np.array([model.joint(j).qposadr[0] for j in JOINTS])
         self._vadr = np.array([model.joint(j).dofadr[0] for j in JOINTS])
         self.foot_geoms = np.array([model.geom(f"{leg}_foot").id for leg in LEGS])
-        self._foot_of_geom = {int(g): k for k, g in enumerate(self.foot_geoms)}
+        self._foot_of_geom = np.full(model.ngeom, -1, dtype=np.int64)  # geom id -> foot index, -1 if none
+        self._foot_of_geom[self.foot_geoms] = np.arange(len(LEGS))
         self._wrench = np.zeros(6)
 
     def foot_forces(self, data: mujoco.MjData) -> np.ndarray:
         """(4, 3) world-frame contact force on each foot (summed over its contacts)."""
         out = np.zeros((4, 3))
-        for c in range(data.ncon):
-            con = data.contact[c]
-            for geom, sign in ((con.geom1, -1.0), (con.geom2, 1.0)):
-                k = self._foot_of_geom.get(int(geom))
-                if k is None:
-                    continue
-                mujoco.mj_contactForce(self.model, data, c, self._wrench)
-                # contact frame rows are (normal, t1, t2); the force acts on geom2, -force on geom1
-                out[k] += sign * (con.frame.reshape(3, 3).T @ self._wrench[:3])
+        if data.ncon == 0:
+            return out
+        feet = self._foot_of_geom[data.contact.geom[: data.ncon]]  # (ncon, 2); the other contacts are skipped at once
+        for c in np.flatnonzero((feet >= 0).any(axis=1)).tolist():
+            mujoco.mj_contactForce(self.model, data, c, self._wrench)
+            frame = data.contact.frame[c]
+            for k, sign in ((feet[c, 0], -1.0), (feet[c, 1], 1.0)):
+                if k >= 0:
+                    # contact frame rows are (normal, t1, t2); the force acts on geom2, -force on geom1
+                    out[k] += sign * (frame.reshape(3, 3).T @ self._wrench[:3])
         return out
 
     def read(self, data: mujoco.MjData) -> ProprioReading:
