@@ -151,6 +151,7 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=3, help="plain runs per backend for the real-time factor")
     ap.add_argument("--policy", default="torch,numpy", help="comma-separated policy backends to compare")
     ap.add_argument("--profile", type=int, default=0, metavar="N", help="cProfile top N functions instead")
+    ap.add_argument("--calls", action="store_true", help="also print how often each timed callable ran")
     args = ap.parse_args(argv)
     backends = [b.strip() for b in args.policy.split(",") if b.strip()]
 
@@ -195,6 +196,10 @@ def main(argv=None):
     rows.append(["coverage of the slice [%]"] + [f"{summary[b]['coverage_pct']:.3f}" for b in backends])
     rows.append(["falls"] + [str(summary[b]["falls"]) for b in backends])
     print(table(rows, header))
+    if args.calls:
+        specs = [s for specs in COMPONENTS.values() for s in specs]
+        print("\n" + table([[s] + [f"{timers[b].calls[s] / max(steps[b], 1):.4f}" for b in backends] for s in specs],
+                            ["calls per control step"] + backends))
 
 
 if __name__ == "__main__":

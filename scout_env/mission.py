@@ -78,24 +78,28 @@ class _Recorder:
         self.v_max_seen = 0.0
         self._next = 0.0
         self._window = collections.deque()  # (t, energy, distance) over the last 10 s
+        self._fed = False
         self.coverage_fn = None
         self.cot_mg = None
 
     def __call__(self, info, stage):
         t = info["sim_time"]
         e, d = info.get("energy_abs_J", 0.0), info.get("distance_m", 0.0)
-        if self.steps.sum() > 0:  # reset info carries no step
+        if self._fed:  # reset info carries no step
             self.energy[stage] += e
             self.distance[stage] += d
             self.time[stage] += self.control_dt
+        self._fed = True
         self.steps[stage] += 1
-        v = float(np.hypot(*info["base_vel_yaw_frame"][:2])) if "base_vel_yaw_frame" in info else 0.0
-        self.v_max_seen = max(self.v_max_seen, float(np.max(np.abs(info.get("command", np.zeros(3))[:2]))))
+        if "command" in info:
+            vx, vy = info["command"][:2].tolist()
+            self.v_max_seen = max(self.v_max_seen, abs(vx), abs(vy))
         self._window.append((t, e, d))
         while self._window and self._window[0][0] < t - 10.0:
             self._window.popleft()
         if t >= self._next:
             self._next = t + self.period
+            v = float(np.hypot(*info["base_vel_yaw_frame"][:2])) if "base_vel_yaw_frame" in info else 0.0
             ew, dw = sum(w[1] for w in self._window), sum(w[2] for w in self._window)
             cot = ew / (self.cot_mg * dw) if dw > 0.5 else np.nan
             x, y = info["base_pos"][:2]

@@ -236,3 +236,19 @@ def test_uint8_costmap_follows_direct_writes():
     out = m.cost_nav_uint8()
     out[:] = 0  # a copy
     assert m.cost_nav_uint8()[1, 0] == 255
+
+
+def test_observed_is_a_read_only_view_kept_with_the_elevation_counts():
+    m = GlobalGridMap(origin=(0.0, 0.0), shape=(4, 5), resolution=0.1)
+    obs = m.observed
+    assert not obs.any()
+    with pytest.raises(ValueError):
+        obs[0, 0] = True
+    m.merge_local({"elevation": np.array([[1.0, np.nan], [2.0, 3.0]])}, (0.1, 0.1), 0.1)
+    m.update_layer("elevation", np.array([[3, 4]]), [5.0])
+    m.update_distinct_cells(np.array([0]), np.array([0]), {"elevation": 7.0})
+    expect = m.counts["elevation"] > 0
+    assert expect.sum() == 5
+    np.testing.assert_array_equal(m.observed, expect)
+    m.counts["elevation"][2, 0] = 1  # written through the counts dict
+    assert m.observed[2, 0]

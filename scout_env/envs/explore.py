@@ -152,7 +152,7 @@ class ScoutExploreEnv(gym.Env):
         last_check = t0
         hold = max(1, int(round(1.0 / (self.config.controller_rate_hz * self.base.config.control_dt))))
         k = 0
-        cmd = np.zeros(3)
+        action, clipped = self._clip_command(np.zeros(3))
         while status == "active":
             info = self._info
             t = info["sim_time"]
@@ -170,8 +170,11 @@ class ScoutExploreEnv(gym.Env):
                 if st.state != "active":
                     status, reason = st.state, st.reason
                     break
+                action, clipped = self._clip_command(cmd)  # held until the next navigator tick
             k += 1
-            self._obs_low, _, fallen, _, info = self.stack.step(self._clip(cmd))
+            if clipped:
+                self.n_clipped_commands += 1  # the navigator is built to stay inside; counted, never hidden
+            self._obs_low, _, fallen, _, info = self.stack.step(action)
             self._info = info
             dist += info["distance_m"]
             energy += info.get("energy_abs_J", 0.0)
@@ -185,12 +188,11 @@ class ScoutExploreEnv(gym.Env):
                 observed = gm.observed
         return DriveResult(status, reason, self._info["sim_time"] - t0, dist, energy, self.coverage_pct() - cov0)
 
-    def _clip(self, cmd):
+    def _clip_command(self, cmd) -> tuple[np.ndarray, bool]:
+        """(cmd clipped to the action space as float32, whether clipping changed it by > 1e-6)."""
         lo, hi = self.base.action_space.low, self.base.action_space.high
         out = np.clip(cmd, lo, hi)
-        if np.any(np.abs(out - cmd) > 1e-6):
-            self.n_clipped_commands += 1  # the navigator is built to stay inside; counted, never hidden
-        return out.astype(np.float32)
+        return out.astype(np.float32), bool(np.any(np.abs(out - cmd) > 1e-6))
 
     def _unknown_near(self, xy) -> float:
         """m^2 of RoI cells still unknown within the sensor disc around xy."""

@@ -16,10 +16,10 @@ STOP_REASONS = ("time_budget", "coverage", "no_frontier")
 
 def coverage(observed: np.ndarray, roi_mask: np.ndarray) -> float:
     """Fraction of RoI cells observed (paper III-C; the map starts all unknown)."""
-    n = int(roi_mask.sum())
+    n = int(np.count_nonzero(roi_mask))
     if n == 0:
         raise ValueError("roi_mask has no cells")
-    return float((observed & roi_mask).sum()) / n
+    return int(np.count_nonzero(observed & roi_mask)) / n
 
 
 @dataclass(frozen=True)
@@ -64,10 +64,15 @@ class FrontierExplorer:
         if key != self._mask_key:
             self._mask = self.roi.mask(shape, origin, resolution)
             self._mask_key = key
+            rows, cols = np.nonzero(self._mask)
+            # the mask's bounding box: coverage counts there only (a quarter of the map or less)
+            self._mask_box = (slice(rows.min(), rows.max() + 1), slice(cols.min(), cols.max() + 1)) if rows.size else \
+                (slice(0, 0), slice(0, 0))
         return self._mask
 
     def coverage(self, observed, origin, resolution) -> float:
-        return coverage(observed, self.roi_mask(observed.shape, origin, resolution))
+        mask = self.roi_mask(observed.shape, origin, resolution)
+        return coverage(observed[self._mask_box], mask[self._mask_box])
 
     def report_failed(self, target_xy) -> None:
         x, y = (float(v) for v in target_xy)

@@ -146,6 +146,8 @@ class GlobalGridMap:
         self._stale = None
         # cost_nav as the uint8 costmap, kept by refresh_derived; None = rebuild from the float layer
         self._cost_u8 = None
+        # `observed` (elevation count > 0), kept where elevation counts grow; None = rebuild from the counts
+        self._observed = None
 
     # --- storage --------------------------------------------------------------------------
     @property
@@ -158,8 +160,10 @@ class GlobalGridMap:
 
     @property
     def counts(self) -> dict[str, np.ndarray]:
-        """name -> int32 observation counts (derived layers brought up to date first)."""
+        """name -> int32 observation counts (derived layers brought up to date first). A caller may
+        write into them, so `observed` is rebuilt from the counts at its next use."""
         self._refresh_stale()
+        self._observed = None
         return self._counts
 
     # --- geometry -------------------------------------------------------------------------
@@ -200,10 +204,16 @@ class GlobalGridMap:
 
     @property
     def observed(self) -> np.ndarray:
-        """Cells with at least one exteroceptive (elevation) observation."""
-        if "elevation" in self._counts:
-            return self._counts["elevation"] > 0
-        return np.logical_or.reduce([c > 0 for c in self.counts.values()])
+        """Cells with at least one exteroceptive (elevation) observation: a read-only view that
+        follows later updates (the drive loop reads it every sensor frame; a copy of 400k cells
+        per read was most of its cost). Copy it to keep a snapshot."""
+        if "elevation" not in self._counts:
+            return np.logical_or.reduce([c > 0 for c in self.counts.values()])
+        if self._observed is None:
+            self._observed = self._counts["elevation"] > 0
+        view = self._observed.view()
+        view.flags.writeable = False
+        return view
 
     # --- updates --------------------------------------------------------------------------
     def update_layer(self, name: str, cells_or_xy, values) -> LayerUpdateStats:
@@ -252,6 +262,8 @@ class GlobalGridMap:
         data[uniq] = ((n * prev + s) / (n + m)).astype(np.float32)
         count[uniq] += m.astype(np.int32)
         stats.n_cells = int(uniq.size)
+        if name == "elevation" and self._observed is not None:
+            self._observed.reshape(-1)[uniq] = True
         if name == "cost_nav":
             self._cost_u8 = None
         return stats
@@ -276,6 +288,8 @@ class GlobalGridMap:
             v = np.asarray(val, dtype=np.float64)
             v = np.full(r.size, float(v)) if v.ndim == 0 else np.ascontiguousarray(np.broadcast_to(v.ravel(), r.shape))
             n_nonfinite, n_off, n_cells = _mean_update_cells(layer, self._counts[name], r, c, v)
+            if name == "elevation":
+                self._observed = None
             out[name] = LayerUpdateStats(n_values=int(r.size), n_nonfinite=n_nonfinite, n_off_map=n_off, n_cells=n_cells)
             if name == "cost_nav":
                 self._cost_u8 = None
@@ -321,6 +335,8 @@ class GlobalGridMap:
                 upd = incremental_mean(g, cnt, np.where(fin, sub, 0.0))
                 g[fin] = upd[fin].astype(np.float32)
                 cnt[fin] += 1
+                if name == "elevation" and self._observed is not None:
+                    self._observed[r0:r1, c0:c1] |= fin
                 st.n_cells = int(fin.sum())
             st.n_off_map = int(finite.sum()) - st.n_cells
             out[name] = st

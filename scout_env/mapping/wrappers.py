@@ -41,9 +41,10 @@ class PoseEstimateWrapper(gym.Wrapper):
         self._drift_dir = np.zeros(3)
 
     def _estimate(self, info):
-        rng = self.env.unwrapped.np_random
-        self._drift += self._drift_dir * self.noise.drift_per_m * float(info.get("distance_m", 0.0))
-        err = self._drift + (rng.standard_normal(3) * self.noise.std_m if self.noise.std_m > 0 else 0.0)
+        if self.noise.drift_per_m > 0:
+            self._drift += self._drift_dir * self.noise.drift_per_m * float(info.get("distance_m", 0.0))
+        noise = self.env.unwrapped.np_random.standard_normal(3) * self.noise.std_m if self.noise.std_m > 0 else 0.0
+        err = self._drift + noise
         info["pose_estimate"] = (info["base_pos"] + err, quat_wxyz_to_matrix(info["base_quat"]))
         info["pose_error"] = err.copy()
         return info

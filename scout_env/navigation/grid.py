@@ -60,15 +60,25 @@ def in_bounds(ij, shape) -> np.ndarray:
     return (c[..., 0] >= 0) & (c[..., 0] < shape[0]) & (c[..., 1] >= 0) & (c[..., 1] < shape[1])
 
 
-def check_grid(cost_nav, observed=None) -> None:
-    """Validate the shared layers: `cost_nav` 2-D uint8, `observed` same-shape bool."""
+def check_codes(codes) -> None:
+    """ValueError naming the values if any C_nav code is not 0..252 or 255."""
+    bad = (codes > 252) & (codes != 255)
+    if bad.any():
+        vals = np.unique(codes[bad])
+        raise ValueError(f"cost_nav values must be 0..252 or 255 (unknown), found {vals.tolist()}")
+
+
+def check_grid(cost_nav, observed=None, values: bool = True) -> None:
+    """Validate the shared layers: `cost_nav` 2-D uint8, `observed` same-shape bool.
+
+    values=False skips the scan of every code (check_codes), for callers that read a few cells
+    of a grid many times (path_blocked, every control tick) and check those.
+    """
     if not isinstance(cost_nav, np.ndarray) or cost_nav.ndim != 2 or cost_nav.dtype != np.uint8:
         desc = f"{type(cost_nav).__name__} {getattr(cost_nav, 'dtype', '')} {getattr(cost_nav, 'shape', '')}"
         raise ValueError(f"cost_nav must be a 2-D uint8 array (0..252 valid, 255 unknown), got {desc}")
-    bad = (cost_nav > 252) & (cost_nav != 255)
-    if bad.any():
-        vals = np.unique(cost_nav[bad])
-        raise ValueError(f"cost_nav values must be 0..252 or 255 (unknown), found {vals.tolist()}")
+    if values:
+        check_codes(cost_nav)
     if observed is not None:
         if not isinstance(observed, np.ndarray) or observed.dtype != np.bool_ or observed.shape != cost_nav.shape:
             raise ValueError(

@@ -8,7 +8,7 @@ from scipy.ndimage import uniform_filter1d
 
 from .config import NavigationConfig
 from .costs import PathCost, cost_lut, cost_to_go
-from .grid import cell_to_world, check_grid, in_bounds, world_to_cell
+from .grid import cell_to_world, check_codes, check_grid, in_bounds, world_to_cell
 
 __all__ = ["Plan", "plan_path", "path_blocked", "smooth_path", "path_length", "check_start"]
 
@@ -97,7 +97,7 @@ def path_blocked(path_ij, cost_nav, path_cost: PathCost = PathCost(), observed=N
     map, or unknown while unknown_cost is None). Footprint inflation never blocks, so a
     path planned next to a rock stays valid. The robot's own cell (start_index) is skipped.
     """
-    check_grid(cost_nav, observed)
+    check_grid(cost_nav, observed, values=False)  # a control-tick check: only the path's codes are read
     c = np.asarray(path_ij, dtype=np.int64)
     if c.ndim != 2 or c.shape[1] != 2:
         raise ValueError(f"path_ij must have shape (N, 2), got {c.shape}")
@@ -107,6 +107,7 @@ def path_blocked(path_ij, cost_nav, path_cost: PathCost = PathCost(), observed=N
     if not in_bounds(c, cost_nav.shape).all():
         return True
     code = cost_nav[c[:, 0], c[:, 1]]
+    check_codes(code)
     if observed is not None:
         code = np.where(observed[c[:, 0], c[:, 1]], code, 255)
     return bool((cost_lut(path_cost)[code] < 0).any())
