@@ -103,6 +103,32 @@ def _mean_update_cells(layer, count, rows, cols, values):
     return n_nonfinite, n_off, n_cells
 
 
+@numba.njit(cache=True, nogil=True)
+def _merge_local_kernel(layer, count, local, mask, dr, dc):
+    """Eq. 15 for each finite local cell where `mask` is set, onto the global cell (row + dr, col + dc).
+
+    merge_local's arithmetic (incremental_mean, float64, stored as float32) in one pass instead of
+    ~10 whole-window numpy temporaries per layer. Returns (n_nonfinite, n_finite, n_cells).
+    """
+    n_rows, n_cols = layer.shape
+    n_nonfinite = n_finite = n_cells = 0
+    for i in range(local.shape[0]):
+        for j in range(local.shape[1]):
+            v = local[i, j]
+            if not (mask[i, j] and np.isfinite(v)):
+                n_nonfinite += 1
+                continue
+            n_finite += 1
+            r, c = i + dr, j + dc
+            if 0 <= r < n_rows and 0 <= c < n_cols:
+                n = np.float64(count[r, c])
+                prev = np.float64(layer[r, c]) if n > 0 else 0.0
+                layer[r, c] = np.float32((n * prev + v) / (n + 1.0))
+                count[r, c] += 1
+                n_cells += 1
+    return n_nonfinite, n_finite, n_cells
+
+
 @dataclass
 class LayerUpdateStats:
     n_values: int = 0
@@ -315,30 +341,18 @@ class GlobalGridMap:
             layer = self._layer(name)
             if name in DERIVED_LAYERS:
                 raise ValueError(f"{name!r} is derived; call refresh_derived() instead of merging it")
-            a = np.asarray(arr, dtype=np.float64)
+            a = np.ascontiguousarray(arr, dtype=np.float64)
             if a.ndim != 2:
                 raise ValueError(f"local layer {name!r} must be 2-D, got shape {a.shape}")
-            if mask is not None:
-                mk = np.asarray(mask, dtype=bool)
-                if mk.shape != a.shape:
-                    raise ValueError(f"mask shape {mk.shape} != local layer {name!r} shape {a.shape}")
-                a = np.where(mk, a, np.nan)
-            finite = np.isfinite(a)
-            st = LayerUpdateStats(n_values=int(a.size), n_nonfinite=int((~finite).sum()))
-            r0, c0 = max(dr, 0), max(dc, 0)
-            r1, c1 = min(dr + a.shape[0], self.shape[0]), min(dc + a.shape[1], self.shape[1])
-            if r1 > r0 and c1 > c0:
-                sub = a[r0 - dr:r1 - dr, c0 - dc:c1 - dc]
-                fin = np.isfinite(sub)
-                cnt = self._counts[name][r0:r1, c0:c1]
-                g = layer[r0:r1, c0:c1]
-                upd = incremental_mean(g, cnt, np.where(fin, sub, 0.0))
-                g[fin] = upd[fin].astype(np.float32)
-                cnt[fin] += 1
-                if name == "elevation" and self._observed is not None:
-                    self._observed[r0:r1, c0:c1] |= fin
-                st.n_cells = int(fin.sum())
-            st.n_off_map = int(finite.sum()) - st.n_cells
+            mk = np.ones(a.shape, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+            if mk.shape != a.shape:
+                raise ValueError(f"mask shape {mk.shape} != local layer {name!r} shape {a.shape}")
+            n_nonfinite, n_finite, n_cells = _merge_local_kernel(layer, self._counts[name], a, mk, dr, dc)
+            st = LayerUpdateStats(n_values=int(a.size), n_nonfinite=n_nonfinite, n_off_map=n_finite - n_cells,
+                                  n_cells=n_cells)
+            if name == "elevation" and self._observed is not None:
+                win = self.window_of_local(local_origin, a.shape)
+                self._observed[win] = self._counts[name][win] > 0
             out[name] = st
         return out
 
