@@ -252,3 +252,25 @@ def test_observed_is_a_read_only_view_kept_with_the_elevation_counts():
     np.testing.assert_array_equal(m.observed, expect)
     m.counts["elevation"][2, 0] = 1  # written through the counts dict
     assert m.observed[2, 0]
+
+
+def test_update_cells_under_equals_distinct_cells_of_the_points():
+    rng = np.random.default_rng(7)
+    a, b = (GlobalGridMap(origin=(-1.0, 2.0), shape=(12, 15), resolution=0.1) for _ in range(2))
+    for _ in range(50):
+        xy = np.array([-1.0, 2.0]) + rng.uniform(-0.3, 1.7, size=(5, 2))
+        xy[3] = xy[1]  # a repeated cell
+        vals = {"slip": rng.random(), "cot": float("nan") if rng.random() < 0.2 else rng.random()}
+        stats, win = a.update_cells_under(xy, vals)
+        rows, cols = b.xy_to_cell(xy)
+        cells = sorted(set(zip(rows.tolist(), cols.tolist())))
+        ref = b.update_distinct_cells(np.array([c[0] for c in cells]), np.array([c[1] for c in cells]), vals)
+        assert stats == ref
+        r0, r1 = max(rows.min(), 0), min(rows.max() + 1, 12)
+        c0, c1 = max(cols.min(), 0), min(cols.max() + 1, 15)
+        assert win == ((slice(r0, r1), slice(c0, c1)) if r1 > r0 and c1 > c0 else None)
+    for name in ("slip", "cot"):
+        np.testing.assert_array_equal(a[name], b[name])
+        np.testing.assert_array_equal(a.counts[name], b.counts[name])
+    with pytest.raises(ValueError, match="non-finite"):
+        a.update_cells_under(np.array([[np.nan, 0.0]]), {"slip": 1.0})

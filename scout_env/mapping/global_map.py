@@ -104,6 +104,31 @@ def _mean_update_cells(layer, count, rows, cols, values):
 
 
 @numba.njit(cache=True, nogil=True)
+def _distinct_cells_under(xy, x0, y0, res):
+    """Distinct (row, col) of eq. 14 for (K, 2) points, in first-seen order, and whether all were
+    finite. K is a handful (base and stance feet): a linear duplicate scan is the cheapest."""
+    k = xy.shape[0]
+    rows = np.empty(k, np.int64)
+    cols = np.empty(k, np.int64)
+    n = 0
+    for p in range(k):
+        x, y = xy[p, 0], xy[p, 1]
+        if not (np.isfinite(x) and np.isfinite(y)):
+            return rows[:0], cols[:0], False
+        c = np.int64(np.floor((x - x0) / res))
+        r = np.int64(np.floor((y - y0) / res))
+        seen = False
+        for q in range(n):
+            if rows[q] == r and cols[q] == c:
+                seen = True
+                break
+        if not seen:
+            rows[n], cols[n] = r, c
+            n += 1
+    return rows[:n], cols[:n], True
+
+
+@numba.njit(cache=True, nogil=True)
 def _merge_local_kernel(layer, count, local, mask, dr, dc):
     """Eq. 15 for each finite local cell where `mask` is set, onto the global cell (row + dr, col + dc).
 
@@ -305,8 +330,8 @@ class GlobalGridMap:
         c = np.asarray(cols, dtype=np.int64).ravel()
         if r.shape != c.shape:
             raise ValueError(f"rows and cols differ in length: {r.size} vs {c.size}")
-        flat = (r * self.shape[1] + c).tolist()
-        if len(set(flat)) != len(flat):
+        pairs = list(zip(r.tolist(), c.tolist()))  # (row, col), not flat indices: off-map cells would alias
+        if len(set(pairs)) != len(pairs):
             raise ValueError("update_distinct_cells needs distinct cells; use update_layer for repeats")
         out = {}
         for name, val in values.items():
@@ -320,6 +345,26 @@ class GlobalGridMap:
             if name == "cost_nav":
                 self._cost_u8 = None
         return out
+
+    def update_cells_under(self, xy, values: dict) -> tuple[dict[str, LayerUpdateStats], tuple[slice, slice] | None]:
+        """Eq. 15, one observation per distinct cell under the (K, 2) world points, for each layer
+        in `values` (scalar values): xy_to_cell, dropping repeated cells, update_distinct_cells.
+
+        Returns ({layer: LayerUpdateStats}, the window (row slice, col slice) of the cells' bounding
+        box clipped to the map, or None when it lies off the map).
+        """
+        xy = np.ascontiguousarray(xy, dtype=np.float64)
+        if xy.ndim != 2 or xy.shape[1] != 2:
+            raise ValueError(f"xy must have shape (N, 2), got {xy.shape}")
+        rows, cols, finite = _distinct_cells_under(xy, self.origin[0], self.origin[1], self.resolution)
+        if not finite:
+            raise ValueError("grid_index got non-finite coordinates")
+        stats = self.update_distinct_cells(rows, cols, values)
+        if rows.size == 0:
+            return stats, None
+        r0, r1 = max(int(rows.min()), 0), min(int(rows.max()) + 1, self.shape[0])
+        c0, c1 = max(int(cols.min()), 0), min(int(cols.max()) + 1, self.shape[1])
+        return stats, ((slice(r0, r1), slice(c0, c1)) if r1 > r0 and c1 > c0 else None)
 
     def merge_local(self, local_layers: dict, local_origin, local_resolution: float,
                     mask=None) -> dict[str, LayerUpdateStats]:

@@ -11,7 +11,7 @@ import numpy as np
 from .config import MappingConfig
 from .elevation import ElevationMap, ElevationUpdateStats
 from .global_map import GlobalGridMap, LayerUpdateStats
-from .proprio import ProprioceptiveEstimator, ProprioSample, ProprioStep, attribute_step, footprint_cells
+from .proprio import ProprioceptiveEstimator, ProprioSample, ProprioStep, attribute_step_window
 from .traversability import geometric_traversability
 
 # local layers merged into the global map after each depth frame
@@ -75,12 +75,9 @@ class TerrainMapper:
         """One control step of proprioception; its values go to the footprint cells."""
         s = sample if isinstance(sample, ProprioSample) else ProprioSample(**sample)
         step = self.proprio.update(s)
-        rows, cols = footprint_cells(self.global_map, step.footprint_xy)
-        attribute_step(self.global_map, step, cells=(rows, cols))
-        r0, r1 = max(int(rows[0]), 0), min(int(rows[-1]) + 1, self.global_map.shape[0])  # rows are sorted
-        c0, c1 = max(int(cols.min()), 0), min(int(cols.max()) + 1, self.global_map.shape[1])
-        if r1 > r0 and c1 > c0:  # T_c / C_nav of these cells: refreshed when the costmap is next read
-            self.global_map.refresh_derived_later(self.config.fusion, (slice(r0, r1), slice(c0, c1)))
+        _, window = attribute_step_window(self.global_map, step)
+        if window is not None:  # T_c / C_nav of these cells: refreshed when the costmap is next read
+            self.global_map.refresh_derived_later(self.config.fusion, window)
         return step
 
     def update_from_info(self, info: dict, dt: float) -> tuple[ProprioStep, DepthUpdate | None]:

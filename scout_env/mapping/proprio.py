@@ -523,22 +523,18 @@ class ProprioceptiveEstimator:
                            gamma_bar=float(gamma), t_p=float(t_p), power=power, cot=float(cot), footprint_xy=footprint)
 
 
-def attribute_step(global_map, step: ProprioStep, layers=("traversability_proprio", "slip", "stability", "cot"),
-                   cells=None):
+def attribute_step(global_map, step: ProprioStep, layers=("traversability_proprio", "slip", "stability", "cot")):
     """Add one step's values to the distinct footprint cells of a GlobalGridMap (eq. 15).
 
     traversability_proprio <- T_p, slip <- slip ratio, stability <- gamma_bar, cot <- windowed
     CoT. NaN values and cells off the map are skipped and counted in the returned stats.
-    `cells`: footprint_cells(global_map, step.footprint_xy) when the caller has them already.
     Returns {layer: LayerUpdateStats}.
     """
-    r, c = footprint_cells(global_map, step.footprint_xy) if cells is None else cells
+    return attribute_step_window(global_map, step, layers)[0]
+
+
+def attribute_step_window(global_map, step: ProprioStep,
+                          layers=("traversability_proprio", "slip", "stability", "cot")):
+    """attribute_step, also returning the window of the footprint cells (see GlobalGridMap.update_cells_under)."""
     values = {"traversability_proprio": step.t_p, "slip": step.slip_ratio, "stability": step.gamma_bar, "cot": step.cot}
-    return global_map.update_distinct_cells(r, c, {name: values[name] for name in layers})
-
-
-def footprint_cells(global_map, footprint_xy) -> tuple[np.ndarray, np.ndarray]:
-    """Distinct (rows, cols) of the cells under (K, 2) footprint points, in (row, col) order."""
-    rows, cols = global_map.xy_to_cell(footprint_xy)
-    cells = sorted(set(zip(rows.tolist(), cols.tolist())))
-    return np.array([rc[0] for rc in cells], dtype=np.int64), np.array([rc[1] for rc in cells], dtype=np.int64)
+    return global_map.update_cells_under(step.footprint_xy, {name: values[name] for name in layers})
