@@ -192,3 +192,21 @@ def test_robot_standing_in_lethal_cells_can_walk_out():
     assert not np.isfinite(cost_to_go(c, (20, 20), 0.1).J[20, 30])
     with pytest.raises(ValueError, match="start_escape_radius_m"):
         PathCost(start_escape_radius_m=-1.0)
+
+
+def test_settle_stops_early_with_the_full_sweeps_costs_there():
+    rng = np.random.default_rng(4)
+    cost = rng.integers(0, 200, (40, 50)).astype(np.uint8)
+    cost[rng.random((40, 50)) < 0.1] = 255
+    pc = PathCost()
+    full = cost_to_go(cost, (20, 25), R, pc)
+    cells = np.array([[20, 28], [15, 22], [23, 30]])
+    part = cost_to_go(cost, (20, 25), R, pc, settle=cells)
+    np.testing.assert_array_equal(part.J[cells[:, 0], cells[:, 1]], full.J[cells[:, 0], cells[:, 1]])
+    assert part.settled < full.settled
+    reached = np.isfinite(part.J)
+    np.testing.assert_array_equal(part.J[reached], full.J[reached])  # whatever was settled is final
+    for c in cells:
+        np.testing.assert_array_equal(part.path_cells(c), full.path_cells(c))
+    with pytest.raises(ValueError, match="buckets"):
+        cost_to_go(cost, (20, 25), R, pc, settle=cells, method="heap")

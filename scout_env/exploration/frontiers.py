@@ -102,7 +102,12 @@ def info_gain(unknown: np.ndarray, cells_ij: np.ndarray, radius_m: float, resolu
     if not (np.isfinite(radius_m) and radius_m > 0):
         raise ValueError(f"radius_m must be finite and > 0, got {radius_m!r}")
     c = np.asarray(cells_ij, dtype=np.int64).reshape(-1, 2)
-    prefix = np.zeros((unknown.shape[0], unknown.shape[1] + 1), dtype=np.int64)
-    np.cumsum(unknown, axis=1, out=prefix[:, 1:])
     hw = _half_widths(radius_m / float(resolution))
-    return _disc_sums(prefix, np.ascontiguousarray(c[:, 0]), np.ascontiguousarray(c[:, 1]), hw) * float(resolution) ** 2
+    R = (hw.shape[0] - 1) // 2
+    # prefix sums of the rows the discs reach only (the candidates' band, not the whole map)
+    r0 = min(max(int(c[:, 0].min()) - R, 0), unknown.shape[0]) if len(c) else 0
+    r1 = max(min(int(c[:, 0].max()) + R + 1, unknown.shape[0]), r0) if len(c) else 0
+    prefix = np.zeros((r1 - r0, unknown.shape[1] + 1), dtype=np.int64)
+    np.cumsum(unknown[r0:r1], axis=1, out=prefix[:, 1:])
+    ci = np.ascontiguousarray(c[:, 0]) - r0
+    return _disc_sums(prefix, ci, np.ascontiguousarray(c[:, 1]), hw) * float(resolution) ** 2

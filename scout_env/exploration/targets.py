@@ -1,8 +1,10 @@
 """Candidate exploration targets: eq. (16) J_nav from one sweep and eq. (17) selection."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from scout_env.navigation.costs import CostToGo, cost_to_go
@@ -54,6 +56,24 @@ def split_labels(labels: np.ndarray, cells: np.ndarray, tile_cells: int, shape) 
     return piece.reshape(-1) + 1
 
 
+@numba.njit(cache=True)
+def _in_any_disc(xy, discs):
+    """(n,) bool: point within (distance <= radius) of any (x, y, radius) row of `discs`.
+
+    The distance is computed as np.linalg.norm does for 2 components, one pair at a time: the
+    blacklist grows with every target, and n x m x 2 temporaries dominated late in a mission.
+    """
+    out = np.zeros(xy.shape[0], dtype=np.bool_)
+    for i in range(xy.shape[0]):
+        for k in range(discs.shape[0]):
+            dx = xy[i, 0] - discs[k, 0]
+            dy = xy[i, 1] - discs[k, 1]
+            if math.sqrt(dx * dx + dy * dy) <= discs[k, 2]:
+                out[i] = True
+                break
+    return out
+
+
 def _empty(K, counts, frontier, sweep):
     return FrontierCandidates(np.full((K, 2), np.nan), np.full((K, 2), -1, np.int64), np.full(K, np.nan),
                               np.full(K, np.nan), np.full(K, np.nan), np.zeros(K, np.int64), np.zeros(K, bool),
@@ -93,16 +113,17 @@ def find_candidates(cost_nav, observed, origin, resolution, robot_xy, roi: Regio
     counts["dropped_small_cluster"] = dropped_small
     counts["clusters"] = int((sizes > 0).sum())
     fm = labels > 0
-    sweep = cost_to_go(cost_nav, rc, r, pc, observed)
     ii, jj = np.nonzero(fm)
     cells = np.stack([ii, jj], axis=1)
+    # J is read at the frontier cells only: the sweep may stop once they are settled
+    sweep = cost_to_go(cost_nav, rc, r, pc, observed, settle=cells) if pc.lambda_d > 0 else \
+        cost_to_go(cost_nav, rc, r, pc, observed)
     xy = cell_to_world(cells, origin, r)
     keep = np.ones(len(cells), bool)
     # blacklisted targets
     bl = np.asarray(list(blacklist), dtype=np.float64).reshape(-1, 3)
     if len(bl) and len(cells):
-        d = np.linalg.norm(xy[:, None, :] - bl[None, :, :2], axis=2)
-        hit = (d <= bl[None, :, 2]).any(axis=1)
+        hit = _in_any_disc(np.ascontiguousarray(xy), bl)
         counts["dropped_blacklist"] = int((hit & keep).sum())
         keep &= ~hit
     else:

@@ -131,12 +131,14 @@ class CostToGo:
 
 
 def cost_to_go(cost_nav, start_ij, resolution, path_cost: PathCost = PathCost(), observed=None,
-               goal_ij=None, method: str = "auto") -> CostToGo:
+               goal_ij=None, method: str = "auto", settle=None) -> CostToGo:
     """Eq. (16) from start_ij to every cell (or until goal_ij is settled).
 
     method: "buckets" (exact bucket queue, needs lambda_d > 0), "heap" (binary-heap
     Dijkstra), "astar" (heap + octile heuristic, needs goal_ij), "auto" = buckets if
     lambda_d > 0 else heap.
+    settle: cells (n, 2) that are all the caller reads (buckets only): the sweep stops once they
+    are settled, J there is what a full sweep gives, and cells not settled by then are inf.
     """
     check_grid(cost_nav, observed)
     r = float(resolution)
@@ -161,6 +163,16 @@ def cost_to_go(cost_nav, start_ij, resolution, path_cost: PathCost = PathCost(),
         raise ValueError("method 'buckets' needs lambda_d > 0 (bucket width = cheapest step)")
     if method == "astar" and g < 0:
         raise ValueError("method 'astar' needs goal_ij")
+    targets = np.zeros(0, dtype=np.int64)
+    if settle is not None:
+        if method != "buckets":
+            raise ValueError(f"settle= needs method 'buckets', got {method!r}")
+        t = np.asarray(settle, dtype=np.int64).reshape(-1, 2)
+        if not in_bounds(t, (H, W)).all():
+            raise ValueError(f"settle cells must lie inside the map of shape {(H, W)}")
+        targets = (t[:, 0] + 1) * Wp + t[:, 1] + 1
+        if targets.size == 0:  # nothing to read: stop once the start is settled
+            targets = np.array([(si + 1) * Wp + sj + 1], dtype=np.int64)
     code2d = padded_codes(cost_nav, observed, r, path_cost)
     k = int(np.floor(path_cost.start_escape_radius_m / r + 1e-9))
     if k > 0:  # escape zone around the start: lethal -> highest passable cost
@@ -177,7 +189,7 @@ def cost_to_go(cost_nav, start_ij, resolution, path_cost: PathCost = PathCost(),
     s = (si + 1) * Wp + sj + 1
     lw = bool(path_cost.length_weighted)
     if method == "buckets":
-        n = dijkstra.sweep_buckets(code, Wp, lut, ld, lw, s, g, df, pf)
+        n = dijkstra.sweep_buckets(code, Wp, lut, ld, lw, s, g, df, pf, targets)
     else:
         n = dijkstra.sweep_heap(code, Wp, lut, ld, lw, s, g, method == "astar", df, pf)
     J = df.reshape(H + 2, Wp)[1:-1, 1:-1]

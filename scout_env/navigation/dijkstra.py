@@ -119,10 +119,12 @@ def sweep_heap(code, Wp, lut, ld, length_weighted, s, g, use_heuristic, df, pf):
 
 
 @numba.njit(cache=True)
-def sweep_buckets(code, Wp, lut, ld, length_weighted, s, g, df, pf):
+def sweep_buckets(code, Wp, lut, ld, length_weighted, s, g, df, pf, targets):
     """Exact Dijkstra with a bucket queue of width = minimum step weight (requires ld > 0).
 
-    g < 0: full sweep; else stop when g is settled. Returns the number of settled cells.
+    g < 0: full sweep; else stop when g is settled. `targets` (flat indices; empty: none): also
+    stop once all of them are settled, and leave the cells not settled by then at inf / -1
+    (a settled cell's cost is final, a tentative one is not). Returns the number of settled cells.
     """
     N = code.shape[0]
     offs, lds, lcs = _tables(Wp, ld, length_weighted)
@@ -158,6 +160,11 @@ def sweep_buckets(code, Wp, lut, ld, length_weighted, s, g, df, pf):
     k = 0
     inv = 1.0 / delta
     settled = 0
+    wanted = np.zeros(N, dtype=np.uint8)
+    n_wanted = 0
+    for t in targets:
+        n_wanted += 1 - wanted[t]
+        wanted[t] = 1
     while live > 0:
         b = k & mask
         while head[b] >= 0:
@@ -171,6 +178,14 @@ def sweep_buckets(code, Wp, lut, ld, length_weighted, s, g, df, pf):
             settled += 1
             if u == g:
                 return settled
+            if wanted[u]:
+                n_wanted -= 1
+                if n_wanted == 0:
+                    for c in range(N):
+                        if not closed[c]:
+                            df[c] = np.inf
+                            pf[c] = -1
+                    return settled
             du = df[u]
             for q in range(8):
                 v = u + offs[q]
