@@ -95,7 +95,7 @@ def fall_reason(model, data, body_geoms: np.ndarray, max_tilt_deg: float = 60.0)
 
 
 def yaw_of(quat_wxyz: np.ndarray) -> float:
-    w, x, y, z = quat_wxyz
+    w, x, y, z = np.asarray(quat_wxyz, dtype=np.float64).tolist()  # Python floats: same arithmetic, less overhead
     return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
 
 
@@ -191,10 +191,11 @@ class ScoutLocomotionEnv(gym.Env):
         d.ctrl[:] = self.controller.compute(m, d, self._command)
         xy0 = d.qpos[:2].copy()
         energy = 0.0
+        dt, tau, qvel = m.opt.timestep, d.actuator_force, d.qvel[6:]  # views: updated in place by mj_step
         for _ in range(self.n_substeps):
             mujoco.mj_step(m, d)
             # eq. 6 integrand, sum_k |tau_k qdot_k|, integrated at the physics rate
-            energy += float(np.abs(d.actuator_force * d.qvel[6:]).sum()) * m.opt.timestep
+            energy += float(np.abs(tau * qvel).sum()) * dt
         self._step_count += 1
         distance = float(np.hypot(*(d.qpos[:2] - xy0)))
         fallen = self._fallen()
@@ -213,15 +214,16 @@ class ScoutLocomotionEnv(gym.Env):
     def _reward(self, v_body=None) -> float:
         """Velocity-tracking reward (the env is mostly a sensor/physics platform; PPO trains in MJX)."""
         v_body = self._base_velocity_yaw_frame() if v_body is None else v_body
-        err_v = np.sum((v_body[:2] - self._command[:2]) ** 2)
-        err_w = (self.data.qvel[5] - self._command[2]) ** 2
-        return float(np.exp(-err_v / 0.25) + 0.5 * np.exp(-err_w / 0.25))
+        (vx, vy), (cx, cy, cw) = v_body[:2].tolist(), self._command.tolist()
+        err_v = (vx - cx) * (vx - cx) + (vy - cy) * (vy - cy)
+        ew = float(self.data.qvel[5]) - cw
+        return float(np.exp(-err_v / 0.25) + 0.5 * np.exp(-ew ** 2 / 0.25))  # ** as before: C pow, not x * x
 
     def _base_velocity_yaw_frame(self) -> np.ndarray:
         yaw = yaw_of(self.data.qpos[3:7])
-        c, s = np.cos(yaw), np.sin(yaw)
-        vx, vy = self.data.qvel[0], self.data.qvel[1]
-        return np.array([c * vx + s * vy, -s * vx + c * vy, self.data.qvel[2]])
+        c, s = float(np.cos(yaw)), float(np.sin(yaw))
+        vx, vy, vz = self.data.qvel[0:3].tolist()
+        return np.array([c * vx + s * vy, -s * vx + c * vy, vz])
 
     def _obs(self, r) -> np.ndarray:
         R = self.data.xmat[1].reshape(3, 3)

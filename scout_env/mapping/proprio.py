@@ -412,9 +412,11 @@ class ProprioSample:
             a = np.asarray(getattr(self, name), dtype=dtype)
             if a.shape != shape:
                 raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
-            if dtype is not bool and not np.isfinite(a).all():
-                raise ValueError(f"{name} must be finite, got {a}")
             setattr(self, name, a)
+        floats = [n for n in shapes if n != "foot_contact"]
+        if not np.isfinite(np.concatenate([getattr(self, n).ravel() for n in floats])).all():  # one check per sample
+            name = next(n for n in floats if not np.isfinite(getattr(self, n)).all())
+            raise ValueError(f"{name} must be finite, got {getattr(self, name)}")
         if not (np.isfinite(self.dt) and self.dt > 0):
             raise ValueError(f"dt must be > 0 s, got {self.dt}")
         if self.mass is not None and not self.mass > 0:
