@@ -77,30 +77,30 @@ def incremental_mean(mean_prev, n_prev, value):
     return (n * m + np.asarray(value, dtype=np.float64)) / (n + 1.0)
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _mean_update_one(layer, count, r, c, v) -> int:
+    """Eq. 15 for one value at (r, c), in place, with update_layer's arithmetic (float64
+    (n phi + v) / (n + 1), stored as float32). Returns 0 done, 1 non-finite value, 2 off the map."""
+    if not np.isfinite(v):
+        return 1
+    if not (0 <= r < layer.shape[0] and 0 <= c < layer.shape[1]):
+        return 2
+    n = np.float64(count[r, c])
+    prev = np.float64(layer[r, c]) if n > 0 else 0.0
+    layer[r, c] = np.float32((n * prev + v) / (n + 1.0))
+    count[r, c] += 1
+    return 0
+
+
 @numba.njit(cache=True, nogil=True)
 def _mean_update_cells(layer, count, rows, cols, values):
-    """Eq. 15 in place, one observation per (row, col), as update_distinct_cells describes.
-
-    The arithmetic is update_layer's (float64 (n phi + v) / (n + 1), stored as float32), one
-    cell at a time: a control step touches a handful of cells, where numpy's per-call overhead
-    is most of the cost. Returns (n_nonfinite, n_off_map, n_cells).
-    """
-    n_rows, n_cols = layer.shape
-    n_nonfinite = n_off = n_cells = 0
+    """Eq. 15 in place, one observation per (row, col), as update_distinct_cells describes: a
+    control step touches a handful of cells, where numpy's per-call overhead is most of the
+    cost. Returns (n_nonfinite, n_off_map, n_cells)."""
+    tally = np.zeros(3, np.int64)
     for k in range(rows.shape[0]):
-        v = values[k]
-        r, c = rows[k], cols[k]
-        if not np.isfinite(v):
-            n_nonfinite += 1
-        elif not (0 <= r < n_rows and 0 <= c < n_cols):
-            n_off += 1
-        else:
-            n = np.float64(count[r, c])
-            prev = np.float64(layer[r, c]) if n > 0 else 0.0
-            layer[r, c] = np.float32((n * prev + v) / (n + 1.0))
-            count[r, c] += 1
-            n_cells += 1
-    return n_nonfinite, n_off, n_cells
+        tally[_mean_update_one(layer, count, rows[k], cols[k], values[k])] += 1
+    return tally[1], tally[2], tally[0]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -126,6 +126,19 @@ def _distinct_cells_under(xy, x0, y0, res):
             rows[n], cols[n] = r, c
             n += 1
     return rows[:n], cols[:n], True
+
+
+@numba.njit(cache=True, nogil=True)
+def _update_cells_under_kernel(xy, x0, y0, res, layers, counts, values, tally):
+    """update_cells_under in one call: the distinct cells of the points, then eq. 15 of
+    values[m] (one scalar per layer) at each of them in layers[m]. tally[m] = (done,
+    non-finite, off-map) counts. Returns (rows, cols, all points finite)."""
+    rows, cols, finite = _distinct_cells_under(xy, x0, y0, res)
+    if finite:
+        for m in range(len(layers)):
+            for k in range(rows.shape[0]):
+                tally[m, _mean_update_one(layers[m], counts[m], rows[k], cols[k], values[m])] += 1
+    return rows, cols, finite
 
 
 @numba.njit(cache=True, nogil=True)
@@ -348,7 +361,8 @@ class GlobalGridMap:
 
     def update_cells_under(self, xy, values: dict) -> tuple[dict[str, LayerUpdateStats], tuple[slice, slice] | None]:
         """Eq. 15, one observation per distinct cell under the (K, 2) world points, for each layer
-        in `values` (scalar values): xy_to_cell, dropping repeated cells, update_distinct_cells.
+        in `values` (one scalar per layer): as xy_to_cell, dropping repeated cells and
+        update_distinct_cells would, in one numba call.
 
         Returns ({layer: LayerUpdateStats}, the window (row slice, col slice) of the cells' bounding
         box clipped to the map, or None when it lies off the map).
@@ -356,10 +370,20 @@ class GlobalGridMap:
         xy = np.ascontiguousarray(xy, dtype=np.float64)
         if xy.ndim != 2 or xy.shape[1] != 2:
             raise ValueError(f"xy must have shape (N, 2), got {xy.shape}")
-        rows, cols, finite = _distinct_cells_under(xy, self.origin[0], self.origin[1], self.resolution)
+        names = list(values)
+        layers = tuple(self._layer(n) for n in names)
+        tally = np.zeros((len(names), 3), np.int64)
+        rows, cols, finite = _update_cells_under_kernel(
+            xy, self.origin[0], self.origin[1], self.resolution, layers, tuple(self._counts[n] for n in names),
+            np.array([values[n] for n in names], dtype=np.float64), tally)
         if not finite:
             raise ValueError("grid_index got non-finite coordinates")
-        stats = self.update_distinct_cells(rows, cols, values)
+        if "elevation" in values:
+            self._observed = None
+        if "cost_nav" in values:
+            self._cost_u8 = None
+        stats = {n: LayerUpdateStats(n_values=int(rows.size), n_nonfinite=int(t[1]), n_off_map=int(t[2]),
+                                     n_cells=int(t[0])) for n, t in zip(names, tally)}
         if rows.size == 0:
             return stats, None
         r0, r1 = max(int(rows.min()), 0), min(int(rows.max()) + 1, self.shape[0])
