@@ -219,9 +219,10 @@ def run_mission(config: MissionConfig = MissionConfig(), progress: bool = True, 
     layers["observed"] = gm.observed.astype(np.float32)
     # ground-truth hillshade (Fig. 3a) sampled at the map cell centres
     xc, yc = gm.cell_centers()
-    shade = hillshade(terrain.heights, terrain.resolution)
-    ci = np.clip(np.round((xc - terrain.origin[0]) / terrain.resolution).astype(int), 0, shade.shape[1] - 1)
-    ri = np.clip(np.round((yc - terrain.origin[1]) / terrain.resolution).astype(int), 0, shade.shape[0] - 1)
+    n_rows, n_cols = terrain.heights.shape
+    ci = np.clip(np.round((xc - terrain.origin[0]) / terrain.resolution).astype(int), 0, n_cols - 1)
+    ri = np.clip(np.round((yc - terrain.origin[1]) / terrain.resolution).astype(int), 0, n_rows - 1)
+    shade = hillshade(terrain.heights, terrain.resolution, rows=ri, cols=ci)
     return MissionResult(config=config, summary=summary, layers=layers, roi_mask=env.roi_mask().copy(),
-                         resolution=gm.resolution, origin=tuple(gm.origin), hillshade=shade[np.ix_(ri, ci)],
+                         resolution=gm.resolution, origin=tuple(gm.origin), hillshade=shade,
                          trace=rec.trace(), targets=targets, target_times=np.array(env.target_times))

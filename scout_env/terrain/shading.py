@@ -5,12 +5,13 @@ import numpy as np
 
 
 def hillshade(heights: np.ndarray, resolution: float, azimuth_deg: float = 315.0,
-              altitude_deg: float = 45.0) -> np.ndarray:
+              altitude_deg: float = 45.0, rows=None, cols=None) -> np.ndarray:
     """Illumination in [0, 1] of a DEM with rows along +y and columns along +x.
 
     Standard formula (Burrough & McDonnell; ESRI): cos(Z) cos(S) + sin(Z) sin(S) cos(A - P), with zenith
     Z = 90 - altitude, slope S, sun azimuth A (clockwise from north = +y) and aspect P (downslope
     direction, clockwise from north). Self-shadowed cells (negative values) are 0 by definition.
+    rows, cols: index arrays; then only hillshade(...)[np.ix_(rows, cols)] is computed.
     """
     h = np.asarray(heights, dtype=np.float64)
     if h.ndim != 2:
@@ -20,6 +21,9 @@ def hillshade(heights: np.ndarray, resolution: float, azimuth_deg: float = 315.0
     if not 0.0 <= altitude_deg <= 90.0:
         raise ValueError(f"altitude_deg={altitude_deg!r} must be in [0, 90]")
     dzdy, dzdx = np.gradient(h, resolution)
+    if rows is not None or cols is not None:  # the gradient needs the whole DEM, the rest only the samples
+        ix = np.ix_(np.arange(h.shape[0]) if rows is None else rows, np.arange(h.shape[1]) if cols is None else cols)
+        dzdy, dzdx = dzdy[ix], dzdx[ix]
     slope = np.arctan(np.hypot(dzdx, dzdy))
     aspect = np.arctan2(-dzdx, -dzdy)  # downslope direction, clockwise from +y
     zenith = np.radians(90.0 - altitude_deg)
