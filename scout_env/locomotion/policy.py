@@ -131,15 +131,18 @@ class NumpyActor:
         return x
 
 
-def check_numpy_actor(actor, np_actor: NumpyActor, n: int = 64, atol: float = 1e-5) -> float:
-    """Max |numpy - torch| over `n` random observations; raises if above `atol`."""
+def check_numpy_actor(actor, np_actor: NumpyActor, n: int = 64, tol: float = 1e-5) -> float:
+    """Max |numpy - torch| / max(1, |torch|) over `n` random observations; raises if above `tol`.
+
+    Both are float32 with different summation orders: on the shipped policy the absolute
+    difference reaches ~9e-6 where actions are ~10, hence relative beyond 1."""
     import torch
     x = np.random.default_rng(0).normal(scale=2.0, size=(n, spec.OBS_DIM)).astype(np.float32)
     with torch.inference_mode():
         ref = actor(torch.from_numpy(x)).numpy()
-    err = float(np.max(np.abs(np_actor(x) - ref)))
-    if not err <= atol:
-        raise RuntimeError(f"numpy actor differs from the torch actor by {err:.3g} (> {atol})")
+    err = float(np.max(np.abs(np_actor(x) - ref) / np.maximum(1.0, np.abs(ref))))
+    if not err <= tol:
+        raise RuntimeError(f"numpy actor differs from the torch actor by {err:.3g} (> {tol}, relative beyond 1)")
     return err
 
 
