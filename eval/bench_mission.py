@@ -1,15 +1,17 @@
 """Benchmark of a mission slice on one core: per-control-step time of each component.
 
     python -m eval.bench_mission [--roi A] [--seed 0] [--sim-s 60] [--repeats 3] [--policy torch,numpy]
-                                 [--profile N]
+                                 [--calls] [--profile N]
 
 Runs the mission protocol (approach, then exploration with a `--sim-s` budget, no
 re-navigation) in full physics, once per policy backend and repeat, interleaved so that a
 loaded CPU hurts every variant alike. Plain runs give the real-time factor (best of the
-repeats); one extra run per backend with component timers gives the breakdown. A component's
+repeats; it includes run_mission's fixed costs, ~0.5 s: the explore env and the result maps);
+one extra run per backend with component timers gives the breakdown. A component's
 time is exclusive: a timed call made inside another timed call counts for the inner one only
 (e.g. the T_c / C_nav refresh after a proprioceptive update counts as "global map + costmap").
-`--profile N` prints cProfile's top N functions of one run instead of the timers.
+`--calls` adds how often each timed callable ran per control step; `--profile N` prints
+cProfile's top N functions of one run instead of the timers.
 """
 from __future__ import annotations
 
