@@ -47,13 +47,13 @@ class IssueTargets:
 
 ISSUE_TARGETS = IssueTargets()
 
-METRICS = ("coverage_pct", "time_s", "distance_m", "targets", "cot_explore", "cot_renav", "falls",
+METRICS = ("coverage_pct", "time_s", "distance_m", "targets", "cot_explore", "cot_renav", "falls", "rescues",
            "renav_time_s", "renav_distance_m", "approach_time_s", "wall_s", "sim_s", "realtime_factor")
 TABLE_METRICS = ("coverage_pct", "time_s", "distance_m", "targets", "cot_explore", "cot_renav", "falls",
-                 "realtime_factor")
+                 "rescues", "realtime_factor")
 HEADERS = {"coverage_pct": "Coverage (%)", "time_s": "Time (s)", "distance_m": "Distance (m)",
            "targets": "Targets", "cot_explore": "CoT explore", "cot_renav": "CoT renav", "falls": "Falls",
-           "realtime_factor": "RT factor"}
+           "rescues": "Rescues", "realtime_factor": "RT factor"}
 VARIANT_ORDER = ("paper", "geometric", "earth", "posenoise")
 
 
@@ -231,7 +231,7 @@ def _p(p: float) -> str:
 def results_table_md(agg) -> str:
     head = ["Variant", "RoI", "n"] + [HEADERS[m] for m in TABLE_METRICS] + ["Paper cov / time / dist / targets"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    digits = {"cot_explore": 3, "cot_renav": 3, "time_s": 0, "distance_m": 0, "targets": 1, "falls": 1,
+    digits = {"cot_explore": 3, "cot_renav": 3, "time_s": 0, "distance_m": 0, "targets": 1, "falls": 1, "rescues": 1,
               "realtime_factor": 1}
     for g in agg:
         p = PAPER_TABLE_I.get(g["roi"])

@@ -30,6 +30,9 @@ class MissionConfig:
     pose_noise_std: float = 0.0     # m, white noise on the registration pose (ablation)
     pose_drift_per_m: float = 0.0   # m of registration drift per m travelled (ablation)
     renavigate: bool = True
+    # times the scout may be stood up at its last reached target when it is enclosed (decision
+    # "unreachable"); each is counted in summary["rescues"] like a fall
+    max_rescues: int = 3
     explore: ExploreConfig = field(default_factory=ExploreConfig)  # everything else (RoI centre, mapping, ...)
 
     def __post_init__(self):
@@ -39,6 +42,8 @@ class MissionConfig:
             raise ValueError(f"v_max={self.v_max!r}: must be in (0, 0.8] m/s (the policy's vx limit)")
         if not self.time_budget_s > 0:
             raise ValueError(f"time_budget_s={self.time_budget_s!r}: must be > 0")
+        if not (isinstance(self.max_rescues, int) and self.max_rescues >= 0):
+            raise ValueError(f"max_rescues={self.max_rescues!r}: must be an integer >= 0")
 
     def explore_config(self) -> ExploreConfig:
         from scout_env.mapping.wrappers import PoseNoiseConfig
@@ -153,16 +158,21 @@ def run_mission(config: MissionConfig = MissionConfig(), progress: bool = True, 
         bar = tqdm(total=100.0, desc=f"RoI-{config.roi} seed {config.seed} coverage %", unit="%",
                    bar_format="{desc}: {n:.1f}/{total:.0f} {bar} [{elapsed}, sim {postfix}]")
     obs, info = env.reset(seed=config.seed)
-    falls = 0
+    falls = rescues = 0
     while True:
         obs, r, term, trunc, info = env.step(agent(obs, info))
         if bar is not None:
             bar.n = info["coverage_pct"]
             bar.set_postfix_str(f"{info['explore_time_s']:.0f} s, {info['targets']} targets")
-        if info["nav_status"] == "fallen":
+        recovered = info["nav_status"] == "fallen"
+        if recovered:
             falls += 1
-            # a fall is reported and counted; the scout is stood up where it fell and the mission goes on
+            # a fall is reported and counted; the scout is stood up at its last reached target and goes on
             info = env.recover_from_fall()
+        while env.decision.done and env.decision.reason == "unreachable" and rescues < config.max_rescues:
+            rescues += 1  # enclosed (no frontier reachable): stood up at the last reached target, counted
+            info, recovered = env.recover_from_trap(), True
+        if recovered:
             term = env.decision.done and env.decision.reason != "time_budget"
             trunc = env.decision.done and env.decision.reason == "time_budget"
         if term or trunc:
@@ -201,7 +211,7 @@ def run_mission(config: MissionConfig = MissionConfig(), progress: bool = True, 
         "roi": config.roi, "seed": config.seed, "gravity": config.gravity, "area_m2": env.roi.area_m2,
         "coverage_pct": coverage, "time_s": explore_end_t - env.explore_t0, "distance_m": float(rec.distance[e]),
         "targets": int(len(targets)), "targets_reached": int(sum(s_ in ("reached", "explored") for s_ in env.target_status)),
-        "cot_explore": rec.cot(e), "cot_renav": rec.cot(s), "falls": falls + renav["falls"],
+        "cot_explore": rec.cot(e), "cot_renav": rec.cot(s), "falls": falls + renav["falls"], "rescues": rescues,
         "v_max": config.v_max, "v_max_commanded": rec.v_max_seen, "wall_s": wall, "sim_s": sim_s,
         "realtime_factor": sim_s / wall, "stop_reason": stop_reason,
         "renav_time_s": renav["time"], "renav_distance_m": float(rec.distance[s]),

@@ -209,6 +209,29 @@ def test_termination_reasons():
     assert d.done and d.reason == "no_frontier" and d.candidates.counts["dropped_cost"] > 0
 
 
+def test_enclosed_robot_is_unreachable_not_the_end_of_exploration():
+    H = W = 200
+    origin = (-10.0, -10.0)
+    roi = RegionOfInterest((0.0, 0.0), 10.0)
+    obs = np.ones((H, W), bool)
+    obs[60:75, 60:75] = False  # unknown pocket in the RoI (x, y in [-4, -2.5] m), open ground around it
+    cost = np.full((H, W), 20, np.uint8)
+    cost[~obs] = 255
+    # the robot (0, 0) stands in a 2 m pit whose rim (0.5 m wide, beyond the 0.5 m escape zone) is lethal
+    cost[ring(85, 115, 85, 115, (H, W)) | ring(86, 114, 86, 114, (H, W)) | ring(87, 113, 87, 113, (H, W))] = 252
+    cost[ring(88, 112, 88, 112, (H, W)) | ring(89, 111, 89, 111, (H, W))] = 252
+    d = FrontierExplorer(roi, ExplorationConfig()).decide(cost, obs, origin, R, (0.0, 0.0), 0.0)
+    assert d.done and d.reason == "unreachable" and d.candidates.counts["dropped_unreachable"] > 0
+    # outside the pit the same frontier is a target
+    d = FrontierExplorer(roi, ExplorationConfig()).decide(cost, obs, origin, R, (3.0, 3.0), 0.0)
+    assert not d.done
+    # a frontier walled in where the robot reaches most of the mapped RoI: the end of exploration
+    cost[56:79, 56:79] = 252
+    cost[60:75, 60:75] = 255
+    d = FrontierExplorer(roi, ExplorationConfig(frontier_cost_max=252)).decide(cost, obs, origin, R, (3.0, 3.0), 0.0)
+    assert d.done and d.reason == "no_frontier"
+
+
 def test_roi_validation_names_the_value():
     assert ROIS == {"A": 20.0, "B": 30.0, "C": 40.0}
     assert RegionOfInterest.paper("B", (1.0, 2.0)).area_m2 == 900.0

@@ -294,6 +294,14 @@ class ScoutExploreEnv(gym.Env):
         self._decide()
         return self._step_info(None)
 
+    def recover_from_trap(self) -> dict:
+        """The robot is enclosed (decision "unreachable", e.g. in a crater whose walls are lethal):
+        stand it up at `safe_pose()` like after a fall (the mission counts it as a rescue) and decide
+        again from there. Returns the step info."""
+        self.respawn()
+        self._decide()
+        return self._step_info(None)
+
     def respawn(self) -> None:
         info = self.base.respawn(self.safe_pose())
         err = self._info.get("pose_error", np.zeros(3))

@@ -11,7 +11,7 @@ Mission loop (cost_nav uint8 0..252 / 255 unknown, observed bool, both [row = y,
         nav.set_goal(d.target_xy, cost, observed, origin, r, pose, t)
         ... cmd, st = nav.step(pose, v, cost, t, observed) while st.state == "active" ...
         explorer.report_reached(d.target_xy) if st.state == "reached" else explorer.report_failed(d.target_xy)
-    d.reason in ("time_budget", "coverage", "no_frontier")
+    d.reason in ("time_budget", "coverage", "no_frontier", "unreachable")
 
 `d.candidates` (FrontierCandidates, K rows + mask) is the discrete action set of ScoutExplore-v0.
 """

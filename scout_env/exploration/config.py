@@ -62,6 +62,9 @@ class ExplorationConfig:
     # termination (paper III-C): no valid frontier, coverage goal, or the 1200 s budget
     coverage_goal: float = 0.99
     time_budget_s: float = 1200.0
+    # no frontier reachable and the robot reaches less than this share of the mapped RoI: it is
+    # enclosed (slid into a crater with lethal walls), not at the end of exploration -> "unreachable"
+    trapped_reachable_fraction: float = 0.5
 
     def __post_init__(self):
         checks = {
@@ -72,6 +75,7 @@ class ExplorationConfig:
             "blacklist_radius_m": self.blacklist_radius_m >= 0,
             "reached_blacklist_radius_m": self.reached_blacklist_radius_m >= 0,
             "coverage_goal": 0 < self.coverage_goal <= 1, "time_budget_s": self.time_budget_s > 0,
+            "trapped_reachable_fraction": 0 <= self.trapped_reachable_fraction <= 1,
         }
         for name, ok in checks.items():
             v = getattr(self, name)

@@ -11,7 +11,9 @@ from .targets import FrontierCandidates, find_candidates
 
 __all__ = ["ExplorationDecision", "FrontierExplorer", "coverage"]
 
-STOP_REASONS = ("time_budget", "coverage", "no_frontier")
+# "unreachable": frontier cells remain in the RoI but no path leads to any of them from the robot
+# (e.g. it slid into a crater whose walls are lethal); the mission may stand it up elsewhere (counted)
+STOP_REASONS = ("time_budget", "coverage", "no_frontier", "unreachable")
 
 
 def coverage(observed: np.ndarray, roi_mask: np.ndarray) -> float:
@@ -86,8 +88,17 @@ class FrontierExplorer:
     def candidates(self, cost_nav, observed, origin, resolution, robot_xy) -> FrontierCandidates:
         return find_candidates(cost_nav, observed, origin, resolution, robot_xy, self.roi, self.config, self.blacklist)
 
+    def trapped(self, cand: FrontierCandidates, observed, origin, resolution) -> bool:
+        """Frontier cells were dropped only as unreachable, and the robot's sweep reaches less than
+        `trapped_reachable_fraction` of the observed RoI cells: the robot is enclosed."""
+        if cand.counts.get("candidate_cells", 0) or not cand.counts.get("dropped_unreachable", 0) or cand.sweep is None:
+            return False
+        mapped = self.roi_mask(observed.shape, origin, resolution) & observed
+        reach = np.count_nonzero(np.isfinite(cand.sweep.J) & mapped)
+        return reach < self.config.trapped_reachable_fraction * np.count_nonzero(mapped)
+
     def decide(self, cost_nav, observed, origin, resolution, robot_xy, t: float) -> ExplorationDecision:
-        """Next target, or done with the reason: time budget, coverage goal, no frontier."""
+        """Next target, or done with the reason: time budget, coverage goal, no frontier, unreachable."""
         if self.t_start is None:
             self.start(t)
         elapsed = float(t) - self.t_start
@@ -98,5 +109,6 @@ class FrontierExplorer:
             return ExplorationDecision(True, "coverage", None, None, cov, elapsed)
         cand = self.candidates(cost_nav, observed, origin, resolution, robot_xy)
         if cand.n_valid == 0:
-            return ExplorationDecision(True, "no_frontier", None, cand, cov, elapsed)
+            reason = "unreachable" if self.trapped(cand, observed, origin, resolution) else "no_frontier"
+            return ExplorationDecision(True, reason, None, cand, cov, elapsed)
         return ExplorationDecision(False, "", cand.xy[0].copy(), cand, cov, elapsed)
