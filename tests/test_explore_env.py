@@ -1,4 +1,6 @@
 """ScoutExplore-v0 plumbing on the kinematic TEST DOUBLE (fast); full physics runs in test_explore_physics."""
+import dataclasses
+
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
@@ -98,3 +100,26 @@ def test_recovery_after_a_fall_keeps_map_and_clock_and_moves_to_a_reached_target
     reached = [tg for tg, st in zip(env.targets, env.target_status) if st == "reached"]
     expected = reached[-1] if reached else env.explore_start_xy
     np.testing.assert_allclose(env.pose()[:2], expected, atol=1e-9)
+
+
+def test_rescue_from_a_trap_tries_safe_poses_until_a_frontier_is_reachable(terrain):
+    env = make(terrain)
+    obs, info = env.reset(seed=1)
+    agent = FrontierAgent()
+    for _ in range(4):
+        obs, r, term, trunc, info = env.step(agent(obs, info))
+    poses = env.safe_poses()
+    assert len(poses) >= 2 and np.allclose(poses[-1][:2], env.explore_start_xy)
+    real_decide, calls = env._decide, []
+
+    def decide_trapped_at_first_pose():  # the most recent safe pose is enclosed too
+        real_decide()
+        calls.append(env.pose()[:2].copy())
+        if len(calls) == 1:
+            env.decision = dataclasses.replace(env.decision, done=True, reason="unreachable")
+
+    env._decide = decide_trapped_at_first_pose
+    env.recover_from_trap()
+    assert len(calls) == 2 and env.decision.reason != "unreachable"
+    np.testing.assert_allclose(calls[0], poses[0][:2], atol=1e-9)
+    np.testing.assert_allclose(env.pose()[:2], poses[1][:2], atol=1e-9)

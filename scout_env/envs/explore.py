@@ -274,13 +274,20 @@ class ScoutExploreEnv(gym.Env):
         truncated = (not fallen) and self.decision.done and self.decision.reason == "time_budget"
         return self._observation(), float(reward), bool(terminated), bool(truncated), self._step_info(result)
 
+    def safe_poses(self) -> list[tuple[float, float, float]]:
+        """Known walkable places to stand the scout up, most recent first: the targets it reached,
+        then where exploration began, then the start."""
+        reached = [t for t, st in zip(self.targets, self.target_status) if st == "reached"]
+        xys = reached[::-1] + ([self.explore_start_xy] if hasattr(self, "explore_start_xy") else [])
+        xys = xys or [np.array(self.start_pose[:2])]
+        yaw = float(self.pose()[2])
+        return [(float(xy[0]), float(xy[1]), yaw) for xy in xys]
+
     def safe_pose(self) -> tuple[float, float, float]:
         """Where to stand the scout up after a fall: the last target it reached (known walkable
         ground), else where exploration began, else the start. The fall point itself is often in a
         crater or on a rock, from which no path may lead out."""
-        reached = [t for t, st in zip(self.targets, self.target_status) if st == "reached"]
-        xy = reached[-1] if reached else getattr(self, "explore_start_xy", np.array(self.start_pose[:2]))
-        return float(xy[0]), float(xy[1]), float(self.pose()[2])
+        return self.safe_poses()[0]
 
     def recover_from_fall(self) -> dict:
         """Stand the scout up at `safe_pose()` and go on with the same map and clock (mission protocol).
@@ -294,16 +301,20 @@ class ScoutExploreEnv(gym.Env):
         self._decide()
         return self._step_info(None)
 
-    def recover_from_trap(self) -> dict:
+    def recover_from_trap(self, max_tries: int = 10) -> dict:
         """The robot is enclosed (decision "unreachable", e.g. in a crater whose walls are lethal):
-        stand it up at `safe_pose()` like after a fall (the mission counts it as a rescue) and decide
-        again from there. Returns the step info."""
-        self.respawn()
-        self._decide()
+        stand it up at the most recent of `safe_poses()` from which a frontier is reachable again
+        (up to `max_tries` of them; the mission counts it as one rescue) and decide from there."""
+        for pose in self.safe_poses()[:max_tries]:
+            self.respawn(pose)
+            self._decide()
+            if self.decision.reason != "unreachable":
+                break
         return self._step_info(None)
 
-    def respawn(self) -> None:
-        info = self.base.respawn(self.safe_pose())
+    def respawn(self, pose=None) -> None:
+        """Stand the scout up at `pose` (x, y, yaw), by default `safe_pose()`."""
+        info = self.base.respawn(self.safe_pose() if pose is None else pose)
         err = self._info.get("pose_error", np.zeros(3))
         info["pose_estimate"] = (info["base_pos"] + err, quat_wxyz_to_matrix(info["base_quat"]))
         self._info = {**self._info, **info}
