@@ -35,6 +35,11 @@ class ExploreConfig:
     # a frontier target is a viewpoint, not a foothold: within 0.5 m the D455 (4 m of useful range
     # in the 8 m local map) sees what the target would show; a legged base tracks to ~0.1 m/s
     target_tolerance_m: float = 0.5
+    # after a rescue from a trap no frontier within this radius of it is a target: the trap is
+    # usually a crater (<= 9 m across, paper III-A), whose floor the scout would walk into again
+    trap_blacklist_radius_m: float = 3.0
+    # ... and it is stood up only where C_nav <= this (100 ~ T_c 0.6, ordinary regolith)
+    safe_pose_max_cost: int = 100
     # a target whose surroundings got mapped on the way is not worth finishing the walk to: the
     # step ends once less than exploration.min_info_gain_m2 of RoI unknown remains in its sensor disc
     en_route_check_s: float = 1.0     # how often that is checked
@@ -304,8 +309,15 @@ class ScoutExploreEnv(gym.Env):
     def recover_from_trap(self, max_tries: int = 10) -> dict:
         """The robot is enclosed (decision "unreachable", e.g. in a crater whose walls are lethal):
         stand it up at the most recent of `safe_poses()` from which a frontier is reachable again
-        (up to `max_tries` of them; the mission counts it as one rescue) and decide from there."""
+        (up to `max_tries` of them; the mission counts it as one rescue) and decide from there.
+        Frontier cells within `trap_blacklist_radius_m` of the trap are no targets any more."""
+        x, y = (float(v) for v in self.pose()[:2])
+        self.explorer.blacklist.append((x, y, self.config.trap_blacklist_radius_m))
+        cost, gm = self.costmap(), self.global_map
         for pose in self.safe_poses()[:max_tries]:
+            i, j = world_to_cell(pose[:2], gm.origin, gm.resolution)
+            if cost[i, j] > self.config.safe_pose_max_cost:
+                continue  # e.g. a target reached on a crater rim: the scout would slide back in
             self.respawn(pose)
             self._decide()
             if self.decision.reason != "unreachable":
