@@ -30,7 +30,7 @@ class EnvConfig:
     contact_distance: float = 0.005  # m; a foot sphere closer than this to the ground counts as in contact
     # geoms that touch the hfield in training (MJX speed: the rest pass through it; falls end episodes).
     # Feet and shank capsules: in CPU MuJoCo the shanks hit 0.15 m rocks, so the policy must feel them too.
-    # `--feet-only-contact` (FEET_CONTACT) is the run-1 recipe (faster, but the shanks pass through rocks).
+    # `--recipe 1` (FEET_CONTACT, no clearance term) is the run-1 recipe (faster; the shanks pass through rocks).
     ground_contact_geoms: tuple[str, ...] = ("FL_foot", "FR_foot", "RL_foot", "RR_foot",
                                              "FL_calf", "FR_calf", "RL_calf", "RR_calf")
 

@@ -41,8 +41,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--save-every", type=int, default=50)
     p.add_argument("--steps-per-env", type=int, default=None, help="override PPO rollout length")
     p.add_argument("--tiny-terrain", action="store_true", help="2 x 2 tiles at 0.1 m (CPU smoke tests)")
-    p.add_argument("--feet-only-contact", action="store_true",
-                   help="only the feet touch the ground (run-1 recipe; faster, shanks pass through rocks)")
+    p.add_argument("--recipe", type=int, choices=(1, 2), default=2,
+                   help="2 (default): train/config.py as is; 1: the shipped run-1 policies' recipe "
+                        "(only the feet touch the ground, no swing-foot clearance reward)")
     p.add_argument("--quiet", action="store_true", help="no per-iteration progress bar")
     p.add_argument("--distributed", action="store_true",
                    help="one rank of a torchrun job (NCCL on cuda, gloo on cpu); --num-envs is per rank")
@@ -67,9 +68,10 @@ def _setup_jax_env(device: str, out: Path) -> None:
 def make_config(args):
     from train.config import FEET_CONTACT, GRAVITY, TINY_TERRAIN, EnvConfig, TrainConfig
     env = EnvConfig(gravity=GRAVITY[args.gravity])
-    if args.feet_only_contact:
-        env = dataclasses.replace(env, ground_contact_geoms=FEET_CONTACT)
     cfg = TrainConfig(env=env)
+    if args.recipe == 1:
+        cfg = dataclasses.replace(cfg, env=dataclasses.replace(env, ground_contact_geoms=FEET_CONTACT),
+                                  reward=dataclasses.replace(cfg.reward, feet_clearance=0.0))
     if args.tiny_terrain:
         cfg = dataclasses.replace(cfg, terrain=TINY_TERRAIN)
     if args.steps_per_env is not None:
