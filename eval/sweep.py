@@ -166,8 +166,11 @@ def run_sweep(episodes, workers: int, runner: str = DEFAULT_RUNNER, progress: bo
         # left alone they would run on as orphans and keep the interpreter from exiting
         procs = list((getattr(pool, "_processes", None) or {}).values())
         pool.shutdown(wait=False, cancel_futures=True)
+        procs += [p for p in (getattr(pool, "_processes", None) or {}).values() if p not in procs]
         for proc in procs:
             proc.terminate()
+        for proc in procs:
+            proc.join(timeout=10)
     else:
         pool.shutdown(wait=True)
     bar.close()

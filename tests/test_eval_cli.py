@@ -124,13 +124,15 @@ def test_sweep_interrupt_keeps_finished_and_stops_workers(tmp_path, monkeypatch)
         raise KeyboardInterrupt  # what main()'s SIGTERM handler raises too
 
     monkeypatch.setattr(sweep, "as_completed", first_then_interrupt)
+    before = set(mp.active_children())  # other tests' pools may still be winding down
     eps = sweep.plan_episodes(["A"], [0, 1, 2], ["paper"], {}, tmp_path)
     res = sweep.run_sweep(eps, workers=1, runner=FAKE, progress=False)
     assert res["interrupted"] and res["ran"] == 1 and res["failures"] == []
     assert (tmp_path / "paper" / "A" / "seed0" / "summary.json").exists()
     assert not (tmp_path / "paper" / "A" / "seed2" / "summary.json").exists()
-    for p in mp.active_children():
+    mine = [p for p in mp.active_children() if p not in before]
+    for p in mine:
         p.join(timeout=10)
-    assert not [p for p in mp.active_children() if p.is_alive()]
+    assert not [p for p in mine if p.is_alive()]
     time.sleep(2.0)  # seed1 was in flight: a worker left running would have written it by now
     assert not (tmp_path / "paper" / "A" / "seed1" / "summary.json").exists()
