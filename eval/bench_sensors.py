@@ -36,7 +36,7 @@ def bench_rays(terrain, width, height):
     cam = m.site("depth_camera").id
     pos, rot = d.site_xpos[cam].copy(), d.site_xmat[cam].reshape(3, 3).copy()
     sensor = DepthSensor(terrain, DepthSensorConfig(width=width, height=height))
-    n = sensor.config.n_rays
+    n = len(sensor.rays_camera)
     dirs = (sensor.rays_camera @ rot.T).ravel()
     dist, gid = np.zeros(n), np.zeros(n, np.int32)
     group = np.array([1, 0, 0, 0, 0, 0], np.uint8)

@@ -87,12 +87,18 @@ def test_mission_plumbing_writes_all_stages(terrain):
     assert res.roi_mask.sum() * res.resolution ** 2 == pytest.approx(400.0)
 
 
-def test_recovery_after_a_fall_keeps_map_and_clock_and_moves_to_a_reached_target(terrain):
+def explored(terrain, steps: int):
+    """An env after `steps` FrontierAgent steps from reset(seed=1), and the last step info."""
     env = make(terrain)
     obs, info = env.reset(seed=1)
     agent = FrontierAgent()
-    for _ in range(3):
+    for _ in range(steps):
         obs, r, term, trunc, info = env.step(agent(obs, info))
+    return env, info
+
+
+def test_recovery_after_a_fall_keeps_map_and_clock_and_moves_to_a_reached_target(terrain):
+    env, info = explored(terrain, 3)
     t, cov, n_black = info["sim_time"], info["coverage_pct"], len(env.explorer.blacklist)
     info = env.recover_from_fall()
     assert info["sim_time"] == pytest.approx(t) and info["coverage_pct"] == pytest.approx(cov)
@@ -103,11 +109,7 @@ def test_recovery_after_a_fall_keeps_map_and_clock_and_moves_to_a_reached_target
 
 
 def test_rescue_from_a_trap_tries_safe_poses_until_a_frontier_is_reachable(terrain):
-    env = make(terrain)
-    obs, info = env.reset(seed=1)
-    agent = FrontierAgent()
-    for _ in range(4):
-        obs, r, term, trunc, info = env.step(agent(obs, info))
+    env, _ = explored(terrain, 4)
     poses = env.safe_poses()
     assert len(poses) >= 2 and np.allclose(poses[-1][:2], env.explore_start_xy)
     real_decide, calls = env._decide, []

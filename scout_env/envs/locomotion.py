@@ -78,7 +78,8 @@ def _cos_deg(deg: float) -> float:
     return float(np.cos(np.deg2rad(deg)))
 
 
-def fall_reason(model, data, body_geoms: np.ndarray, max_tilt_deg: float = 60.0) -> str | None:
+def fall_reason(model, data, body_geoms: np.ndarray,
+                max_tilt_deg: float = LocomotionConfig.fall_tilt_deg) -> str | None:
     """Why the robot counts as fallen: 'non-finite', 'tilt' (base z axis beyond `max_tilt_deg` from vertical),
     'body contact' (a `body_geoms` geom touching a world geom: terrain or rock), or None."""
     if not np.isfinite(data.qpos).all():
