@@ -70,6 +70,8 @@ def model_card(ckpt: dict, extra: dict | None = None) -> dict:
         "env_steps": infos.get("env_steps"),
         "physics_steps": None if infos.get("env_steps") is None else infos["env_steps"] * infos["config"]["env"]["n_substeps"],
         "train_wall_s": infos.get("wall_s"), "gpu": infos.get("gpu"),
+        # one entry per training command: backend (mjx / mujoco), device, iterations, env steps, wall time
+        "training_segments": infos.get("segments"),
         "physics_steps_per_s": infos.get("physics_steps_per_s"),
         "obs_dim": spec.OBS_DIM, "act_dim": spec.NUM_ACTIONS, "obs_layout": spec.OBS_LAYOUT,
         "action_scale": spec.ACTION_SCALE, "default_pose": spec.DEFAULT_POSE.tolist(),

@@ -3,6 +3,10 @@
     python -m train.locomotion --gravity moon --num-envs 4096 --iterations 1500 --out runs/moon \
         [--resume runs/moon/model.pt] [--device cuda] [--seed 0] [--max-minutes 8]
 
+Without a GPU, `--backend mujoco` runs the same task on C MuJoCo (`train/mujoco_env.py`, physics in
+`mujoco.rollout` threads, PPO on CPU torch); checkpoints are interchangeable between the backends:
+    python -m train.locomotion --backend mujoco --num-envs 512 --out runs/moon_cpu --resume ...
+
 `--iterations` is the *total* iteration target: a resumed run continues from the checkpoint's
 iteration (and curriculum levels) up to it, so a long run splits into several shorter commands
 (`--max-minutes` stops cleanly, saves, and exits 0). Writes DIR/model.pt (rsl-rl checkpoint plus
@@ -35,7 +39,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--iterations", type=int, default=1500, help="total PPO iterations (resume continues up to it)")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--resume", type=Path, default=None)
-    p.add_argument("--device", choices=("cuda", "cpu"), default="cuda")
+    p.add_argument("--backend", choices=("mjx", "mujoco"), default="mjx",
+                   help="physics: mjx (JAX, GPU) or mujoco (C MuJoCo threads on the CPU; implies --device cpu)")
+    p.add_argument("--threads", type=int, default=None, help="--backend mujoco: physics threads (default: all cores)")
+    p.add_argument("--device", choices=("cuda", "cpu"), default=None, help="default: cuda for mjx, cpu for mujoco")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--max-minutes", type=float, default=None, help="wall budget of this command, then save and exit")
     p.add_argument("--save-every", type=int, default=50)
@@ -48,6 +55,14 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--distributed", action="store_true",
                    help="one rank of a torchrun job (NCCL on cuda, gloo on cpu); --num-envs is per rank")
     args = p.parse_args(argv)
+    if args.device is None:
+        args.device = "cpu" if args.backend == "mujoco" else "cuda"
+    if args.backend == "mujoco" and args.device != "cpu":
+        p.error(f"--backend mujoco runs on the CPU; got --device {args.device}")
+    if args.backend == "mujoco" and args.distributed:
+        p.error("--distributed is for the mjx backend (one MJX batch per GPU)")
+    if args.threads is not None and args.threads < 1:
+        p.error(f"--threads {args.threads}: must be >= 1")
     if args.num_envs < 1:
         p.error(f"--num-envs {args.num_envs}: must be >= 1")
     if args.iterations < 1:
@@ -82,18 +97,16 @@ def make_config(args):
 def main(argv=None) -> int:
     args = parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    _setup_jax_env(args.device, args.out)
+    if args.backend == "mjx":
+        _setup_jax_env(args.device, args.out)
     t_start = time.time()
 
-    import jax
     import numpy as np
     import torch
     from rsl_rl.runners import OnPolicyRunner
     from tqdm import tqdm
 
     from train.config import rsl_rl_train_cfg
-    from train.mjx_env import MjxLocomotionEnv
-    from train.vecenv import MjxVecEnv
 
     if args.device == "cuda" and not torch.cuda.is_available():
         raise SystemExit("--device cuda but torch sees no CUDA device; use --device cpu")
@@ -119,16 +132,29 @@ def main(argv=None) -> int:
                   file=sys.stderr)
     levels = prev.get("levels")
     if levels is not None and len(levels) != args.num_envs:
-        print(f"note: checkpoint has {len(levels)} envs' levels, this run {args.num_envs}; levels resampled",
+        # keep the curriculum's state: draw this run's levels from the checkpoint's level distribution
+        print(f"note: checkpoint has {len(levels)} envs' levels, this run {args.num_envs}; drawn from them",
               file=sys.stderr)
-        levels = None
+        levels = np.random.default_rng(args.seed).choice(np.asarray(levels), args.num_envs).tolist()
     start_iter = int(prev.get("iteration", -1)) + 1
     seed = args.seed + 1000 * start_iter + rank_offset  # fresh randomness per resumed segment
 
     t0 = time.time()
-    env = MjxLocomotionEnv(cfg, args.num_envs, seed=seed)
-    venv = MjxVecEnv(env, torch_device, seed=seed, levels=levels)
-    print(f"[train] {jax.devices()[0].device_kind} | envs {args.num_envs} | hfield {env.terrain.heights.shape} "
+    if args.backend == "mjx":
+        import jax
+
+        from train.mjx_env import MjxLocomotionEnv
+        from train.vecenv import MjxVecEnv
+        env = MjxLocomotionEnv(cfg, args.num_envs, seed=seed)
+        venv = MjxVecEnv(env, torch_device, seed=seed, levels=levels)
+        where = jax.devices()[0].device_kind
+    else:
+        from train.mujoco_env import MujocoLocomotionEnv
+        from train.vecenv import MujocoVecEnv
+        env = MujocoLocomotionEnv(cfg, args.num_envs, seed=seed, threads=args.threads)
+        venv = MujocoVecEnv(env, levels=levels)
+        where = f"C MuJoCo, {env.threads} threads"
+    print(f"[train] {args.backend} ({where}) | envs {args.num_envs} | hfield {env.terrain.heights.shape} "
           f"| gravity {cfg.env.gravity} | reset+obs {time.time() - t0:.1f}s", flush=True)
 
     train_cfg = rsl_rl_train_cfg(cfg.ppo, run_name=f"go2_{args.gravity}")
@@ -145,9 +171,18 @@ def main(argv=None) -> int:
         return 0
 
     gpu = torch.cuda.get_device_name(torch_device) if args.device == "cuda" else "cpu"
+    if args.backend == "mujoco":
+        import platform
+        gpu = f"cpu ({platform.processor() or platform.machine()}, {os.cpu_count()} cores; C MuJoCo, {env.threads} threads)"
     totals = {"env_steps": int(prev.get("env_steps", 0)), "wall_s": float(prev.get("wall_s", 0.0))}
     t_loop = time.time()
     history = list(prev.get("history", []))
+    # which backend / device trained which iterations (model card); run-1 checkpoints predate the list
+    segments = list(prev.get("segments", []))
+    if prev and not segments:
+        segments = [{"backend": "mjx", "device": prev.get("gpu"), "from_iteration": 0,
+                     "to_iteration": prev.get("iteration"), "env_steps": prev.get("env_steps"),
+                     "wall_s": prev.get("wall_s")}]
 
     def save(it: int) -> None:
         if not is_main:
@@ -155,6 +190,9 @@ def main(argv=None) -> int:
         elapsed = time.time() - t_loop
         infos = {
             "iteration": it, "levels": venv.levels().tolist(), "config": cfg.to_dict(), "gravity": args.gravity,
+            "backend": args.backend, "segments": segments + [{
+                "backend": args.backend, "device": gpu, "from_iteration": start_iter, "to_iteration": it,
+                "env_steps": venv.env_steps * world, "wall_s": round(elapsed, 1)}],
             "num_envs": args.num_envs, "seed": args.seed, "gpu": gpu, "world_size": world,
             "env_steps": totals["env_steps"] + venv.env_steps * world, "wall_s": totals["wall_s"] + elapsed,
             "physics_steps_per_s": venv.physics_steps / max(elapsed, 1e-9), "history": history,

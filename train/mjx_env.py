@@ -1,8 +1,10 @@
 """Batched Go2 velocity-tracking environment in MJX (JAX), for PPO training on the GPU.
 
 Scene: `scout_env.scene.build_spec` (assets/go2.xml + hfield + gravity) on the tiled curriculum
-terrain of `train.terrain_tiles`; for MJX speed only the four foot spheres touch the ground
-(falls are detected from base height / tilt instead of body contacts). Observations and the
+terrain of `train.terrain_tiles`; for MJX speed only `EnvConfig.ground_contact_geoms` (feet and
+shanks) touch the ground (falls are detected from base height / tilt instead of body contacts).
+Rewards, resets, terminations and the curriculum are `train/task.py`, shared with the C-MuJoCo
+backend `train/mujoco_env.py`. Observations and the
 action -> joint-target map come from `scout_env.locomotion.spec`, shared with the CPU runner.
 
 Everything per environment is written for one robot and `jax.vmap`-ed; auto-reset happens
@@ -20,6 +22,7 @@ from mujoco import mjx
 
 from scout_env.locomotion import spec
 from scout_env.scene import build_spec
+from train import task
 from train.config import TrainConfig
 from train.terrain_tiles import build_curriculum_terrain, height_at, tile_centres
 
@@ -40,6 +43,7 @@ class EnvState(NamedTuple):
     level: jax.Array         # (N,) curriculum row
     col: jax.Array           # (N,) terrain column
     track_sum: jax.Array     # (N,) running sum of the lin-vel tracking kernel this episode
+    track_n: jax.Array       # (N,) control steps summed into track_sum (episodes start mid-way at reset)
     key: jax.Array           # (N, 2) per-env PRNG keys
 
 
@@ -52,7 +56,7 @@ class StepOut(NamedTuple):
     log: dict                # scalar means for TensorBoard
 
 
-def build_training_model(cfg: TrainConfig, terrain) -> mujoco.MjModel:
+def training_spec(cfg: TrainConfig, terrain) -> mujoco.MjSpec:
     """Go2 + curriculum hfield + gravity; only `cfg.env.ground_contact_geoms` touch the ground."""
     s = build_spec(terrain, gravity=cfg.env.gravity)
     names = {g.name for g in s.geoms}
@@ -63,7 +67,12 @@ def build_training_model(cfg: TrainConfig, terrain) -> mujoco.MjModel:
         if g.name in cfg.env.ground_contact_geoms or g.name == "terrain":
             continue
         g.contype, g.conaffinity = 0, 0
-    return s.compile()
+    return s
+
+
+def build_training_model(cfg: TrainConfig, terrain) -> mujoco.MjModel:
+    """The compiled `training_spec` (the same model on both backends)."""
+    return training_spec(cfg, terrain).compile()
 
 
 def foot_contact_mask(mx: mjx.Model) -> np.ndarray:
@@ -75,18 +84,6 @@ def foot_contact_mask(mx: mjx.Model) -> np.ndarray:
     if not mask.any(axis=0).all():
         raise RuntimeError(f"MJX contact slots miss a foot: geoms {geom.tolist()}, feet {feet}")
     return mask
-
-
-def _noise_scale_vector(rc) -> np.ndarray:
-    """Per-entry uniform noise amplitude of the actor observation (in observation units)."""
-    v = np.zeros(spec.OBS_DIM, dtype=np.float32)
-    L = spec.OBS_LAYOUT
-    v[slice(*L["base_lin_vel"])] = rc.noise_lin_vel * spec.SCALE_LIN_VEL
-    v[slice(*L["base_ang_vel"])] = rc.noise_ang_vel * spec.SCALE_ANG_VEL
-    v[slice(*L["projected_gravity"])] = rc.noise_gravity
-    v[slice(*L["joint_pos"])] = rc.noise_joint_pos
-    v[slice(*L["joint_vel"])] = rc.noise_joint_vel * spec.SCALE_JOINT_VEL
-    return v
 
 
 class MjxLocomotionEnv:
@@ -113,7 +110,7 @@ class MjxLocomotionEnv:
         self.heights = jnp.asarray(self.terrain.heights)
         self.centres = jnp.asarray(tile_centres(cfg.terrain))
         self.origin = tuple(float(o) for o in self.terrain.origin)
-        self.noise_scale = jnp.asarray(_noise_scale_vector(cfg.randomization))
+        self.noise_scale = jnp.asarray(task.noise_scale_vector(cfg.randomization))
         self.half_extent = self.terrain.size / 2
         self.model_batch, self.model_axes, self.dr = self._randomize_models(jax.random.PRNGKey(seed + 7919))
         self._step_jit = jax.jit(self._step_batch)
@@ -150,34 +147,17 @@ class MjxLocomotionEnv:
 
     # ---------------------------------------------------------------- commands and resets
     def _sample_command(self, key):
-        e = self.cfg.env
         k1, k2 = jax.random.split(key)
-        c = jax.random.uniform(k1, (3,), minval=jnp.asarray(spec.COMMAND_LOW), maxval=jnp.asarray(spec.COMMAND_HIGH))
-        small_xy = jnp.linalg.norm(c[:2]) < 2 * e.small_command
-        c = c.at[:2].set(jnp.where(small_xy, 0.0, c[:2]))
-        c = c.at[2].set(jnp.where(jnp.abs(c[2]) < e.small_command, 0.0, c[2]))
-        return jnp.where(jax.random.uniform(k2) < e.zero_command_prob, jnp.zeros(3), c)
+        return task.command_from_uniform(jax.random.uniform(k1, (3,)), jax.random.uniform(k2), self.cfg.env, jnp)
 
     def _push_interval(self, key):
-        lo, hi = self.cfg.randomization.push_interval_s
-        return jnp.round(jax.random.uniform(key, (), minval=lo, maxval=hi) / self.cfg.env.ctrl_dt).astype(jnp.int32)
+        return task.push_interval_steps(jax.random.uniform(key), self.cfg.randomization, self.cfg.env.ctrl_dt, jnp)
 
     def _spawn_qpos(self, heights, key, level, col):
-        e = self.cfg.env
         k1, k2, k3 = jax.random.split(key, 3)
-        xy = self.centres[level, col] + jax.random.uniform(k1, (2,), minval=-e.spawn_jitter, maxval=e.spawn_jitter)
-        yaw = jax.random.uniform(k2, (), minval=-jnp.pi, maxval=jnp.pi)
-        # highest ground under the footprint (4 feet + centre) decides the spawn height
-        fx = jnp.array([0.25, 0.25, -0.25, -0.25, 0.0])
-        fy = jnp.array([0.15, -0.15, 0.15, -0.15, 0.0])
-        c, s = jnp.cos(yaw), jnp.sin(yaw)
-        gx, gy = xy[0] + c * fx - s * fy, xy[1] + s * fx + c * fy
-        ground = jnp.max(height_at(heights, self.origin, self.terrain.resolution, gx, gy, jnp))
-        q = self.home_qpos
-        q = q.at[0:2].set(xy).at[2].add(ground + e.spawn_clearance)
-        q = q.at[3:7].set(jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)]))
-        q = q.at[7:].add(jax.random.uniform(k3, (12,), minval=-0.05, maxval=0.05))
-        return q
+        return task.spawn_qpos(self.home_qpos, self.centres[level, col], jax.random.uniform(k1, (2,)),
+                               jax.random.uniform(k2), jax.random.uniform(k3, (12,)), heights, self.origin,
+                               self.terrain.resolution, self.cfg.env, jnp)
 
     def _reset_fields(self, heights, key, level, col):
         """Per-env fresh-episode values (used at init and for auto-resets)."""
@@ -198,7 +178,7 @@ class MjxLocomotionEnv:
         return EnvState(data=data, last_action=z((n, 12)), last_qvel=z((n, 12)), command=cmd,
                         cmd_timer=jnp.full((n,), self._cmd_steps, jnp.int32), push_timer=push, step=steps,
                         air_time=z((n, 4)), last_contact=jnp.zeros((n, 4), bool), level=levels, col=cols,
-                        track_sum=z((n,)), key=sub[:, 1])
+                        track_sum=z((n,)), track_n=jnp.zeros((n,), jnp.int32), key=sub[:, 1])
 
     @property
     def _cmd_steps(self) -> int:
@@ -246,63 +226,36 @@ class MjxLocomotionEnv:
         dist = jnp.min(jnp.where(self.foot_slots, data._impl.contact.dist[:, None], jnp.inf), axis=0)
         contact = dist < e.contact_distance
 
-        # --- rewards ---------------------------------------------------------------------
+        # --- rewards (train/task.py, shared with the C-MuJoCo backend) ---------------------
         track = spec.tracking_velocity(qpos, qvel, jnp)
         lin_b, ang_b = spec.base_velocity_body(qpos, qvel, jnp)
         grav = spec.projected_gravity(qpos, jnp)
         ground = height_at(heights, self.origin, self.terrain.resolution, qpos[0], qpos[1], jnp)
         base_h = qpos[2] - ground
         cmd = st.command
-        moving = (jnp.linalg.norm(cmd[:2]) > e.small_command) | (jnp.abs(cmd[2]) > e.small_command)
-        k_lin = jnp.exp(-jnp.sum(jnp.square(cmd[:2] - track[:2])) / r.tracking_sigma)
-        k_ang = jnp.exp(-jnp.square(cmd[2] - track[2]) / r.tracking_sigma)
-        contact_f = contact | st.last_contact
-        first_contact = (st.air_time > 0.0) & contact_f
-        air_time = st.air_time + dt
-        dq = qpos[7:] - jnp.asarray(spec.DEFAULT_POSE)
-        terms = {
-            "tracking_lin_vel": r.tracking_lin_vel * k_lin,
-            "tracking_ang_vel": r.tracking_ang_vel * k_ang,
-            "lin_vel_z": r.lin_vel_z * jnp.square(lin_b[2]),
-            "ang_vel_xy": r.ang_vel_xy * jnp.sum(jnp.square(ang_b[:2])),
-            "orientation": r.orientation * jnp.sum(jnp.square(grav[:2])),
-            "base_height": r.base_height * jnp.square(base_h - r.base_height_target),
-            "torques": r.torques * tau2,
-            "energy": r.energy * power,
-            "action_rate": r.action_rate * jnp.sum(jnp.square(act - st.last_action)),
-            "joint_acc": r.joint_acc * jnp.sum(jnp.square((qvel[6:] - st.last_qvel) / dt)),
-            "feet_air_time": r.feet_air_time * moving * jnp.sum((air_time - r.air_time_target) * first_contact),
-            "feet_slip": r.feet_slip * jnp.sum(contact * jnp.sum(jnp.square(foot_vel[:, :2]), axis=-1)),
-            "feet_clearance": r.feet_clearance * moving * jnp.sum(
-                jnp.maximum(r.feet_clearance_target - foot_h, 0.0)
-                * jnp.sqrt(jnp.linalg.norm(foot_vel[:, :2], axis=-1) + 1e-9)),
-            "stand_still": r.stand_still * (~moving) * jnp.sum(jnp.abs(dq)),
-            "pose": r.pose * jnp.sum(jnp.square(dq)),
-        }
-        total = sum(terms.values()) * dt
-        reward = jnp.maximum(total, 0.0)
-        air_time = jnp.where(contact_f, 0.0, air_time)
+        first_contact, air_now, air_time = task.air_time_update(st.air_time, contact, st.last_contact, dt, jnp)
+        terms = task.reward_terms(r, e, task.RewardInputs(
+            command=cmd, track=track, lin_body=lin_b, ang_body=ang_b, gravity_body=grav, base_height=base_h,
+            torque_sq=tau2, power=power, action=act, last_action=st.last_action, joint_vel=qvel[6:],
+            last_joint_vel=st.last_qvel, joint_dev=qpos[7:] - jnp.asarray(spec.DEFAULT_POSE), air_time=air_now,
+            first_contact=first_contact, contact=contact, foot_vel=foot_vel, foot_height=foot_h), jnp)
+        k_lin, _ = task.tracking_kernels(cmd, track, r.tracking_sigma, jnp)
 
         # --- termination -----------------------------------------------------------------
         finite = jnp.all(jnp.isfinite(qpos)) & jnp.all(jnp.isfinite(qvel))
-        up_z = -grav[2]
-        fell = (up_z < np.cos(np.deg2rad(e.fall_tilt_deg))) | (base_h < e.fall_height) | ~finite
+        fell = task.has_fallen(grav, base_h, finite, e, jnp)
+        reward = task.step_reward(terms, finite, fell, r, dt, jnp)
         step = st.step + 1
         timeout = step >= self.episode_steps
         out = (jnp.abs(qpos[0]) > self.half_extent - 0.5) | (jnp.abs(qpos[1]) > self.half_extent - 0.5)
         done = fell | timeout | out
         time_out = done & ~fell
-        reward = jnp.where(finite, reward, 0.0) + r.termination * fell
 
         # --- curriculum (at episode end) -------------------------------------------------
         track_sum = st.track_sum + jnp.where(finite, k_lin, 0.0)
-        score = track_sum / step
-        up = timeout & ~fell & (score > cc.promote_score)
-        down = fell | (score < cc.demote_score)
-        level = st.level + jnp.where(up, 1, 0) - jnp.where(down & ~up, 1, 0)
-        nl = self.cfg.terrain.levels
-        level = jnp.where(level >= nl, jax.random.randint(k_lvl, (), 0, nl), jnp.clip(level, 0, nl - 1))
-        level = jnp.where(done, level, st.level)
+        track_n = st.track_n + 1
+        level = task.next_level(st.level, timeout, fell, done, track_sum / track_n, jax.random.uniform(k_lvl),
+                                cc, self.cfg.terrain.levels, jnp)
 
         # --- commands and pushes (running episodes) --------------------------------------
         cmd_timer = st.cmd_timer - 1
@@ -331,11 +284,10 @@ class MjxLocomotionEnv:
             cmd_timer=jnp.where(done, self._cmd_steps, cmd_timer), push_timer=jnp.where(done, push_new, push_timer),
             step=jnp.where(done, 0, step), air_time=jnp.where(done, 0.0, air_time),
             last_contact=jnp.where(done, False, contact), level=level, col=col,
-            track_sum=jnp.where(done, 0.0, track_sum), key=key)
+            track_sum=jnp.where(done, 0.0, track_sum), track_n=jnp.where(done, 0, track_n), key=key)
         obs = self._observe(data, command, last_action, k_obs)
-        lin_clean, _ = spec.base_velocity_body(qpos, qvel, jnp)
         h_now = qpos[2] - height_at(heights, self.origin, self.terrain.resolution, qpos[0], qpos[1], jnp)
-        priv = jnp.concatenate([lin_clean * spec.SCALE_LIN_VEL, h_now[None], contact.astype(jnp.float32), dr])
+        priv = task.privileged_obs(qpos, qvel, h_now, contact, dr, jnp)
         metrics = {f"Reward/{k}": jnp.nan_to_num(v * dt) for k, v in terms.items()}
         metrics.update({
             "Metrics/err_v": jnp.nan_to_num(jnp.linalg.norm(cmd[:2] - track[:2])),
@@ -361,9 +313,7 @@ class MjxLocomotionEnv:
         """(actor obs, privileged obs) of the current state (noise included), without stepping."""
         def one(heights, st, dr):
             obs = self._observe(st.data, st.command, st.last_action, st.key)
-            lin, _ = spec.base_velocity_body(st.data.qpos, st.data.qvel, jnp)
             q = st.data.qpos
             h = q[2] - height_at(heights, self.origin, self.terrain.resolution, q[0], q[1], jnp)
-            priv = jnp.concatenate([lin * spec.SCALE_LIN_VEL, h[None], st.last_contact.astype(jnp.float32), dr])
-            return obs, priv
+            return obs, task.privileged_obs(q, st.data.qvel, h, st.last_contact, dr, jnp)
         return jax.jit(jax.vmap(one, in_axes=(None, 0, 0)))(self.heights, state, self.dr)
