@@ -1,0 +1,93 @@
+"""C-MuJoCo training backend (train/mujoco_env.py) and its CLI path, on the tiny curriculum terrain."""
+import dataclasses
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from scout_env.locomotion import spec
+from train.config import TINY_TERRAIN, TrainConfig
+from train.mujoco_env import PRIVILEGED_DIM, MujocoLocomotionEnv
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _flat_cfg(**env_over):
+    flat = dataclasses.replace(TINY_TERRAIN, rock_height=0.0, max_slope_deg=0.0, crater_wall_deg=0.0,
+                               rough_amplitude=0.0)
+    cfg = TrainConfig(terrain=flat)
+    rnd = dataclasses.replace(cfg.randomization, push_velocity=0.0)
+    return dataclasses.replace(cfg, randomization=rnd, env=dataclasses.replace(cfg.env, zero_command_prob=1.0, **env_over))
+
+
+def test_home_pose_stands_with_four_contacts_on_flat_ground():
+    env = MujocoLocomotionEnv(_flat_cfg(), 4, seed=0, threads=1, variants=2)
+    env.reset(randomize_episode_step=False)
+    obs, priv = env.observe()
+    assert obs.shape == (4, spec.OBS_DIM) and priv.shape == (4, PRIVILEGED_DIM)
+    for _ in range(50):  # 1 s of zero actions = hold the home pose
+        out = env.step(np.zeros((4, 12), np.float32))
+        assert not out.done.any()
+    assert np.isfinite(out.obs).all() and np.isfinite(out.reward).all()
+    assert (out.privileged[:, 4:8] == 1.0).all()  # four feet in contact
+    h = out.privileged[:, 3]
+    assert np.all((h > 0.2) & (h < 0.35)), h
+    assert out.log["Metrics/err_v"] < 0.05  # zero command, standing still
+    assert env.env_steps == 200 and env.physics_steps == 200 * env.cfg.env.n_substeps
+
+
+def test_randomized_variants_and_bad_inputs():
+    env = MujocoLocomotionEnv(TrainConfig(terrain=TINY_TERRAIN), 6, seed=1, threads=1, variants=3)
+    rc = env.cfg.randomization
+    mus = env.dr[:, 0]
+    assert np.all((mus >= rc.friction[0]) & (mus <= rc.friction[1]))
+    np.testing.assert_array_equal(env.dr[:3], env.dr[3:])  # env i uses variant i mod 3
+    assert env.env_models[0] is env.env_models[3] and env.env_models[0] is not env.env_models[1]
+    foot = env.mj_model.geom("FL_foot").id
+    assert env.env_models[1].geom_friction[foot, 0] == pytest.approx(mus[1])
+    with pytest.raises(ValueError, match=r"actions has shape \(6, 3\)"):
+        env.step(np.zeros((6, 3)))
+    with pytest.raises(ValueError, match="levels has shape"):
+        env.reset(levels=[0, 1])
+    with pytest.raises(ValueError, match="num_envs=0"):
+        MujocoLocomotionEnv(TrainConfig(terrain=TINY_TERRAIN), 0)
+
+
+def test_fall_resets_the_env_and_penalises():
+    env = MujocoLocomotionEnv(_flat_cfg(fall_height=0.5), 2, seed=0, threads=1, variants=1)  # any height is a "fall"
+    env.reset(randomize_episode_step=False)
+    out = env.step(np.zeros((2, 12), np.float32))
+    assert out.done.all() and not out.time_out.any()
+    r = env.cfg.reward
+    best_step = (r.tracking_lin_vel + r.tracking_ang_vel) * env.cfg.env.ctrl_dt  # clipped sum is at most this
+    assert np.all(out.reward <= r.termination + best_step + 1e-6) and np.all(out.reward < 0)
+    assert np.all(env.step_count == 0) and np.all(env.last_action == 0)
+
+
+def _cli(out, *extra):
+    cmd = [sys.executable, "-m", "train.locomotion", "--backend", "mujoco", "--threads", "1", "--num-envs", "8",
+           "--steps-per-env", "4", "--tiny-terrain", "--quiet", "--out", str(out), *extra]
+    r = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    line = [ln for ln in r.stdout.splitlines() if ln.startswith("[train] {")][-1]
+    return json.loads(line[len("[train] "):])
+
+
+def test_cli_trains_on_cpu_then_resumes_with_segments(tmp_path):
+    s = _cli(tmp_path, "--iterations", "2")
+    assert s["iteration"] == 1 and s["env_steps_total"] == 2 * 4 * 8 and "C MuJoCo" in s["gpu"]
+    s2 = _cli(tmp_path, "--iterations", "3", "--resume", str(tmp_path / "model.pt"))
+    assert s2["iteration"] == 2 and s2["env_steps_total"] == 3 * 4 * 8
+    infos = torch.load(tmp_path / "model.pt", weights_only=False, map_location="cpu")["infos"]
+    assert infos["backend"] == "mujoco"
+    assert [(g["from_iteration"], g["to_iteration"]) for g in infos["segments"]] == [(0, 1), (2, 2)]
+
+
+def test_cli_rejects_mujoco_on_cuda(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "train.locomotion", "--backend", "mujoco", "--device", "cuda",
+                        "--out", str(tmp_path)], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "--backend mujoco runs on the CPU" in r.stderr

@@ -1,0 +1,140 @@
+"""Task maths shared by the MJX and C-MuJoCo training backends (train/task.py), on analytic cases."""
+import dataclasses
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from scout_env.locomotion import spec
+from train import task
+from train.config import CurriculumConfig, EnvConfig, RandomizationConfig, RewardConfig
+
+E, R, CC = EnvConfig(), RewardConfig(), CurriculumConfig()
+
+
+def test_command_box_zero_share_and_small_axes():
+    u = np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0], [0.3, 0.4, 0.5]])
+    c = task.command_from_uniform(u, np.array([0.9, 0.9, 0.9]), E)
+    np.testing.assert_allclose(c[0], spec.COMMAND_LOW, atol=1e-6)
+    np.testing.assert_allclose(c[1], spec.COMMAND_HIGH, atol=1e-6)
+    assert c[2, 2] == 0.0  # wz = -1 + 0.5 * 2 = 0 -> below small_command
+    assert np.all(task.command_from_uniform(u, np.array([0.0, 0.1, 0.14]), E) == 0.0)  # < zero_command_prob
+    # planar pair under 2 * small_command snaps to zero together
+    lo, hi = spec.COMMAND_LOW, spec.COMMAND_HIGH
+    u_small = ((np.array([0.03, -0.03, 0.5]) - lo) / (hi - lo))[None]
+    c = task.command_from_uniform(u_small, np.array([0.9]), E)
+    np.testing.assert_allclose(c[0, :2], 0.0)
+    assert c[0, 2] == pytest.approx(0.5, abs=1e-6)
+
+
+def test_air_time_first_contact_after_swing():
+    dt = 0.02
+    air, last = np.zeros(1), np.zeros(1, bool)
+    seen = []
+    for contact in [True, False, False, False, True, True]:
+        first, air_now, air = task.air_time_update(air, np.array([contact]), last, dt)
+        seen.append((bool(first[0]), float(air_now[0])))
+        last = np.array([contact])
+    # the OR with the last contact keeps the first airborne step counted as contact; 2 swing steps
+    # accumulate, and touch-down reports first contact with 3 steps of air time
+    assert [s[0] for s in seen] == [False, False, False, False, True, False]
+    assert seen[4][1] == pytest.approx(3 * dt)
+
+
+def _inputs(n=1, **over):
+    z3, z12, z4 = np.zeros((n, 3)), np.zeros((n, 12)), np.zeros((n, 4))
+    base = dict(command=z3, track=z3, lin_body=z3, ang_body=z3, gravity_body=np.tile([0.0, 0.0, -1.0], (n, 1)),
+                base_height=np.full(n, R.base_height_target), torque_sq=np.zeros(n), power=np.zeros(n),
+                action=z12, last_action=z12, joint_vel=z12, last_joint_vel=z12, joint_dev=z12, air_time=z4,
+                first_contact=z4.astype(bool), contact=np.ones((n, 4), bool), foot_vel=np.zeros((n, 4, 3)),
+                foot_height=np.full((n, 4), 0.2))
+    base.update(over)
+    return task.RewardInputs(**base)
+
+
+def test_reward_perfect_standing_and_known_terms():
+    t = task.reward_terms(R, E, _inputs(), np)
+    assert t["tracking_lin_vel"][0] == pytest.approx(R.tracking_lin_vel)
+    assert t["tracking_ang_vel"][0] == pytest.approx(R.tracking_ang_vel)
+    others = [k for k in t if not k.startswith("tracking")]
+    assert all(abs(t[k][0]) < 1e-12 for k in others)
+    # one swing foot 0.04 m high moving at 1 m/s under a walking command: clearance = w (0.10 - 0.04) sqrt(1)
+    fv = np.zeros((1, 4, 3)); fv[0, 0, 0] = 1.0
+    fh = np.full((1, 4), 0.2); fh[0, 0] = 0.04
+    t = task.reward_terms(R, E, _inputs(command=np.array([[0.5, 0.0, 0.0]]), track=np.array([[0.5, 0.0, 0.0]]),
+                                        foot_vel=fv, foot_height=fh, contact=np.zeros((1, 4), bool)), np)
+    assert t["feet_clearance"][0] == pytest.approx(R.feet_clearance * (R.feet_clearance_target - 0.04), rel=1e-6)
+    # the same foot with a zero command costs nothing (stand-still is judged by the pose term)
+    t0 = task.reward_terms(R, E, _inputs(foot_vel=fv, foot_height=fh), np)
+    assert t0["feet_clearance"][0] == 0.0
+    # tracking error of 0.5 m/s: kernel exp(-0.25 / sigma)
+    t = task.reward_terms(R, E, _inputs(command=np.array([[0.5, 0.0, 0.0]])), np)
+    assert t["tracking_lin_vel"][0] == pytest.approx(R.tracking_lin_vel * np.exp(-0.25 / R.tracking_sigma))
+
+
+def test_reward_numpy_equals_jax_on_random_inputs():
+    rng = np.random.default_rng(0)
+    x = _inputs(5)
+    x = x._replace(**{f: rng.normal(size=np.shape(getattr(x, f))) for f in x._fields
+                      if np.asarray(getattr(x, f)).dtype != bool})
+    x = x._replace(contact=rng.random((5, 4)) < 0.5, first_contact=rng.random((5, 4)) < 0.5,
+                   torque_sq=np.abs(x.torque_sq), power=np.abs(x.power))
+    t_np = task.reward_terms(R, E, x, np)
+    t_jx = task.reward_terms(R, E, task.RewardInputs(*[jnp.asarray(v) for v in x]), jnp)
+    for k in t_np:
+        np.testing.assert_allclose(np.asarray(t_jx[k]), t_np[k], rtol=2e-5, atol=1e-6, err_msg=k)
+
+
+def test_step_reward_clips_and_penalises_falls():
+    terms = {"a": np.array([-1.0, 2.0, 2.0]), "b": np.array([0.0, 0.0, np.nan])}
+    finite = np.array([True, True, False])
+    fell = np.array([False, True, True])
+    r = task.step_reward(terms, finite, fell, R, 0.02)
+    np.testing.assert_allclose(r, [0.0, 0.04 + R.termination, R.termination])
+
+
+def test_fall_test_tilt_height_and_nan():
+    def grav(tilt_deg):
+        a = np.deg2rad(tilt_deg)
+        return np.array([np.sin(a), 0.0, -np.cos(a)])
+    g = np.stack([grav(50), grav(70), grav(0), grav(0)])
+    h = np.array([0.25, 0.25, 0.10, 0.25])
+    finite = np.array([True, True, True, False])
+    np.testing.assert_array_equal(task.has_fallen(g, h, finite, E), [False, True, True, True])
+
+
+def test_curriculum_promote_demote_and_wrap():
+    lvl = np.array([2, 2, 2, 9, 4])
+    timeout = np.array([True, True, False, True, False])
+    fell = np.array([False, False, True, False, False])
+    done = np.array([True, True, True, True, False])
+    score = np.array([0.9, 0.5, 0.9, 0.9, 0.1])
+    new = task.next_level(lvl, timeout, fell, done, score, np.array([0.0, 0.0, 0.0, 0.55, 0.0]), CC, 10)
+    np.testing.assert_array_equal(new, [3, 2, 1, 5, 4])  # up, stay, down (fell), past the top -> random 5, running
+
+
+def test_spawn_on_flat_and_sloped_ground():
+    home = np.array([0, 0, 0.27, 1, 0, 0, 0] + spec.DEFAULT_POSE.tolist())
+    flat = np.zeros((41, 41), np.float32)
+    q = task.spawn_qpos(home, np.array([[0.0, 0.0]]), np.full((1, 2), 0.5), np.array([0.5]), np.full((1, 12), 0.5),
+                        flat, (-2.0, -2.0), 0.1, E)
+    assert q.shape == (1, 19)
+    assert q[0, 2] == pytest.approx(0.27 + E.spawn_clearance)
+    np.testing.assert_allclose(q[0, 3:7], [1, 0, 0, 0], atol=1e-6)  # yaw 0 at u = 0.5
+    np.testing.assert_allclose(q[0, 7:], spec.DEFAULT_POSE, atol=1e-6)
+    # ground rising 0.5 m per m in x: the front feet (x = +0.25) decide the height
+    xs = -2.0 + 0.1 * np.arange(41)
+    slope = np.tile(0.5 * xs, (41, 1)).astype(np.float32)
+    q = task.spawn_qpos(home, np.array([[0.0, 0.0]]), np.full((1, 2), 0.5), np.array([0.5]), np.full((1, 12), 0.5),
+                        slope, (-2.0, -2.0), 0.1, E)
+    assert q[0, 2] == pytest.approx(0.27 + 0.125 + E.spawn_clearance, abs=1e-5)
+
+
+def test_push_interval_and_noise_vector():
+    rc = RandomizationConfig()
+    steps = task.push_interval_steps(np.array([0.0, 1.0]), rc, 0.02)
+    np.testing.assert_array_equal(steps, [round(rc.push_interval_s[0] / 0.02), round(rc.push_interval_s[1] / 0.02)])
+    v = task.noise_scale_vector(dataclasses.replace(rc, noise_joint_pos=0.07))
+    assert v.shape == (spec.OBS_DIM,)
+    assert np.all(v[slice(*spec.OBS_LAYOUT["joint_pos"])] == np.float32(0.07))
+    assert np.all(v[slice(*spec.OBS_LAYOUT["command"])] == 0.0)  # commands are not noised
