@@ -170,8 +170,11 @@ def run_mission(config: MissionConfig = MissionConfig(), progress: bool = True, 
             # a fall is reported and counted; the scout is stood up at its last reached target and goes on
             info = env.recover_from_fall()
         while env.decision.done and env.decision.reason == "unreachable" and rescues < config.max_rescues:
-            rescues += 1  # enclosed (no frontier reachable): stood up at the last reached target, counted
+            # enclosed (no frontier reachable): stood up at the last safe reached target, counted
             info, recovered = env.recover_from_trap(), True
+            if not info["rescued"]:
+                break  # no safe pose to stand it up at: the mission ends "unreachable"
+            rescues += 1
         if recovered:
             term = env.decision.done and env.decision.reason != "time_budget"
             trunc = env.decision.done and env.decision.reason == "time_budget"

@@ -121,7 +121,18 @@ def test_rescue_from_a_trap_tries_safe_poses_until_a_frontier_is_reachable(terra
             env.decision = dataclasses.replace(env.decision, done=True, reason="unreachable")
 
     env._decide = decide_trapped_at_first_pose
-    env.recover_from_trap()
-    assert len(calls) == 2 and env.decision.reason != "unreachable"
+    info = env.recover_from_trap()
+    assert info["rescued"] and len(calls) == 2 and env.decision.reason != "unreachable"
     np.testing.assert_allclose(calls[0], poses[0][:2], atol=1e-9)
     np.testing.assert_allclose(env.pose()[:2], poses[1][:2], atol=1e-9)
+
+
+def test_rescue_without_a_safe_pose_moves_nothing_and_says_so(terrain):
+    env, _ = explored(terrain, 4)
+    env.config = dataclasses.replace(env.config, safe_pose_max_cost=-1.0)  # no cell is cheap enough
+    before = env.pose()[:2].copy()
+    n_black = len(env.explorer.blacklist)
+    info = env.recover_from_trap()
+    assert info["rescued"] is False
+    np.testing.assert_allclose(env.pose()[:2], before)
+    assert len(env.explorer.blacklist) == n_black + 1  # the trap disc is still blacklisted

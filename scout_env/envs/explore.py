@@ -310,19 +310,23 @@ class ScoutExploreEnv(gym.Env):
         """The robot is enclosed (decision "unreachable", e.g. in a crater whose walls are lethal):
         stand it up at the most recent of `safe_poses()` from which a frontier is reachable again
         (up to `max_tries` of them; the mission counts it as one rescue) and decide from there.
-        Frontier cells within `trap_blacklist_radius_m` of the trap are no targets any more."""
+        Frontier cells within `trap_blacklist_radius_m` of the trap are no targets any more.
+        The step info's "rescued" says whether the scout was stood up anywhere: False when no safe
+        pose has C_nav <= `safe_pose_max_cost` (the scout stays where it is, still trapped)."""
         x, y = (float(v) for v in self.pose()[:2])
         self.explorer.blacklist.append((x, y, self.config.trap_blacklist_radius_m))
         cost, gm = self.costmap(), self.global_map
+        rescued = False
         for pose in self.safe_poses()[:max_tries]:
             i, j = world_to_cell(pose[:2], gm.origin, gm.resolution)
             if cost[i, j] > self.config.safe_pose_max_cost:
                 continue  # e.g. a target reached on a crater rim: the scout would slide back in
             self.respawn(pose)
+            rescued = True
             self._decide()
             if self.decision.reason != "unreachable":
                 break
-        return self._step_info(None)
+        return {**self._step_info(None), "rescued": rescued}
 
     def respawn(self, pose=None) -> None:
         """Stand the scout up at `pose` (x, y, yaw), by default `safe_pose()`."""
