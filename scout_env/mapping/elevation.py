@@ -41,15 +41,25 @@ def fuse_height(h_prev, var_prev, z_p, var_p):
     return (var_p * h_prev + var_prev * z_p) / s, var_prev * var_p / s
 
 
+def vector_norm(v: np.ndarray) -> float:
+    """np.linalg.norm of a float vector (the same dot product), without its ~1 us of dispatch."""
+    v = v.ravel(order="K")
+    return math.sqrt(v.dot(v))
+
+
 def quat_wxyz_to_matrix(q) -> np.ndarray:
     """Rotation matrix of a unit quaternion (w, x, y, z) (MuJoCo order)."""
     q = np.asarray(q, dtype=np.float64)
-    if q.shape != (4,) or not np.all(np.isfinite(q)):
+    if q.shape != (4,):
         raise ValueError(f"quaternion must be 4 finite numbers (w, x, y, z), got {q!r}")
-    n = np.linalg.norm(q)
+    # twice per control step: Python floats and math, the same IEEE arithmetic as numpy's, less overhead
+    w, x, y, z = q.tolist()
+    if not (math.isfinite(w) and math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+        raise ValueError(f"quaternion must be 4 finite numbers (w, x, y, z), got {q!r}")
+    n = vector_norm(q)
     if abs(n - 1.0) > 1e-3:
         raise ValueError(f"quaternion must be unit length, got norm {n}")
-    w, x, y, z = (q / n).tolist()  # Python floats: the same IEEE arithmetic, without numpy scalar overhead
+    w, x, y, z = w / n, x / n, y / n, z / n
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],

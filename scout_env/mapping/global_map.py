@@ -132,13 +132,17 @@ def _distinct_cells_under(xy, x0, y0, res):
 def _update_cells_under_kernel(xy, x0, y0, res, layers, counts, values, tally):
     """update_cells_under in one call: the distinct cells of the points, then eq. 15 of
     values[m] (one scalar per layer) at each of them in layers[m]. tally[m] = (done,
-    non-finite, off-map) counts. Returns (rows, cols, all points finite)."""
+    non-finite, off-map) counts. Returns (number of distinct cells, their row min, row max,
+    col min, col max, all points finite); the bounds are 0 without cells."""
     rows, cols, finite = _distinct_cells_under(xy, x0, y0, res)
     if finite:
         for m in range(len(layers)):
             for k in range(rows.shape[0]):
                 tally[m, _mean_update_one(layers[m], counts[m], rows[k], cols[k], values[m])] += 1
-    return rows, cols, finite
+    n = rows.shape[0]
+    if n == 0:
+        return 0, 0, 0, 0, 0, finite
+    return n, rows.min(), rows.max(), cols.min(), cols.max(), finite
 
 
 @numba.njit(cache=True, nogil=True)
@@ -212,6 +216,7 @@ class GlobalGridMap:
         self._cost_u8 = None
         # `observed` (elevation count > 0), kept where elevation counts grow; None = rebuild from the counts
         self._observed = None
+        self._kernel_args = {}  # layer names -> their arrays for the kernels (see _kernel_layers)
 
     # --- storage --------------------------------------------------------------------------
     @property
@@ -370,25 +375,39 @@ class GlobalGridMap:
         xy = np.ascontiguousarray(xy, dtype=np.float64)
         if xy.ndim != 2 or xy.shape[1] != 2:
             raise ValueError(f"xy must have shape (N, 2), got {xy.shape}")
-        names = list(values)
-        layers = tuple(self._layer(n) for n in names)
+        names = tuple(values)
+        layers, counts = self._kernel_layers(names)
         tally = np.zeros((len(names), 3), np.int64)
-        rows, cols, finite = _update_cells_under_kernel(
-            xy, self.origin[0], self.origin[1], self.resolution, layers, tuple(self._counts[n] for n in names),
-            np.array([values[n] for n in names], dtype=np.float64), tally)
+        n, r_lo, r_hi, c_lo, c_hi, finite = _update_cells_under_kernel(
+            xy, self.origin[0], self.origin[1], self.resolution, layers, counts,
+            np.array(list(values.values()), dtype=np.float64), tally)
         if not finite:
             raise ValueError("grid_index got non-finite coordinates")
         if "elevation" in values:
             self._observed = None
         if "cost_nav" in values:
             self._cost_u8 = None
-        stats = {n: LayerUpdateStats(n_values=int(rows.size), n_nonfinite=int(t[1]), n_off_map=int(t[2]),
-                                     n_cells=int(t[0])) for n, t in zip(names, tally)}
-        if rows.size == 0:
+        stats = {name: LayerUpdateStats(n, nonfinite, off_map, done)
+                 for name, (done, nonfinite, off_map) in zip(names, tally.tolist())}
+        if n == 0:
             return stats, None
-        r0, r1 = max(int(rows.min()), 0), min(int(rows.max()) + 1, self.shape[0])
-        c0, c1 = max(int(cols.min()), 0), min(int(cols.max()) + 1, self.shape[1])
+        r0, r1 = max(r_lo, 0), min(r_hi + 1, self.shape[0])
+        c0, c1 = max(c_lo, 0), min(c_hi + 1, self.shape[1])
         return stats, ((slice(r0, r1), slice(c0, c1)) if r1 > r0 and c1 > c0 else None)
+
+    def _kernel_layers(self, names: tuple) -> tuple[tuple, tuple]:
+        """(layer arrays, count arrays) of `names` for the numba kernels, derived layers refreshed.
+
+        Cached per names: the arrays are made once in __init__ and only written into since
+        (building the tuples was a fifth of update_cells_under's per-step cost)."""
+        hit = self._kernel_args.get(names)
+        if hit is None:
+            hit = self._kernel_args[names] = (tuple(self._layer(n) for n in names),
+                                              tuple(self._counts[n] for n in names),
+                                              any(n in DERIVED_LAYERS for n in names))
+        elif hit[2]:
+            self._refresh_stale()  # what _layer does for a derived layer
+        return hit[0], hit[1]
 
     def merge_local(self, local_layers: dict, local_origin, local_resolution: float,
                     mask=None) -> dict[str, LayerUpdateStats]:
@@ -442,7 +461,7 @@ class GlobalGridMap:
         """
         r, c = window
         box = [r.start, r.stop, c.start, c.stop]
-        if self._stale is not None and self._stale[0] != config:
+        if self._stale is not None and self._stale[0] is not config and self._stale[0] != config:
             self._refresh_stale()
         if self._stale is None:
             self._stale = (config, box)

@@ -27,7 +27,7 @@ import numba
 import numpy as np
 
 from .config import ProprioConfig
-from .elevation import quat_wxyz_to_matrix
+from .elevation import quat_wxyz_to_matrix, vector_norm
 
 N_FEET = 4
 N_JOINTS = 12
@@ -399,30 +399,44 @@ class ProprioSample:
                    mass=info.get("mass"))
 
     def __post_init__(self):
-        g = np.asarray(self.gravity, dtype=np.float64)
-        if g.ndim == 0:
-            if not (np.isfinite(g) and g > 0):
+        g = self.gravity
+        if type(g) is float:  # the usual magnitude from info: no array round trip
+            if not (math.isfinite(g) and g > 0):
                 raise ValueError(f"gravity magnitude must be > 0 m/s^2, got {self.gravity}")
-            self.gravity = np.array([0.0, 0.0, -float(g)])
-        shapes = {"joint_vel": (N_JOINTS,), "joint_torque": (N_JOINTS,), "foot_pos_world": (N_FEET, 3),
-                  "foot_vel_world": (N_FEET, 3), "foot_contact": (N_FEET,), "qpos": (7 + N_JOINTS,),
-                  "qvel": (6 + N_JOINTS,), "qacc": (6 + N_JOINTS,), "gravity": (3,)}
-        for name, shape in shapes.items():
-            dtype = bool if name == "foot_contact" else np.float64
-            a = np.asarray(getattr(self, name), dtype=dtype)
+            self.gravity = np.array([0.0, 0.0, -g])
+        else:
+            g = np.asarray(g, dtype=np.float64)
+            if g.ndim == 0:
+                if not (np.isfinite(g) and g > 0):
+                    raise ValueError(f"gravity magnitude must be > 0 m/s^2, got {self.gravity}")
+                self.gravity = np.array([0.0, 0.0, -float(g)])
+        for name, (shape, dtype) in _SAMPLE_FIELDS.items():
+            a = getattr(self, name)
+            if not (type(a) is np.ndarray and a.dtype is dtype):  # already what np.asarray would return
+                a = np.asarray(a, dtype=dtype)
+                setattr(self, name, a)
             if a.shape != shape:
                 raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
-            setattr(self, name, a)
-        floats = [n for n in shapes if n != "foot_contact"]
-        if not np.isfinite(np.concatenate([getattr(self, n).ravel() for n in floats])).all():  # one check per sample
-            name = next(n for n in floats if not np.isfinite(getattr(self, n)).all())
+        floats = [getattr(self, n) for n in _SAMPLE_FLOATS]
+        if not np.isfinite(np.concatenate(floats, axis=None)).all():  # one check per sample
+            name = next(n for n, a in zip(_SAMPLE_FLOATS, floats) if not np.isfinite(a).all())
             raise ValueError(f"{name} must be finite, got {getattr(self, name)}")
-        if not (np.isfinite(self.dt) and self.dt > 0):
+        dt = self.dt
+        if not ((math.isfinite(dt) if type(dt) is float else np.isfinite(dt)) and dt > 0):
             raise ValueError(f"dt must be > 0 s, got {self.dt}")
         if self.mass is not None and not self.mass > 0:
             raise ValueError(f"mass must be > 0 kg, got {self.mass}")
-        if not np.linalg.norm(self.gravity) > 0:
+        if not vector_norm(self.gravity) > 0:
             raise ValueError("gravity must be a non-zero vector")
+
+
+# ProprioSample's array fields: shape and dtype (np.asarray's dtype objects, compared by identity)
+_SAMPLE_FIELDS = {"joint_vel": ((N_JOINTS,), np.dtype(np.float64)), "joint_torque": ((N_JOINTS,), np.dtype(np.float64)),
+                  "foot_pos_world": ((N_FEET, 3), np.dtype(np.float64)), "foot_vel_world": ((N_FEET, 3), np.dtype(np.float64)),
+                  "foot_contact": ((N_FEET,), np.dtype(bool)), "qpos": ((7 + N_JOINTS,), np.dtype(np.float64)),
+                  "qvel": ((6 + N_JOINTS,), np.dtype(np.float64)), "qacc": ((6 + N_JOINTS,), np.dtype(np.float64)),
+                  "gravity": ((3,), np.dtype(np.float64))}
+_SAMPLE_FLOATS = tuple(n for n in _SAMPLE_FIELDS if n != "foot_contact")
 
 
 @dataclass
@@ -503,10 +517,10 @@ class ProprioceptiveEstimator:
         # CoT (eq. 6) over a sliding window and in total
         power = float(joint_power(s.joint_torque, s.joint_vel, cfg.cot_power))
         base_xy = s.qpos[:2].copy()
-        dist = 0.0 if self._prev_base_xy is None else float(np.linalg.norm(base_xy - self._prev_base_xy))
+        dist = 0.0 if self._prev_base_xy is None else vector_norm(base_xy - self._prev_base_xy)
         self._prev_base_xy = base_xy
         mass = s.mass if s.mass is not None else self.model_mass
-        g = float(np.linalg.norm(s.gravity))
+        g = vector_norm(s.gravity)
         energy = power * s.dt
         self._window.append((self.time, energy, dist))
         self._win_energy += energy
