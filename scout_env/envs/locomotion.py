@@ -26,6 +26,9 @@ OBS_LAYOUT = {  # name -> (start, stop) in the flat observation vector
     "joint_vel": (21, 33), "joint_torque": (33, 45), "foot_contact": (45, 49), "command": (49, 52),
 }
 OBS_DIM = 52
+_DOWN = np.array([0.0, 0.0, -1.0])  # gravity direction in the world
+_DOWN.flags.writeable = False
+_SITE = mujoco.mjtObj.mjOBJ_SITE
 
 
 @dataclass(frozen=True)
@@ -41,11 +44,19 @@ class LocomotionConfig:
     depth: DepthSensorConfig = field(default_factory=DepthSensorConfig)
 
 
+# check_command's tolerant default limits, as Python floats of numpy's arithmetic on the limit arrays
+_DEFAULT_BOUNDS = ((COMMAND_LOW - 1e-6).tolist(), (COMMAND_HIGH + 1e-6).tolist())
+
+
 def check_command(command, low=COMMAND_LOW, high=COMMAND_HIGH) -> np.ndarray:
     """Validate a (vx, vy, wz) command; raise ValueError naming the bad value and the limits."""
     c = np.asarray(command, dtype=np.float64).reshape(-1)
     if c.shape != (3,):
         raise ValueError(f"command {command!r}: expected 3 values (vx, vy, wz)")
+    if low is COMMAND_LOW and high is COMMAND_HIGH:  # every control step: one test in Python floats
+        (vx, vy, wz), (lx, ly, lw), (hx, hy, hw) = c.tolist(), *_DEFAULT_BOUNDS
+        if lx <= vx <= hx and ly <= vy <= hy and lw <= wz <= hw:  # False for NaN and inf as well
+            return c
     if not np.all(np.isfinite(c)):
         raise ValueError(f"command {c.tolist()} contains NaN/inf; limits are low={low.tolist()} high={high.tolist()}")
     bad = (c < low - 1e-6) | (c > high + 1e-6)
@@ -131,7 +142,9 @@ class ScoutLocomotionEnv(gym.Env):
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float32)
         self._command = np.zeros(3)
         self._step_count = 0
-        self._vel = np.zeros(6)
+        self._feet_ids = self._feet.tolist()
+        self._foot_vel6 = np.zeros((len(self._feet_ids), 6))
+        self._power = np.zeros(self.model.nu)
 
     # --- reset -----------------------------------------------------------------------------
     def _random_pose(self) -> tuple[float, float, float]:
@@ -190,25 +203,28 @@ class ScoutLocomotionEnv(gym.Env):
         self._command = check_command(action)
         m, d = self.model, self.data
         d.ctrl[:] = self.controller.compute(m, d, self._command)
-        xy0 = d.qpos[:2].copy()
+        x0, y0 = d.qpos[:2].tolist()
         energy = 0.0
         dt, tau, qvel = m.opt.timestep, d.actuator_force, d.qvel[6:]  # views: updated in place by mj_step
+        power = self._power  # scratch for |tau qdot|: no temporaries per physics step
         for _ in range(self.n_substeps):
             mujoco.mj_step(m, d)
             # eq. 6 integrand, sum_k |tau_k qdot_k|, integrated at the physics rate
-            energy += float(np.abs(tau * qvel).sum()) * dt
+            energy += float(np.add.reduce(np.abs(np.multiply(tau, qvel, out=power), out=power))) * dt
         self._step_count += 1
-        distance = float(np.hypot(*(d.qpos[:2] - xy0)))
+        x1, y1 = d.qpos[:2].tolist()
+        distance = float(np.hypot(x1 - x0, y1 - y0))
         fallen = self._fallen()
         r = self.proprio.read(d)  # once per step: the contact-force loop is on the hot path
-        v_yaw = self._base_velocity_yaw_frame()  # shared by the reward and the info
+        yaw = yaw_of(d.qpos[3:7])
+        v_yaw = self._base_velocity_yaw_frame(yaw)  # shared by the reward and the info
         info = self._info(r, energy, distance, sensor_frame=self._step_count % self._depth_every == 0, fallen=fallen,
-                          v_yaw=v_yaw)
+                          v_yaw=v_yaw, yaw=yaw)
         return self._obs(r), self._reward(v_yaw), fallen, False, info
 
     def _fallen(self) -> bool:
         x, y = self.data.qpos[:2].tolist()
-        if not bool(self.terrain.contains(x, y)):
+        if not self.terrain.contains_point(x, y):
             return True  # walked off the DEM
         return fall_reason(self.model, self.data, self._fall_geoms, self.config.fall_tilt_deg) is not None
 
@@ -220,33 +236,35 @@ class ScoutLocomotionEnv(gym.Env):
         ew = float(self.data.qvel[5]) - cw
         return float(np.exp(-err_v / 0.25) + 0.5 * np.exp(-ew ** 2 / 0.25))  # ** as before: C pow, not x * x
 
-    def _base_velocity_yaw_frame(self) -> np.ndarray:
-        yaw = yaw_of(self.data.qpos[3:7])
+    def _base_velocity_yaw_frame(self, yaw: float | None = None) -> np.ndarray:
+        yaw = yaw_of(self.data.qpos[3:7]) if yaw is None else yaw
         c, s = float(np.cos(yaw)), float(np.sin(yaw))
         vx, vy, vz = self.data.qvel[0:3].tolist()
         return np.array([c * vx + s * vy, -s * vx + c * vy, vz])
 
     def _obs(self, r) -> np.ndarray:
         R = self.data.xmat[1].reshape(3, 3)
-        obs = np.concatenate([r.gyro, r.accelerometer, R.T @ np.array([0.0, 0.0, -1.0]), r.joint_pos, r.joint_vel,
+        obs = np.concatenate([r.gyro, r.accelerometer, R.T @ _DOWN, r.joint_pos, r.joint_vel,
                               r.joint_torque, r.foot_contact.astype(np.float64), self._command])
         return obs.astype(np.float32)
 
-    def _info(self, r, energy: float, distance: float, sensor_frame: bool, fallen: bool, v_yaw=None) -> dict:
+    def _info(self, r, energy: float, distance: float, sensor_frame: bool, fallen: bool, v_yaw=None,
+              yaw: float | None = None) -> dict:
         m, d = self.model, self.data
-        foot_vel = np.zeros((4, 3))
-        for k, sid in enumerate(self._feet):
-            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, sid, self._vel, 0)
-            foot_vel[k] = self._vel[3:]
+        vel = self._foot_vel6  # (4, 6) rows (angular, linear), written in place by MuJoCo
+        for k, sid in enumerate(self._feet_ids):
+            mujoco.mj_objectVelocity(m, d, _SITE, sid, vel[k], 0)
+        foot_vel = vel[:, 3:].copy()
         info = {
             "sim_time": float(d.time),
-            "base_pos": d.qpos[:3].copy(), "base_quat": d.qpos[3:7].copy(), "base_yaw": yaw_of(d.qpos[3:7]),
+            "base_pos": d.qpos[:3].copy(), "base_quat": d.qpos[3:7].copy(),
+            "base_yaw": yaw_of(d.qpos[3:7]) if yaw is None else yaw,
             "base_lin_vel": d.qvel[:3].copy(), "base_ang_vel": d.qvel[3:6].copy(),
             "base_vel_yaw_frame": self._base_velocity_yaw_frame() if v_yaw is None else v_yaw.copy(),
             "com_pos": d.subtree_com[1].copy(),
             "qpos": d.qpos.copy(), "qvel": d.qvel.copy(), "qacc": d.qacc.copy(),
             "joint_pos": r.joint_pos, "joint_vel": r.joint_vel, "joint_torque": r.joint_torque,
-            "foot_pos": d.site_xpos[self._feet].copy(), "foot_vel": foot_vel,
+            "foot_pos": d.site_xpos[self._feet], "foot_vel": foot_vel,  # fancy indexing copies
             "foot_force": r.foot_force, "foot_contact": r.foot_contact,
             "command": self._command.copy(), "energy_abs_J": energy, "distance_m": distance,
             "mass": self.mass, "gravity": self.gravity, "fallen": fallen,

@@ -43,16 +43,21 @@ class ProprioSensors:
     def foot_forces(self, data: mujoco.MjData) -> np.ndarray:
         """(4, 3) world-frame contact force on each foot (summed over its contacts)."""
         out = np.zeros((4, 3))
-        if data.ncon == 0:
+        ncon = data.ncon
+        if ncon == 0:
             return out
-        feet = self._foot_of_geom[data.contact.geom[: data.ncon]]  # (ncon, 2); the other contacts are skipped at once
+        contact = data.contact  # one binding lookup per step, not one per contact
+        feet = self._foot_of_geom[contact.geom[:ncon]]  # (ncon, 2); the other contacts are skipped at once
+        frames = contact.frame
         for c in np.flatnonzero((feet >= 0).any(axis=1)).tolist():
             mujoco.mj_contactForce(self.model, data, c, self._wrench)
-            frame = data.contact.frame[c]
-            for k, sign in ((feet[c, 0], -1.0), (feet[c, 1], 1.0)):
-                if k >= 0:
-                    # contact frame rows are (normal, t1, t2); the force acts on geom2, -force on geom1
-                    out[k] += sign * (frame.reshape(3, 3).T @ self._wrench[:3])
+            # contact frame rows are (normal, t1, t2); the force acts on geom2, -force on geom1
+            force = frames[c].reshape(3, 3).T @ self._wrench[:3]
+            k1, k2 = feet[c].tolist()
+            if k1 >= 0:
+                out[k1] -= force
+            if k2 >= 0:
+                out[k2] += force
         return out
 
     def read(self, data: mujoco.MjData) -> ProprioReading:

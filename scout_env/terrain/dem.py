@@ -64,6 +64,16 @@ class Terrain:
         return ((x >= xmin - _EDGE_TOL) & (x <= xmax + _EDGE_TOL)
                 & (y >= ymin - _EDGE_TOL) & (y <= ymax + _EDGE_TOL))
 
+    def contains_point(self, x: float, y: float) -> bool:
+        """contains() of one point, in Python floats (the fall test runs it every control step)."""
+        xmin, xmax, ymin, ymax = self._contains_bounds
+        return xmin <= x <= xmax and ymin <= y <= ymax
+
+    @cached_property
+    def _contains_bounds(self) -> tuple[float, float, float, float]:
+        xmin, xmax, ymin, ymax = self.extent
+        return (float(xmin - _EDGE_TOL), float(xmax + _EDGE_TOL), float(ymin - _EDGE_TOL), float(ymax + _EDGE_TOL))
+
     def _cell_coords(self, x, y):
         x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
         inside = self.contains(x, y)
