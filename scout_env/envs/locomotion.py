@@ -98,11 +98,11 @@ def fall_reason(model, data, body_geoms: np.ndarray,
     if data.xmat[1, 8] < _cos_deg(max_tilt_deg):  # R[2, 2]: z of the base z axis
         return "tilt"
     if data.ncon:
-        g = data.contact.geom[: data.ncon]
-        world = model.geom_bodyid[g] == 0
-        mine = (g[..., None] == body_geoms).any(-1)  # a handful of ids: cheaper than np.isin's sort
-        if ((mine[:, 0] & world[:, 1]) | (mine[:, 1] & world[:, 0])).any():
-            return "body contact"
+        # a handful of contacts every control step: Python ints beat numpy's per-call overhead
+        mine, body = set(body_geoms.tolist()), model.geom_bodyid
+        for g1, g2 in data.contact.geom[: data.ncon].tolist():
+            if (g1 in mine and body[g2] == 0) or (g2 in mine and body[g1] == 0):
+                return "body contact"
     return None
 
 

@@ -42,23 +42,32 @@ class ProprioSensors:
 
     def foot_forces(self, data: mujoco.MjData) -> np.ndarray:
         """(4, 3) world-frame contact force on each foot (summed over its contacts)."""
-        out = np.zeros((4, 3))
         ncon = data.ncon
         if ncon == 0:
-            return out
+            return np.zeros((4, 3))
         contact = data.contact  # one binding lookup per step, not one per contact
-        feet = self._foot_of_geom[contact.geom[:ncon]]  # (ncon, 2); the other contacts are skipped at once
-        frames = contact.frame
-        for c in np.flatnonzero((feet >= 0).any(axis=1)).tolist():
-            mujoco.mj_contactForce(self.model, data, c, self._wrench)
-            # contact frame rows are (normal, t1, t2); the force acts on geom2, -force on geom1
-            force = frames[c].reshape(3, 3).T @ self._wrench[:3]
-            k1, k2 = feet[c].tolist()
+        # (foot of geom1, foot of geom2) of the contacts touching a foot; -1 = not a foot
+        pairs = self._foot_of_geom[contact.geom[:ncon]].tolist()
+        mine = [c for c, (k1, k2) in enumerate(pairs) if k1 >= 0 or k2 >= 0]
+        if not mine:
+            return np.zeros((4, 3))
+        wrench = np.empty((len(mine), 6))
+        for row, c in enumerate(mine):
+            mujoco.mj_contactForce(self.model, data, c, wrench[row])
+        # contact frame rows are (normal, t1, t2): world force = frame^T f, for all contacts in one
+        # stacked matmul (the same BLAS product per contact as one matmul each, bit for bit)
+        frames = contact.frame[mine].reshape(-1, 3, 3)
+        force = np.matmul(frames.transpose(0, 2, 1), wrench[:, :3, None])[..., 0].tolist()
+        # sums in contact order, as Python floats (the same IEEE additions as numpy's on rows):
+        # the force acts on geom2, -force on geom1
+        out = [[0.0, 0.0, 0.0] for _ in range(4)]
+        for c, f in zip(mine, force):
+            k1, k2 = pairs[c]
             if k1 >= 0:
-                out[k1] -= force
+                out[k1] = [a - b for a, b in zip(out[k1], f)]
             if k2 >= 0:
-                out[k2] += force
-        return out
+                out[k2] = [a + b for a, b in zip(out[k2], f)]
+        return np.array(out)
 
     def read(self, data: mujoco.MjData) -> ProprioReading:
         s = data.sensordata
