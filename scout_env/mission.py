@@ -76,10 +76,11 @@ class _Recorder:
         self.control_dt = control_dt
         self.period = period_s
         self.rows = []
-        self.energy = np.zeros(3)
-        self.distance = np.zeros(3)
-        self.time = np.zeros(3)
-        self.steps = np.zeros(3, int)
+        # per stage; Python numbers: the per-step += on numpy elements cost more than the sums
+        self.energy = [0.0] * 3
+        self.distance = [0.0] * 3
+        self.time = [0.0] * 3
+        self.steps = [0] * 3
         self.v_max_seen = 0.0
         self._next = 0.0
         self._window = collections.deque()  # (t, energy, distance) over the last 10 s

@@ -255,14 +255,15 @@ class ScoutLocomotionEnv(gym.Env):
         for k, sid in enumerate(self._feet_ids):
             mujoco.mj_objectVelocity(m, d, _SITE, sid, vel[k], 0)
         foot_vel = vel[:, 3:].copy()
+        qpos, qvel = d.qpos, d.qvel  # each attribute read builds a new view
         info = {
             "sim_time": float(d.time),
-            "base_pos": d.qpos[:3].copy(), "base_quat": d.qpos[3:7].copy(),
-            "base_yaw": yaw_of(d.qpos[3:7]) if yaw is None else yaw,
-            "base_lin_vel": d.qvel[:3].copy(), "base_ang_vel": d.qvel[3:6].copy(),
+            "base_pos": qpos[:3].copy(), "base_quat": qpos[3:7].copy(),
+            "base_yaw": yaw_of(qpos[3:7]) if yaw is None else yaw,
+            "base_lin_vel": qvel[:3].copy(), "base_ang_vel": qvel[3:6].copy(),
             "base_vel_yaw_frame": self._base_velocity_yaw_frame() if v_yaw is None else v_yaw.copy(),
             "com_pos": d.subtree_com[1].copy(),
-            "qpos": d.qpos.copy(), "qvel": d.qvel.copy(), "qacc": d.qacc.copy(),
+            "qpos": qpos.copy(), "qvel": qvel.copy(), "qacc": d.qacc.copy(),
             "joint_pos": r.joint_pos, "joint_vel": r.joint_vel, "joint_torque": r.joint_torque,
             "foot_pos": d.site_xpos[self._feet], "foot_vel": foot_vel,  # fancy indexing copies
             "foot_force": r.foot_force, "foot_contact": r.foot_contact,

@@ -343,13 +343,16 @@ def mujoco_to_pinocchio_state(qpos, qvel, qacc):
     qacc = np.asarray(qacc, dtype=np.float64)
     if qpos.shape != (7 + N_JOINTS,) or qvel.shape != (6 + N_JOINTS,) or qacc.shape != (6 + N_JOINTS,):
         raise ValueError(f"need qpos (19,), qvel (18,), qacc (18,), got {qpos.shape}, {qvel.shape}, {qacc.shape}")
-    rot = quat_wxyz_to_matrix(qpos[3:7])
+    rot_t = quat_wxyz_to_matrix(qpos[3:7]).T
     q = qpos[_PIN_QPOS_ORDER]
-    v_lin = rot.T @ qvel[:3]
-    v = np.concatenate([v_lin, qvel[3:]])
+    # every control step: the small vector sums in Python floats (the same IEEE operations), the
+    # rotations with numpy's matmul as before
+    v = qvel.copy()
+    v[:3] = v_lin = rot_t @ qvel[:3]
     (wx, wy, wz), (vx, vy, vz) = qvel[3:6].tolist(), v_lin.tolist()
-    w_x_v = np.array([wy * vz - wz * vy, wz * vx - wx * vz, wx * vy - wy * vx])
-    a = np.concatenate([rot.T @ qacc[:3] - w_x_v, qacc[3:]])
+    a = qacc.copy()
+    ax, ay, az = (rot_t @ qacc[:3]).tolist()
+    a[:3] = [ax - (wy * vz - wz * vy), ay - (wz * vx - wx * vz), az - (wx * vy - wy * vx)]
     return q, v, a
 
 

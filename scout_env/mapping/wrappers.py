@@ -46,7 +46,7 @@ class PoseEstimateWrapper(gym.Wrapper):
         noise = self.env.unwrapped.np_random.standard_normal(3) * self.noise.std_m if self.noise.std_m > 0 else 0.0
         err = self._drift + noise
         info["pose_estimate"] = (info["base_pos"] + err, quat_wxyz_to_matrix(info["base_quat"]))
-        info["pose_error"] = err.copy()
+        info["pose_error"] = err  # a new array every call (the sum above)
         return info
 
     def reset(self, **kw):

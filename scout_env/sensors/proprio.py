@@ -76,8 +76,8 @@ class ProprioSensors:
             gyro=s[self._gyro:self._gyro + 3].copy(),
             accelerometer=s[self._acc:self._acc + 3].copy(),
             orientation=s[self._quat:self._quat + 4].copy(),
-            joint_pos=data.qpos[self._qadr].copy(),
-            joint_vel=data.qvel[self._vadr].copy(),
+            joint_pos=data.qpos[self._qadr],  # fancy indexing copies
+            joint_vel=data.qvel[self._vadr],
             joint_torque=data.actuator_force.copy(),
             foot_force=force,
             foot_contact=force[:, 2] > CONTACT_FORCE_THRESHOLD,
