@@ -152,6 +152,34 @@ def test_refresh_derived_cost():
     assert m.cost_nav_uint8().tolist() == [[0, 126, 255]]
 
 
+def test_fused_cost_kernel_matches_numpy():
+    """The numba refresh of T_c / C_nav is eqs. 11-12's numpy arithmetic bit for bit, and leaves
+    invalid inputs to the numpy path (which raises)."""
+    from scout_env.mapping.fusion import fused_cost_kernel
+    rng = np.random.default_rng(7)
+    for cfg in (FusionConfig(), FusionConfig(t_p0=0.6, beta_plus=0.5, beta_minus=2.0), FusionConfig(t_p0=0.0)):
+        t_g = rng.random((40, 30)).astype(np.float32)
+        t_p = rng.random((40, 30)).astype(np.float32)
+        t_g[rng.random(t_g.shape) < 0.2] = np.nan
+        t_p[rng.random(t_p.shape) < 0.5] = np.nan
+        t_g.flat[:6], t_p.flat[:6] = [0, 1, 0, 1, 0.5, 1e-30], [0, 1, 1, 0, cfg.t_p0, cfg.t_p0]
+        t_c = combined_traversability(t_g.astype(np.float64), t_p.astype(np.float64), cfg)
+        u8 = cost_from_traversability(t_c)
+        out_c, out_cost, out_u8 = np.empty_like(t_g), np.empty_like(t_g), np.empty(t_g.shape, np.uint8)
+        assert fused_cost_kernel(t_g, t_p, cfg.t_p0, cfg.beta_plus, cfg.beta_minus, out_c, out_cost, out_u8, True)
+        assert out_c.tobytes() == t_c.astype(np.float32).tobytes()
+        np.testing.assert_array_equal(out_u8, u8)
+        assert out_cost.tobytes() == np.where(u8 == 255, np.float32(np.nan), u8.astype(np.float32)).tobytes()
+    for bad in (1.5, -0.1, np.inf):
+        t_p[3, 3] = bad
+        assert not fused_cost_kernel(t_g, t_p, 0.75, 0.25, 1.0, out_c, out_cost, out_u8, False)
+    m = GlobalGridMap(origin=(0.0, 0.0), shape=(1, 2), resolution=0.1)
+    m.update_layer("traversability_geometric", np.array([[0, 0], [0, 1]]), [1.0, 0.5])
+    m["traversability_proprio"][0, 0] = 2.0
+    with pytest.raises(ValueError, match=r"t_p must lie in \[0, 1\]"):
+        m.refresh_derived(FusionConfig())
+
+
 def _filled_map():
     rng = np.random.default_rng(2)
     m = GlobalGridMap(origin=(-3.0, 4.0), shape=(8, 11), resolution=0.1)

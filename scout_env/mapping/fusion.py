@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from .config import FusionConfig
@@ -62,3 +63,41 @@ def cost_from_traversability(t_c) -> np.ndarray:
     c = np.floor(COST_SCALE * (1.0 - np.where(valid, t, 1.0)))
     c = np.minimum(c, COST_MAX_VALID)
     return np.where(valid, c, COST_UNKNOWN).astype(np.uint8)
+
+
+@numba.njit(cache=True, nogil=True)
+def fused_cost_kernel(t_g, t_p, t_p0, beta_plus, beta_minus, t_c_out, cost_out, cost_u8_out, write_u8):
+    """Eqs. 11 and 12 cell by cell on float32 grids, in place: T_c into `t_c_out` (float32), C_nav
+    into `cost_out` (float32, NaN = unknown) and, with `write_u8`, into `cost_u8_out` (uint8).
+
+    combined_traversability and cost_from_traversability's float64 arithmetic, in the same order,
+    without their ~10 window-sized temporaries (tests check it against them bit for bit).
+    Returns False, writing nothing, when an input lies outside [0, 1] or is inf: the numpy
+    functions then raise the error.
+    """
+    n_r, n_c = t_g.shape
+    for i in range(n_r):
+        for j in range(n_c):
+            g, p = np.float64(t_g[i, j]), np.float64(t_p[i, j])
+            if np.isinf(g) or np.isinf(p) or g < 0.0 or g > 1.0 or p < 0.0 or p > 1.0:
+                return False
+    for i in range(n_r):
+        for j in range(n_c):
+            g, p = np.float64(t_g[i, j]), np.float64(t_p[i, j])
+            t_c = g
+            if np.isfinite(p):
+                v = g + beta_plus * max(p - t_p0, 0.0) - beta_minus * max(t_p0 - p, 0.0)
+                if not np.isnan(v):  # np.clip(v, 0, 1)
+                    v = v if v > 0.0 else 0.0
+                    v = v if v < 1.0 else 1.0
+                t_c = v
+            t_c_out[i, j] = np.float32(t_c)
+            if np.isfinite(t_c):
+                code = np.uint8(min(np.floor(COST_SCALE * (1.0 - t_c)), np.float64(COST_MAX_VALID)))
+                cost_out[i, j] = np.float32(code)
+            else:
+                code = np.uint8(COST_UNKNOWN)
+                cost_out[i, j] = np.nan
+            if write_u8:
+                cost_u8_out[i, j] = code
+    return True

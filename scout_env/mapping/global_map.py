@@ -16,7 +16,7 @@ import numba
 import numpy as np
 
 from .config import FusionConfig
-from .fusion import COST_UNKNOWN, combined_traversability, cost_from_traversability
+from .fusion import COST_UNKNOWN, combined_traversability, cost_from_traversability, fused_cost_kernel
 
 LAYERS = (
     "elevation",
@@ -32,6 +32,7 @@ LAYERS = (
 )
 # recomputed from other layers by refresh_derived(), never averaged
 DERIVED_LAYERS = ("traversability_combined", "cost_nav")
+_NO_U8 = np.zeros((0, 0), np.uint8)  # fused_cost_kernel's uint8 output when no costmap is kept
 
 
 def local_to_global(points_local, transform) -> np.ndarray:
@@ -477,6 +478,8 @@ class GlobalGridMap:
 
     def _refresh_now(self, config: FusionConfig, window) -> None:
         win = (slice(None), slice(None)) if window is None else tuple(window)
+        if self._refresh_fused(config, win):
+            return
         t_g = self._layers["traversability_geometric"][win].astype(np.float64)
         t_p = self._layers["traversability_proprio"][win].astype(np.float64)
         t_c = combined_traversability(t_g, t_p, config)
@@ -489,6 +492,23 @@ class GlobalGridMap:
                 self._counts[name][win] = self._counts["traversability_geometric"][win]
         if self._cost_u8 is not None:
             self._cost_u8[win] = cost_u8
+
+    def _refresh_fused(self, config: FusionConfig, win) -> bool:
+        """_refresh_now in one numba pass (several per sensor frame and costmap read); False when
+        a layer it writes is missing or an input is invalid, for the numpy path to handle."""
+        layers = self._layers
+        if not all(n in layers for n in ("traversability_geometric", "traversability_proprio", *DERIVED_LAYERS)):
+            return False
+        u8 = self._cost_u8
+        if not fused_cost_kernel(layers["traversability_geometric"][win], layers["traversability_proprio"][win],
+                                 config.t_p0, config.beta_plus, config.beta_minus,
+                                 layers["traversability_combined"][win], layers["cost_nav"][win],
+                                 _NO_U8 if u8 is None else u8[win], u8 is not None):
+            return False
+        counts = self._counts["traversability_geometric"][win]
+        for name in DERIVED_LAYERS:
+            self._counts[name][win] = counts
+        return True
 
     def window_of_local(self, local_origin, local_shape) -> tuple[slice, slice]:
         """(row slice, col slice) of the global cells a local grid covers (clipped to the map)."""
