@@ -144,7 +144,7 @@ class ScoutLocomotionEnv(gym.Env):
         self._step_count = 0
         self._feet_ids = self._feet.tolist()
         self._foot_vel6 = np.zeros((len(self._feet_ids), 6))
-        self._power = np.zeros(self.model.nu)
+        self._power = np.zeros((self.n_substeps, self.model.nu))
 
     # --- reset -----------------------------------------------------------------------------
     def _random_pose(self) -> tuple[float, float, float]:
@@ -204,13 +204,16 @@ class ScoutLocomotionEnv(gym.Env):
         m, d = self.model, self.data
         d.ctrl[:] = self.controller.compute(m, d, self._command)
         x0, y0 = d.qpos[:2].tolist()
-        energy = 0.0
-        dt, tau, qvel = m.opt.timestep, d.actuator_force, d.qvel[6:]  # views: updated in place by mj_step
-        power = self._power  # scratch for |tau qdot|: no temporaries per physics step
-        for _ in range(self.n_substeps):
+        tau, qvel = d.actuator_force, d.qvel[6:]  # views: updated in place by mj_step
+        power = self._power  # (n_substeps, nu) scratch: tau_k qdot_k after each physics step
+        for row in power:
             mujoco.mj_step(m, d)
-            # eq. 6 integrand, sum_k |tau_k qdot_k|, integrated at the physics rate
-            energy += float(np.add.reduce(np.abs(np.multiply(tau, qvel, out=power), out=power))) * dt
+            np.multiply(tau, qvel, out=row)
+        # eq. 6 integrand, sum_k |tau_k qdot_k|, integrated at the physics rate (row sums: the
+        # same pairwise sums as one reduction per physics step)
+        energy, dt = 0.0, m.opt.timestep
+        for p in np.add.reduce(np.abs(power, out=power), axis=1).tolist():
+            energy += p * dt
         self._step_count += 1
         x1, y1 = d.qpos[:2].tolist()
         distance = float(np.hypot(x1 - x0, y1 - y0))
