@@ -240,7 +240,13 @@ class DepthSensor:
 
     def ranges(self, cam_pos: np.ndarray, cam_rot: np.ndarray) -> np.ndarray:
         """Noise-free hit distances (N,) for a camera at `cam_pos` with rotation `cam_rot` (3x3, camera->world)."""
-        dirs = np.ascontiguousarray(self.rays_camera @ np.asarray(cam_rot, dtype=np.float64).T)
+        return self._ranges(cam_pos, self._world_rays(cam_rot))
+
+    def _world_rays(self, cam_rot) -> np.ndarray:
+        """(N, 3) ray directions in the world frame."""
+        return np.ascontiguousarray(self.rays_camera @ np.asarray(cam_rot, dtype=np.float64).T)
+
+    def _ranges(self, cam_pos, dirs) -> np.ndarray:
         x0, y0 = self.terrain.origin
         return raycast_heightfield(self._heights, float(x0), float(y0), float(self.terrain.resolution),
                                    np.asarray(cam_pos, dtype=np.float64), dirs, self.config.max_range, self._step)
@@ -254,12 +260,15 @@ class DepthSensor:
         """
         cam_pos = np.asarray(cam_pos, dtype=np.float64)
         cam_rot = np.asarray(cam_rot, dtype=np.float64)
-        r = self.ranges(cam_pos, cam_rot)
+        dirs = self._world_rays(cam_rot)
+        r = self._ranges(cam_pos, dirs)
         valid = np.isfinite(r) & (r >= self.config.min_range) & (r <= self.config.max_range)
         r = np.where(valid, r, np.nan)
         if rng is not None:
             r = r + rng.standard_normal(r.shape) * self.config.noise_std(np.nan_to_num(r))
         rays = self.rays_camera if keep_invalid else self.rays_camera[valid]
         r = r if keep_invalid else r[valid]
+        # every ray kept: its world direction is the one just cast (the same product, computed once)
+        world = dirs if keep_invalid else rays @ cam_rot.T
         # depth = range projected on the optical axis (camera x), as a depth image reports it
-        return cam_pos + r[:, None] * (rays @ cam_rot.T), r * rays[:, 0], int((~valid).sum())
+        return cam_pos + r[:, None] * world, r * rays[:, 0], int((~valid).sum())
