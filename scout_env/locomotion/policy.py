@@ -74,7 +74,10 @@ class StanceController:
 
 
 def _elu(x: np.ndarray, alpha: float) -> np.ndarray:
-    return np.where(x > 0, x, alpha * np.expm1(np.minimum(x, 0)))
+    neg = np.expm1(np.minimum(x, 0))
+    if alpha != 1.0:  # 1.0 * y is y exactly: one array operation less for the usual ELU (alpha = 1)
+        neg = alpha * neg
+    return np.where(x > 0, x, neg)
 
 
 _ACTIVATIONS = {
