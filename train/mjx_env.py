@@ -21,13 +21,11 @@ import numpy as np
 from mujoco import mjx
 
 from scout_env.locomotion import spec
-from scout_env.scene import build_spec
 from train import task
 from train.config import TrainConfig
 from train.terrain_tiles import build_curriculum_terrain, height_at, tile_centres
 
-FEET = tuple(f"{leg}_foot" for leg in spec.LEGS)
-PRIVILEGED_DIM = 3 + 1 + 4 + 1 + 1 + 1  # clean lin vel, base height, foot contacts, friction, kp scale, payload
+FEET, PRIVILEGED_DIM = task.FEET, task.PRIVILEGED_DIM
 
 
 class EnvState(NamedTuple):
@@ -56,25 +54,6 @@ class StepOut(NamedTuple):
     log: dict                # scalar means for TensorBoard
 
 
-def training_spec(cfg: TrainConfig, terrain) -> mujoco.MjSpec:
-    """Go2 + curriculum hfield + gravity; only `cfg.env.ground_contact_geoms` touch the ground."""
-    s = build_spec(terrain, gravity=cfg.env.gravity)
-    names = {g.name for g in s.geoms}
-    missing = [n for n in cfg.env.ground_contact_geoms if n not in names]
-    if missing or not set(FEET) <= set(cfg.env.ground_contact_geoms):
-        raise ValueError(f"ground_contact_geoms {cfg.env.ground_contact_geoms}: must include {FEET}; unknown {missing}")
-    for g in s.geoms:
-        if g.name in cfg.env.ground_contact_geoms or g.name == "terrain":
-            continue
-        g.contype, g.conaffinity = 0, 0
-    return s
-
-
-def build_training_model(cfg: TrainConfig, terrain) -> mujoco.MjModel:
-    """The compiled `training_spec` (the same model on both backends)."""
-    return training_spec(cfg, terrain).compile()
-
-
 def foot_contact_mask(mx: mjx.Model) -> np.ndarray:
     """(ncon, 4) bool: which MJX contact slots belong to which foot (slots are static per geom pair)."""
     d = jax.jit(mjx.collision)(mx, mjx.make_data(mx))  # slot -> geom pair is static; positions do not matter
@@ -95,7 +74,7 @@ class MjxLocomotionEnv:
         self.cfg = cfg
         self.num_envs = num_envs
         self.terrain = build_curriculum_terrain(cfg.terrain, seed=terrain_seed)
-        self.mj_model = build_training_model(cfg, self.terrain)
+        self.mj_model = task.build_training_model(cfg, self.terrain)
         m = self.mj_model
         if abs(m.opt.timestep * cfg.env.n_substeps - cfg.env.ctrl_dt) > 1e-9:
             raise ValueError(f"ctrl_dt={cfg.env.ctrl_dt} != n_substeps={cfg.env.n_substeps} x physics dt {m.opt.timestep}")

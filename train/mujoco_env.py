@@ -27,8 +27,8 @@ from mujoco import rollout
 
 from scout_env.locomotion import spec
 from train import task
+from train.task import FEET, PRIVILEGED_DIM, training_spec
 from train.config import TrainConfig
-from train.mjx_env import FEET, PRIVILEGED_DIM, training_spec
 from train.terrain_tiles import build_curriculum_terrain, height_at, tile_centres
 
 __all__ = ["MujocoLocomotionEnv", "StepOut", "PRIVILEGED_DIM"]
@@ -200,17 +200,14 @@ class MujocoLocomotionEnv:
     def _ground(self, x, y):
         return height_at(self.heights, self.origin, self.terrain.resolution, x, y, np)
 
-    def _observe(self) -> tuple[np.ndarray, np.ndarray]:
+    def observe(self) -> tuple[np.ndarray, np.ndarray]:
+        """(actor obs, privileged obs) of the current state (fresh noise), without stepping."""
         qpos, qvel = self.qpos, self.qvel
         clean = spec.observation(qpos, qvel, self.command, self.last_action, np)
         noise = self.rng.uniform(-1.0, 1.0, clean.shape) * self.noise_scale
         h = qpos[:, 2] - self._ground(qpos[:, 0], qpos[:, 1])
         priv = task.privileged_obs(qpos, qvel, h, self.last_contact_now, self.dr, np)
         return (clean + noise).astype(np.float32), priv.astype(np.float32)
-
-    def observe(self) -> tuple[np.ndarray, np.ndarray]:
-        """(actor obs, privileged obs) of the current state (fresh noise), without stepping."""
-        return self._observe()
 
     # ---------------------------------------------------------------- one control step
     def step(self, actions) -> StepOut:
@@ -303,7 +300,7 @@ class MujocoLocomotionEnv:
         self.phys[~np.isfinite(self.phys)] = 0.0  # a blown-up env was reset above; keep NaNs out of rollout
         self.env_steps += n
 
-        obs, priv = self._observe()
+        obs, priv = self.observe()
         log = {f"Reward/{k_}": float(np.mean(np.nan_to_num(v * dt))) for k_, v in terms.items()}
         log.update({
             "Metrics/err_v": float(np.mean(np.nan_to_num(np.linalg.norm(cmd[:, :2] - track[:, :2], axis=-1)))),

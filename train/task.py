@@ -1,24 +1,48 @@
-"""Task maths of the locomotion training, shared by both physics backends.
+"""Task of the locomotion training, shared by both physics backends: its model and its maths.
 
 `train/mjx_env.py` (MJX on the GPU, one env per `jax.vmap` lane) and `train/mujoco_env.py` (C MuJoCo on
 the CPU, numpy arrays with a leading (N,) axis) call the same functions here, so rewards, resets,
 terminations and the curriculum cannot drift apart between them. Every function takes the array module
 `xp` (numpy or jax.numpy), indexes feature axes from the end, and draws no random numbers itself:
-uniform [0, 1) samples come in as arguments.
+uniform [0, 1) samples come in as arguments. Nothing here imports JAX, so the CPU backend runs without it.
 """
 from __future__ import annotations
 
 from typing import NamedTuple
 
+import mujoco
 import numpy as np
 
 from scout_env.locomotion import spec
-from train.config import CurriculumConfig, EnvConfig, RandomizationConfig, RewardConfig
+from scout_env.scene import build_spec
+from train.config import CurriculumConfig, EnvConfig, RandomizationConfig, RewardConfig, TrainConfig
 from train.terrain_tiles import height_at
+
+FEET = tuple(f"{leg}_foot" for leg in spec.LEGS)
+PRIVILEGED_DIM = 3 + 1 + 4 + 1 + 1 + 1  # clean lin vel, base height, foot contacts, friction, kp scale, payload
 
 # footprint (4 feet + centre, base frame) whose highest ground point decides the spawn height
 _FOOTPRINT_X = np.array([0.25, 0.25, -0.25, -0.25, 0.0], dtype=np.float32)
 _FOOTPRINT_Y = np.array([0.15, -0.15, 0.15, -0.15, 0.0], dtype=np.float32)
+
+
+def training_spec(cfg: TrainConfig, terrain) -> mujoco.MjSpec:
+    """Go2 + curriculum hfield + gravity; only `cfg.env.ground_contact_geoms` touch the ground."""
+    s = build_spec(terrain, gravity=cfg.env.gravity)
+    names = {g.name for g in s.geoms}
+    missing = [n for n in cfg.env.ground_contact_geoms if n not in names]
+    if missing or not set(FEET) <= set(cfg.env.ground_contact_geoms):
+        raise ValueError(f"ground_contact_geoms {cfg.env.ground_contact_geoms}: must include {FEET}; unknown {missing}")
+    for g in s.geoms:
+        if g.name in cfg.env.ground_contact_geoms or g.name == "terrain":
+            continue
+        g.contype, g.conaffinity = 0, 0
+    return s
+
+
+def build_training_model(cfg: TrainConfig, terrain) -> mujoco.MjModel:
+    """The compiled `training_spec` (the same model on both backends)."""
+    return training_spec(cfg, terrain).compile()
 
 
 def command_from_uniform(u_cmd, u_zero, e: EnvConfig, xp=np):
