@@ -403,16 +403,11 @@ class ProprioSample:
 
     def __post_init__(self):
         g = self.gravity
-        if type(g) is float:  # the usual magnitude from info: no array round trip
+        if type(g) is float or np.ndim(g) == 0:  # a magnitude (info's usual float): straight down
+            g = float(g)
             if not (math.isfinite(g) and g > 0):
                 raise ValueError(f"gravity magnitude must be > 0 m/s^2, got {self.gravity}")
             self.gravity = np.array([0.0, 0.0, -g])
-        else:
-            g = np.asarray(g, dtype=np.float64)
-            if g.ndim == 0:
-                if not (np.isfinite(g) and g > 0):
-                    raise ValueError(f"gravity magnitude must be > 0 m/s^2, got {self.gravity}")
-                self.gravity = np.array([0.0, 0.0, -float(g)])
         for name, (shape, dtype) in _SAMPLE_FIELDS.items():
             a = getattr(self, name)
             if not (type(a) is np.ndarray and a.dtype is dtype):  # already what np.asarray would return

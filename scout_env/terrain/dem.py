@@ -59,10 +59,9 @@ class Terrain:
         return (x0, x0 + self.size, y0, y0 + self.size)
 
     def contains(self, x, y) -> np.ndarray:
-        xmin, xmax, ymin, ymax = self.extent
+        xmin, xmax, ymin, ymax = self._contains_bounds
         x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
-        return ((x >= xmin - _EDGE_TOL) & (x <= xmax + _EDGE_TOL)
-                & (y >= ymin - _EDGE_TOL) & (y <= ymax + _EDGE_TOL))
+        return (x >= xmin) & (x <= xmax) & (y >= ymin) & (y <= ymax)
 
     def contains_point(self, x: float, y: float) -> bool:
         """contains() of one point, in Python floats (the fall test runs it every control step)."""
@@ -71,6 +70,7 @@ class Terrain:
 
     @cached_property
     def _contains_bounds(self) -> tuple[float, float, float, float]:
+        """The extent widened by the edge tolerance: the one definition of "on the DEM"."""
         xmin, xmax, ymin, ymax = self.extent
         return (float(xmin - _EDGE_TOL), float(xmax + _EDGE_TOL), float(ymin - _EDGE_TOL), float(ymax + _EDGE_TOL))
 
