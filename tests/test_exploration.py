@@ -116,7 +116,7 @@ def brute_force_scores(cost, obs, origin, roi, cfg):
 def test_target_selection_picks_the_expected_candidate():
     cost, obs, origin = designed_map()
     roi = RegionOfInterest((0.0, 0.0), 20.0)
-    cfg = ExplorationConfig(cluster_split_m=None)
+    cfg = ExplorationConfig(cluster_split_m=None, lambda_i=0.25)
     c = find_candidates(cost, obs, origin, R, ROBOT, roi, cfg)
     assert c.n_valid == 2 and c.score[0] <= c.score[1]
     # the eq. (17) argmin over all frontier cells, from independent computations

@@ -45,7 +45,8 @@ def test_explore_roi_closed_loop():
     cost = np.full(true_cost.shape, 255, np.uint8)
     roi = RegionOfInterest((2.0, 2.0), 20.0)  # RoI-A size; the robot starts outside it
     explorer = FrontierExplorer(roi, ExplorationConfig(), terrain_extent=(-15, 15, -15, 15))
-    nav = Navigator(NavigationConfig())
+    # a zero-footprint point robot: pure pursuit would cut the corners of rocks without the arc check
+    nav = Navigator(NavigationConfig(collision_check_s=1.0))
     pose = np.array([-12.0, -9.0, 0.0])
     assert not roi.contains(pose[:2])
     dt, t, v = 0.1, 0.0, 0.0

@@ -187,3 +187,26 @@ def test_recovery_skips_backup_into_a_rock_and_alternates_rotation():
     rec = [(c, n) for c, r, n in cmds if r == "recovering"]
     assert rec and all(c[0] >= 0 for c, _ in rec)  # never backs into the rock
     assert {np.sign(c[2]) for c, n in rec if n == 1} == {1.0} and {np.sign(c[2]) for c, n in rec if n == 2} == {-1.0}
+
+
+def test_arc_collision_check():
+    from scout_env.navigation.navigator import arc_collides
+    r, origin = 0.1, (0.0, 0.0)
+    cost = np.zeros((40, 40), np.uint8)
+    cost[:, 25] = 252                     # a lethal wall at x = 2.5 m
+    pose = np.array([2.0, 2.0, 0.0])      # 0.5 m west of it, facing it
+    hit = lambda p, v, wz, h, c=cost, obs=None: arc_collides(p, v, wz, h, c, obs, origin, r, 190)
+    assert hit(pose, 0.5, 0.0, 0.6) and not hit(pose, 0.5, 0.0, 0.4)       # within / short of the horizon
+    assert not hit(pose * [1, 1, 0] + [0, 0, np.pi], 0.5, 0.0, 1.0)         # facing away
+    assert hit(pose * [1, 1, 0] + [0, 0, np.pi], -0.5, 0.0, 1.0)            # backing into it
+    assert not hit(pose, 0.5, 2.0, 1.0)                                    # a 0.25 m radius turn stays clear
+    unknown = cost.copy()
+    unknown[:, 25] = 255
+    assert not hit(pose, 0.5, 0.0, 1.0, unknown)                           # unknown is not lethal
+    assert not hit(pose, 0.5, 0.0, 1.0, cost, np.zeros(cost.shape, bool))  # nor unobserved
+    # a diagonal move between two samples: the corner cell it cuts counts
+    corner = np.zeros((40, 40), np.uint8)
+    corner[19, 21] = 252
+    p = np.array([2.09, 1.91, -np.pi / 4])  # cell (19, 20); the first sample is in (18, 21): cuts (19, 21)
+    assert hit(p, 0.5, 0.0, 0.2, corner)
+    assert not hit(p, 0.5, 0.0, 0.2, np.zeros((40, 40), np.uint8))

@@ -1,8 +1,11 @@
 """Depth sensor (D455-like) against the DEM and against MuJoCo's own ray caster."""
+import dataclasses
+
 import mujoco
 import numpy as np
 import pytest
 
+from scout_env.mapping.config import ElevationConfig
 from scout_env.scene import build_model
 from scout_env.sensors import DepthSensor, DepthSensorConfig, camera_ray_directions
 from scout_env.terrain import TerrainConfig, flat_terrain, generate_terrain
@@ -20,7 +23,7 @@ def look_down_pose(terrain, x=0.0, y=0.0, height=0.35, pitch=np.deg2rad(25)):
 
 
 def test_ray_grid_matches_field_of_view():
-    cfg = DepthSensorConfig(width=9, height=7)
+    cfg = DepthSensorConfig(width=9, height=7, pattern="grid")
     d = camera_ray_directions(cfg)
     assert d.shape == (63, 3) and np.allclose(np.linalg.norm(d, axis=1), 1)
     yaw = np.rad2deg(np.arctan2(d[:, 1], d[:, 0]))
@@ -70,7 +73,12 @@ def test_agrees_with_mujoco_multiray_and_never_hits_the_robot(terrain):
     mujoco.mj_multiRay(m, d, pos, dirs, np.array([1, 0, 0, 0, 0, 0], np.uint8), 1, -1, gid, dist, None, n, 6.0)
     hit_terrain = (gid == terrain_id) & np.isfinite(ours)
     assert hit_terrain.sum() > 0.5 * n
-    np.testing.assert_allclose(ours[hit_terrain], dist[hit_terrain], atol=0.02)
+    # the grid rays agree everywhere; the far band's rays graze the ground at 4-6 m, where a ray that
+    # skims a crest of the bilinear surface can pass over MuJoCo's triangulated one (and vice versa)
+    n_grid = dataclasses.replace(sensor.config, pattern="grid").n_rays
+    g = hit_terrain[:n_grid]
+    np.testing.assert_allclose(ours[:n_grid][g], dist[:n_grid][g], atol=0.02)
+    assert np.mean(np.abs(ours[hit_terrain] - dist[hit_terrain]) <= 0.02) > 0.99
     pts = pos + ours[np.isfinite(ours), None] * (sensor.rays_camera[np.isfinite(ours)] @ rot.T)
     local = (pts - d.xpos[1]) @ d.xmat[1].reshape(3, 3)
     inside_body = (np.abs(local[:, 0]) < 0.35) & (np.abs(local[:, 1]) < 0.2) & (local[:, 2] > -0.05)
@@ -115,7 +123,7 @@ def _cells_hit(pts, res=0.1):
 
 def test_ground_pattern_uses_full_resolution_pixels_and_covers_the_far_field():
     flat = flat_terrain(size=24.0)
-    grid_cfg = DepthSensorConfig(noise_sigma0=0.0, noise_k=0.0)
+    grid_cfg = DepthSensorConfig(noise_sigma0=0.0, noise_k=0.0, pattern="grid")
     ground_cfg = DepthSensorConfig(noise_sigma0=0.0, noise_k=0.0, pattern="ground")
     d = camera_ray_directions(ground_cfg)
     assert np.allclose(np.linalg.norm(d, axis=1), 1)
@@ -137,6 +145,28 @@ def test_ground_pattern_uses_full_resolution_pixels_and_covers_the_far_field():
     assert len(out["ground"]["far"]) > 0.75 * ideal(3, 5.5)
     assert len(out["ground"]["far"]) > 5 * len(out["grid"]["far"])
     assert DepthSensor(flat, ground_cfg).config.n_rays < 1.2 * grid_cfg.n_rays   # about the same ray budget
+
+
+def test_grid_far_band_ends_at_the_local_map_edge():
+    flat = flat_terrain(size=24.0)
+    cfg = DepthSensorConfig(noise_sigma0=0.0, noise_k=0.0, pattern="grid+far")
+    grid = DepthSensorConfig(noise_sigma0=0.0, noise_k=0.0, pattern="grid")
+    # hits beyond the world-aligned local map are never fused: the band stops at its corner
+    assert cfg.ground_max_m == pytest.approx(ElevationConfig().size_m / 2 * np.sqrt(2), abs=0.01)
+    assert np.allclose(camera_ray_directions(cfg)[:grid.n_rays], camera_ray_directions(grid))  # the grid, then the band
+    pos, rot = look_down_pose(flat, x=0.037, y=0.061, height=cfg.mount_height_m)  # camera faces +x
+    pts, _, _ = DepthSensor(flat, cfg).capture(pos, rot, keep_invalid=True)
+    x, y = pts[grid.n_rays:, 0] - pos[0], pts[grid.n_rays:, 1] - pos[1]
+    assert np.isfinite(x).all()  # every band ray returns (none beyond max_range)
+    assert x.min() > cfg.ground_min_m - 0.1 and np.hypot(x, y).max() < cfg.ground_max_m + 0.1
+    # one frame hits many more 0.1 m cells of the 3-4 m band than the grid alone
+    grid_pts, _, _ = DepthSensor(flat, grid).capture(pos, rot)
+    gx = grid_pts[:, 0] - pos[0]
+    band_cells = _cells_hit(pts[grid.n_rays:][(x > 3) & (x < 4)])
+    assert len(band_cells) > 5 * len(_cells_hit(grid_pts[(gx > 3) & (gx < 4)]))
+    assert cfg.n_rays < 1.6 * grid.n_rays
+    with pytest.raises(ValueError, match="ground_max_m"):
+        DepthSensorConfig(ground_min_m=4.0, ground_max_m=3.0)
 
 
 def test_ground_pattern_mount_matches_the_robot_model():

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from scout_env.navigation.costs import CostToGo, cost_to_go
+from scout_env.navigation.costs import CostToGo, cost_to_go, near_lethal
 from scout_env.navigation.grid import cell_to_world, check_grid, in_bounds, world_to_cell
 
 from .config import ExplorationConfig
@@ -107,6 +107,10 @@ def find_candidates(cost_nav, observed, origin, resolution, robot_xy, roi: Regio
     counts["cost_threshold"] = thr
     sub = subregion_mean_cost(cost_nav, observed, int(round(config.frontier_cost_window_m / r)))
     costly = lethal | (sub > thr)  # NaN (no known cost around) compares False: kept
+    # a target is a place to stand: none inside the footprint of a lethal cell (the planner's inflation)
+    near = near_lethal(np.where(observed, cost_nav, 255).astype(np.uint8), r, pc)
+    if near is not None:
+        costly |= near
     counts["dropped_cost"] = int((fm & costly).sum())
     fm &= ~costly
     labels, sizes, dropped_small = cluster_frontiers(fm, config.min_cluster_cells)

@@ -52,6 +52,12 @@ class NavigationConfig:
     # Nav2 clamps wz alone and drifts off the arc)
     keep_curvature_on_wz_limit: bool = True
     goal_tolerance: float = 0.25  # Nav2 xy_goal_tolerance
+    # Nav2 use_collision_detection / max_allowed_time_to_collision_up_to_carrot (1 s in Nav2): the
+    # commanded arc is projected up to this time (no farther than the carrot); if it enters a known
+    # lethal cell the base stops and turns in place towards the carrot. Off (0) by default: with the
+    # learned policy on RoI-A seed 0 it fired on crater walls and cost 443 vs 299 s and 4 vs 2 falls
+    # (turning in place on a slope); a zero-footprint point robot needs it (pure pursuit cuts corners).
+    collision_check_s: float = 0.0
     # closest-point search window ahead of the last progress index (Nav2
     # max_robot_pose_search_dist, here along the path): stops loops snapping to the far end
     closest_search_dist: float = 2.0
@@ -80,7 +86,7 @@ class NavigationConfig:
                "rotate_to_heading_wz", "wz_max", "goal_timeout_base_s", "goal_timeout_factor"]
         nonneg = ["regulated_min_speed", "min_approach_speed", "goal_search_radius_m",
                   "cost_regulation_threshold", "recovery_backup_speed", "recovery_backup_s",
-                  "recovery_rotate_wz", "recovery_rotate_s", "rotate_to_heading_min_angle"]
+                  "recovery_rotate_wz", "recovery_rotate_s", "rotate_to_heading_min_angle", "collision_check_s"]
         for f in fields(self):
             v = getattr(self, f.name)
             if f.name in pos and not (np.isfinite(v) and v > 0):

@@ -52,8 +52,8 @@ class PathCost:
     inflation_radius_m: float = 0.25
     inflation_cost: int = 189  # just below lethal_cost
     # a robot standing in lethal cells (mapped so after it entered them, e.g. by a proprioceptive
-    # penalty on its own trail) must be able to walk out: lethal cells within this radius of the
-    # start are passable at the highest non-lethal cost. 0.5 m: the Go2's half-length (0.35 m)
+    # penalty on its own trail) must be able to walk out: when the start cell is lethal, lethal cells
+    # within this radius of it are passable at the highest non-lethal cost. 0.5 m: the Go2's half-length (0.35 m)
     # plus its foot reach, i.e. what the robot touches while standing and turning in place.
     start_escape_radius_m: float = 0.5
 
@@ -96,17 +96,27 @@ def padded_codes(cost_nav: np.ndarray, observed: np.ndarray | None, resolution: 
     inner[...] = cost_nav
     if observed is not None:
         inner[~observed] = 255
-    rad = int(np.floor(path_cost.inflation_radius_m / float(resolution) + 1e-9))
-    if rad > 0:
-        lethal = ((inner >= path_cost.lethal_cost) & (inner != 255)).view(np.uint8)
-        if lethal.any():
-            d = np.arange(-rad, rad + 1)
-            disc = ((d[:, None] ** 2 + d[None, :] ** 2) <= rad * rad).astype(np.uint8)
-            near = cv2.dilate(lethal, disc, borderType=cv2.BORDER_CONSTANT, borderValue=0).view(bool)
-            ic = np.uint8(path_cost.inflation_cost)
-            zone = near & (inner < ic)  # known cells only: unknown stays unknown
-            inner[zone] = ic
+    near = near_lethal(inner, resolution, path_cost)
+    if near is not None:
+        ic = np.uint8(path_cost.inflation_cost)
+        zone = near & (inner < ic)  # known cells only: unknown stays unknown
+        inner[zone] = ic
     return code
+
+
+def near_lethal(cost_nav, resolution, path_cost: PathCost = PathCost()) -> np.ndarray | None:
+    """Bool mask of the cells within path_cost.inflation_radius_m of a known lethal cell (the lethal
+    cells included): where the robot's footprint would touch one. None when there is no such cell
+    (no lethal cell, or a zero radius). Unknown cells are 255 in cost_nav."""
+    rad = int(np.floor(path_cost.inflation_radius_m / float(resolution) + 1e-9))
+    if rad <= 0:
+        return None
+    lethal = ((cost_nav >= path_cost.lethal_cost) & (cost_nav != 255)).view(np.uint8)
+    if not lethal.any():
+        return None
+    d = np.arange(-rad, rad + 1)
+    disc = ((d[:, None] ** 2 + d[None, :] ** 2) <= rad * rad).astype(np.uint8)
+    return cv2.dilate(lethal, disc, borderType=cv2.BORDER_CONSTANT, borderValue=0).view(bool)
 
 
 @dataclass(frozen=True)
@@ -175,7 +185,10 @@ def cost_to_go(cost_nav, start_ij, resolution, path_cost: PathCost = PathCost(),
             targets = np.array([(si + 1) * Wp + sj + 1], dtype=np.int64)
     code2d = padded_codes(cost_nav, observed, r, path_cost)
     k = int(np.floor(path_cost.start_escape_radius_m / r + 1e-9))
-    if k > 0:  # escape zone around the start: lethal -> highest passable cost
+    start_code = int(code2d[si + 1, sj + 1])
+    # escape zone around a start that is itself lethal: lethal -> highest passable cost. A robot
+    # only beside lethal cells gets none, else its plan could cut through the rock it stands next to.
+    if k > 0 and path_cost.lethal_cost <= start_code < 253:
         r0, r1, c0, c1 = max(si + 1 - k, 1), min(si + 2 + k, H + 1), max(sj + 1 - k, 1), min(sj + 2 + k, W + 1)
         win = code2d[r0:r1, c0:c1]
         ii, jj = np.mgrid[r0:r1, c0:c1]

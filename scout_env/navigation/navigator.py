@@ -13,7 +13,7 @@ from .planner import Plan, path_blocked, plan_path
 from .rpp import RegulatedPurePursuit
 from .stuck import StuckDetector
 
-__all__ = ["NavStatus", "Navigator"]
+__all__ = ["NavStatus", "Navigator", "arc_collides"]
 
 GO2_HALF_LENGTH_M = 0.35  # base centre to the rear end of the body (0.7 m long)
 
@@ -25,6 +25,33 @@ class NavStatus:
     replans: int = 0
     recoveries: int = 0
     path_length_m: float = 0.0  # of the current plan
+
+
+def arc_collides(pose, v, wz, horizon_m, cost_nav, observed, origin, resolution, lethal_cost) -> bool:
+    """True if the arc driven at (v, wz) from pose (x, y, yaw) enters a known lethal cell within
+    horizon_m of path length. Sampled every half cell; where two samples are diagonal neighbours both
+    cells of the corner between them count (the arc may cut it). The robot's own cell is excluded."""
+    s = np.arange(0.5 * resolution, horizon_m + 1e-9, 0.5 * resolution) * np.sign(v)
+    if s.size == 0:
+        return False
+    x, y, yaw = (float(c) for c in pose)
+    k = wz / v if v != 0 else 0.0
+    if abs(k) < 1e-9:
+        pts = np.stack([x + s * np.cos(yaw), y + s * np.sin(yaw)], axis=1)
+    else:  # circle of radius 1/k
+        pts = np.stack([x + (np.sin(yaw + k * s) - np.sin(yaw)) / k, y - (np.cos(yaw + k * s) - np.cos(yaw)) / k], axis=1)
+    start = world_to_cell(np.array([x, y]), origin, resolution)
+    ij = np.concatenate([start[None, :], world_to_cell(pts, origin, resolution)])
+    step = np.diff(ij, axis=0)
+    diag = np.flatnonzero((step[:, 0] != 0) & (step[:, 1] != 0))
+    corners = np.concatenate([ij[diag] + step[diag] * [1, 0], ij[diag] + step[diag] * [0, 1]])
+    ij = np.concatenate([ij[1:], corners])
+    ij = ij[in_bounds(ij, cost_nav.shape) & np.any(ij != start, axis=1)]
+    c = cost_nav[ij[:, 0], ij[:, 1]]
+    hit = (c >= lethal_cost) & (c != 255)
+    if observed is not None:
+        hit &= observed[ij[:, 0], ij[:, 1]]
+    return bool(hit.any())
 
 
 class Navigator:
@@ -131,6 +158,12 @@ class Navigator:
         cmd, diag = self._rpp.compute(pose, v_current, self._cost_at(cost_nav, observed, pose))
         if diag.mode == "reached":
             return zero, self._finish("reached", "")
+        horizon = min(cfg.collision_check_s * abs(cmd[0]), float(np.hypot(*(diag.carrot_xy - pose[:2]))))
+        if cfg.collision_check_s > 0 and horizon > 0 and arc_collides(pose, cmd[0], cmd[2], horizon, cost_nav, observed, self._origin,
+                                        self._resolution, cfg.path_cost.lethal_cost):
+            # stop and turn towards the carrot; the stuck detector and replanning take it from there
+            heading = np.arctan2(diag.carrot_xy[1] - pose[1], diag.carrot_xy[0] - pose[0]) - pose[2]
+            cmd = np.array([0.0, 0.0, np.copysign(cfg.rotate_to_heading_wz, np.sin(heading))])
         if self._stuck.update(t, pose, cmd):
             self._recoveries += 1
             if self._recoveries > cfg.max_recoveries:

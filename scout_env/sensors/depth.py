@@ -30,8 +30,13 @@ class DepthSensorConfig:
     # leaves the 3-6 m band ~90 % unseen at 0.1 m cells. Above the ground band (rocks, crater walls rising
     # over the horizon) the "grid" rows are kept. "grid+far": the whole grid plus the "ground" rays beyond
     # ground_min_m (the near field keeps the grid's dense sampling of rocks in front of the feet).
-    pattern: str = "grid"
+    # Default "grid+far" (4,394 rays, +43 %): with eq. 17's lambda_i = 0.1, exploring RoI-B/C took 8 % / 4 %
+    # less time than with the grid alone (kinematic test double, seeds 1-5; eval.tune_exploration).
+    pattern: str = "grid+far"
     ground_min_m: float = 3.0
+    # the band's outer radius (horizontal distance of flat-ground hits from the camera): the corner of the
+    # world-aligned 8 m local elevation map (4 sqrt(2) m); farther hits are never fused (the mapper drops them)
+    ground_max_m: float = 5.66
     full_width: int = 848        # D455 depth resolution
     full_height: int = 480
     ground_spacing_m: float = 0.1  # = the global map resolution (MappingConfig.global_resolution)
@@ -60,6 +65,9 @@ class DepthSensorConfig:
             raise ValueError(f"DepthSensorConfig ground pattern: ground_spacing_m={self.ground_spacing_m}, "
                              f"mount_height_m={self.mount_height_m} must be > 0 and mount_pitch_deg="
                              f"{self.mount_pitch_deg} in (0, 90)")
+        if not 0 <= self.ground_min_m < self.ground_max_m:
+            raise ValueError(f"DepthSensorConfig far band [{self.ground_min_m}, {self.ground_max_m}] m: "
+                             f"need 0 <= ground_min_m < ground_max_m")
 
     @property
     def n_rays(self) -> int:
@@ -83,18 +91,20 @@ def camera_ray_directions(config: DepthSensorConfig) -> np.ndarray:
     if config.pattern == "ground":
         d = np.concatenate([rows, d])
     if config.pattern == "grid+far":
-        _, rows = ground_pattern_pixels(config, min_forward_m=config.ground_min_m)
+        _, rows = ground_pattern_pixels(config, min_forward_m=config.ground_min_m, max_radius_m=config.ground_max_m)
         d = np.concatenate([d, rows])
     return d / np.linalg.norm(d, axis=1, keepdims=True)
 
 
-def ground_pattern_pixels(config: DepthSensorConfig, min_forward_m: float = 0.0) -> tuple[float, np.ndarray]:
+def ground_pattern_pixels(config: DepthSensorConfig, min_forward_m: float = 0.0,
+                          max_radius_m: float = np.inf) -> tuple[float, np.ndarray]:
     """Pixels of the full-resolution image spaced `ground_spacing_m` apart on flat ground.
 
     Pinhole with normalised image coordinates (u left, v up); camera pitched down by p at height h:
     pixel row v meets flat ground at range t = h / (sin p - v cos p) and forward distance
     X = t (cos p + v sin p); pixel column u lies t u to the side. Rows are stepped so that X grows
-    by one spacing (from `min_forward_m` on), columns so that t u does, both snapped to pixel centres.
+    by one spacing (from `min_forward_m` on), columns so that t u does, both snapped to pixel centres;
+    pixels whose hit lies farther than `max_radius_m` from the camera (horizontally) are left out.
     Returns the top row's v
     (the ground band's upper edge) and the (M, 3) unnormalised directions (1, u, v).
     """
@@ -119,13 +129,13 @@ def ground_pattern_pixels(config: DepthSensorConfig, min_forward_m: float = 0.0)
     while True:
         # solve forward_of(v) = x for v (monotone in v below the horizon)
         v = (x * np.sin(p) - h * np.cos(p)) / (x * np.cos(p) + h * np.sin(p))
-        if v > v_top:
+        if v > v_top or x > max_radius_m:
             break
         v = float(snap(v, pv, tv))
         if not v_used or v > v_used[-1]:
             v_used.append(v)
             t = range_of(v)
-            n_half = int(np.floor(tu * t / dx))
+            n_half = int(np.floor(min(tu * t, np.sqrt(max(max_radius_m ** 2 - x ** 2, 0.0))) / dx))
             u = snap(np.arange(-n_half, n_half + 1) * dx / t, pu, tu)
             u = np.unique(u)
             rows.append(np.stack([np.ones_like(u), u, np.full_like(u, v)], axis=1))
