@@ -191,17 +191,6 @@ def test_robot_standing_in_lethal_cells_can_walk_out():
     c[:, :] = 252                            # far lethal cells stay blocked
     assert not np.isfinite(cost_to_go(c, (20, 20), 0.1).J[20, 30])
 
-
-def test_robot_beside_a_rock_plans_around_it():
-    """The escape zone opens only under a robot standing in lethal cells, not beside them."""
-    from scout_env.navigation import PathCost, cost_to_go
-    c = np.zeros((40, 40), np.uint8)
-    c[10:30, 21:24] = 252                    # a 0.3 m x 2 m rock wall, the robot one cell west of it
-    pc = PathCost(inflation_radius_m=0.0)
-    sweep = cost_to_go(c, (20, 20), 0.1, pc)
-    path = sweep.path_cells((20, 26))
-    assert not (c[path[:, 0], path[:, 1]] >= pc.lethal_cost).any()   # around the wall, not through it
-    assert sweep.J[20, 26] > 2 * 0.9 * 0.1 * 6
     with pytest.raises(ValueError, match="start_escape_radius_m"):
         PathCost(start_escape_radius_m=-1.0)
 

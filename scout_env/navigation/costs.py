@@ -52,8 +52,9 @@ class PathCost:
     inflation_radius_m: float = 0.25
     inflation_cost: int = 189  # just below lethal_cost
     # a robot standing in lethal cells (mapped so after it entered them, e.g. by a proprioceptive
-    # penalty on its own trail) must be able to walk out: when the start cell is lethal, lethal cells
-    # within this radius of it are passable at the highest non-lethal cost. 0.5 m: the Go2's half-length (0.35 m)
+    # penalty on its own trail) must be able to walk out: lethal cells within this radius of the
+    # start are passable at the highest non-lethal cost. It also opens beside lethal cells: opened only
+    # under a lethal start cell, RoI-B seeds 1-5 had 2 falls instead of 0 (eval/NOTES.md). 0.5 m: the Go2's half-length (0.35 m)
     # plus its foot reach, i.e. what the robot touches while standing and turning in place.
     start_escape_radius_m: float = 0.5
 
@@ -185,10 +186,7 @@ def cost_to_go(cost_nav, start_ij, resolution, path_cost: PathCost = PathCost(),
             targets = np.array([(si + 1) * Wp + sj + 1], dtype=np.int64)
     code2d = padded_codes(cost_nav, observed, r, path_cost)
     k = int(np.floor(path_cost.start_escape_radius_m / r + 1e-9))
-    start_code = int(code2d[si + 1, sj + 1])
-    # escape zone around a start that is itself lethal: lethal -> highest passable cost. A robot
-    # only beside lethal cells gets none, else its plan could cut through the rock it stands next to.
-    if k > 0 and path_cost.lethal_cost <= start_code < 253:
+    if k > 0:  # escape zone around the start: lethal -> highest passable cost
         r0, r1, c0, c1 = max(si + 1 - k, 1), min(si + 2 + k, H + 1), max(sj + 1 - k, 1), min(sj + 2 + k, W + 1)
         win = code2d[r0:r1, c0:c1]
         ii, jj = np.mgrid[r0:r1, c0:c1]

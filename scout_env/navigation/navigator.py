@@ -39,7 +39,8 @@ def arc_collides(pose, v, wz, horizon_m, cost_nav, observed, origin, resolution,
     if abs(k) < 1e-9:
         pts = np.stack([x + s * np.cos(yaw), y + s * np.sin(yaw)], axis=1)
     else:  # circle of radius 1/k
-        pts = np.stack([x + (np.sin(yaw + k * s) - np.sin(yaw)) / k, y - (np.cos(yaw + k * s) - np.cos(yaw)) / k], axis=1)
+        pts = np.stack([x + (np.sin(yaw + k * s) - np.sin(yaw)) / k,
+                        y - (np.cos(yaw + k * s) - np.cos(yaw)) / k], axis=1)
     start = world_to_cell(np.array([x, y]), origin, resolution)
     ij = np.concatenate([start[None, :], world_to_cell(pts, origin, resolution)])
     step = np.diff(ij, axis=0)
@@ -158,12 +159,8 @@ class Navigator:
         cmd, diag = self._rpp.compute(pose, v_current, self._cost_at(cost_nav, observed, pose))
         if diag.mode == "reached":
             return zero, self._finish("reached", "")
-        horizon = min(cfg.collision_check_s * abs(cmd[0]), float(np.hypot(*(diag.carrot_xy - pose[:2]))))
-        if cfg.collision_check_s > 0 and horizon > 0 and arc_collides(pose, cmd[0], cmd[2], horizon, cost_nav, observed, self._origin,
-                                        self._resolution, cfg.path_cost.lethal_cost):
-            # stop and turn towards the carrot; the stuck detector and replanning take it from there
-            heading = np.arctan2(diag.carrot_xy[1] - pose[1], diag.carrot_xy[0] - pose[0]) - pose[2]
-            cmd = np.array([0.0, 0.0, np.copysign(cfg.rotate_to_heading_wz, np.sin(heading))])
+        if cfg.collision_check_s > 0:
+            cmd = self._collision_guard(cmd, diag.carrot_xy, pose, cost_nav, observed)
         if self._stuck.update(t, pose, cmd):
             self._recoveries += 1
             if self._recoveries > cfg.max_recoveries:
@@ -172,6 +169,17 @@ class Navigator:
             self._recovery_backup = self._backup_clear(cost_nav, observed, pose)
             return self._recovery_cmd(t), self._active("recovering")
         return cmd, self._active("tracking")
+
+    def _collision_guard(self, cmd, carrot_xy, pose, cost_nav, observed):
+        """cmd, or a turn in place towards the carrot when cmd's arc (up to collision_check_s, no farther
+        than the carrot) enters a lethal cell; the stuck detector and replanning take it from there."""
+        cfg = self._cfg
+        horizon = min(cfg.collision_check_s * abs(cmd[0]), float(np.hypot(*(carrot_xy - pose[:2]))))
+        if horizon > 0 and arc_collides(pose, cmd[0], cmd[2], horizon, cost_nav, observed, self._origin,
+                                        self._resolution, cfg.path_cost.lethal_cost):
+            heading = np.arctan2(carrot_xy[1] - pose[1], carrot_xy[0] - pose[0]) - pose[2]
+            return np.array([0.0, 0.0, np.copysign(cfg.rotate_to_heading_wz, np.sin(heading))])
+        return cmd
 
     def _active(self, what):
         self._status = NavStatus("active", what, self._replans, self._recoveries, self._plan_obj.length_m)
