@@ -158,6 +158,21 @@ def test_cost_based_discarding():
     assert c.n_valid == 2
 
 
+def test_no_target_inside_a_lethal_cells_footprint():
+    cost, obs, origin = designed_map()
+    roi = RegionOfInterest((0.0, 0.0), 20.0)
+    cfg = ExplorationConfig(cluster_split_m=None, lambda_i=0.0)
+    base = find_candidates(cost, obs, origin, R, ROBOT, roi, cfg)
+    w = base.frontier & (np.arange(obs.shape[1])[None, :] < 200)  # W's frontier cells
+    cost[194:206, 171] = 252  # a 0.1 m lethal strip 0.1 m east of W's east edge (column 170)
+    c = find_candidates(cost, obs, origin, R, ROBOT, roi, cfg)
+    dropped = w & ~c.frontier
+    cols = np.nonzero(dropped)[1]
+    # the cells within the 0.25 m inflation radius of the strip go (columns 169-170), the rest of W stays
+    assert dropped.any() and cols.min() >= 171 - 2 and (c.frontier & w).any()
+    assert c.counts["dropped_cost"] >= dropped.sum()
+
+
 def test_blacklist_radius():
     cost, obs, origin = designed_map()
     roi = RegionOfInterest((0.0, 0.0), 20.0)
