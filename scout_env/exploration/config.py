@@ -17,12 +17,12 @@ class ExplorationConfig:
     # target equals the cost of the path the planner then follows.
     path_cost: PathCost = field(default_factory=PathCost)
     # eq. (17) weights (open in the paper). J is in equivalent metres (lambda_d = 1), I in
-    # m^2: lambda_i / lambda_p = 0.1 m/m^2 values a full sensor disc (28 m^2) like ~2.8 m of
-    # free walking. Chosen in eval/NOTES.md: 0.25 -> 0.1 (with the grid+far depth pattern) walked
-    # 11-18 % less on RoI-A/B/C with the learned policy; larger weights lure the scout past near
-    # frontiers it comes back for later; 0 (nearest frontier only) was only 2-3 % better still.
+    # m^2: lambda_i / lambda_p = 0.25 m/m^2 values a full sensor disc (28 m^2) like ~7 m of
+    # free walking, ~14 s at 0.5 m/s, about the time the robot needs to map that area itself.
+    # 0.1 (with the grid+far depth pattern) walks 11-16 % less with the learned policy, but its
+    # routes fell more often: 44 vs 28 falls over 30 paired episodes (eval/NOTES.md).
     lambda_p: float = 1.0
-    lambda_i: float = 0.1
+    lambda_i: float = 0.25
     # info gain disc radius: 3.0 m gives the area of the D455 view wedge (87 deg x 6 m =
     # 27 m^2), the area one look from the candidate can reveal.
     sensor_range_m: float = 3.0

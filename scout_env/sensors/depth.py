@@ -30,9 +30,9 @@ class DepthSensorConfig:
     # leaves the 3-6 m band ~90 % unseen at 0.1 m cells. Above the ground band (rocks, crater walls rising
     # over the horizon) the "grid" rows are kept. "grid+far": the whole grid plus the "ground" rays beyond
     # ground_min_m (the near field keeps the grid's dense sampling of rocks in front of the feet).
-    # Default "grid+far" (4,394 rays, +43 %): with eq. 17's lambda_i = 0.1 the scout walked 11-18 % less on
-    # RoI-A/B/C than with the grid and lambda_i = 0.25 (learned policy, full physics; eval/NOTES.md).
-    pattern: str = "grid+far"
+    # Default "grid": "grid+far" (4,394 rays, +43 %) with eq. 17's lambda_i = 0.1 walks 11-16 % less but fell
+    # more often with the learned policy (44 vs 28 falls over 30 paired episodes; eval/NOTES.md).
+    pattern: str = "grid"
     ground_min_m: float = 3.0
     # the band's outer radius (horizontal distance of flat-ground hits from the camera): the corner of the
     # world-aligned 8 m local elevation map (4 sqrt(2) m); farther hits are never fused (the mapper drops them)
