@@ -108,7 +108,7 @@ def find_candidates(cost_nav, observed, origin, resolution, robot_xy, roi: Regio
     sub = subregion_mean_cost(cost_nav, observed, int(round(config.frontier_cost_window_m / r)))
     costly = lethal | (sub > thr)  # NaN (no known cost around) compares False: kept
     # a target is a place to stand: none inside the footprint of a lethal cell (the planner's inflation)
-    near = near_lethal(np.where(observed, cost_nav, 255).astype(np.uint8), r, pc)
+    near = near_lethal(cost_nav, r, pc, observed)
     if near is not None:
         costly |= near
     counts["dropped_cost"] = int((fm & costly).sum())

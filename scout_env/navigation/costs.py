@@ -53,9 +53,10 @@ class PathCost:
     inflation_cost: int = 189  # just below lethal_cost
     # a robot standing in lethal cells (mapped so after it entered them, e.g. by a proprioceptive
     # penalty on its own trail) must be able to walk out: lethal cells within this radius of the
-    # start are passable at the highest non-lethal cost. It also opens beside lethal cells: opened only
-    # under a lethal start cell, RoI-B seeds 1-5 had 2 falls instead of 0 (eval/NOTES.md). 0.5 m: the Go2's half-length (0.35 m)
-    # plus its foot reach, i.e. what the robot touches while standing and turning in place.
+    # start are passable at the highest non-lethal cost. 0.5 m: the Go2's half-length (0.35 m)
+    # plus its foot reach, i.e. what the robot touches while standing and turning in place. The zone
+    # also opens beside lethal cells: opened only under a lethal start cell, RoI-B seeds 1-5 had 2
+    # falls instead of 0 (eval/NOTES.md).
     start_escape_radius_m: float = 0.5
 
     def __post_init__(self):
@@ -105,14 +106,17 @@ def padded_codes(cost_nav: np.ndarray, observed: np.ndarray | None, resolution: 
     return code
 
 
-def near_lethal(cost_nav, resolution, path_cost: PathCost = PathCost()) -> np.ndarray | None:
+def near_lethal(cost_nav, resolution, path_cost: PathCost = PathCost(), observed=None) -> np.ndarray | None:
     """Bool mask of the cells within path_cost.inflation_radius_m of a known lethal cell (the lethal
     cells included): where the robot's footprint would touch one. None when there is no such cell
-    (no lethal cell, or a zero radius). Unknown cells are 255 in cost_nav."""
+    (no lethal cell, or a zero radius). Unknown cells are 255 in cost_nav, or not `observed`."""
     rad = int(np.floor(path_cost.inflation_radius_m / float(resolution) + 1e-9))
     if rad <= 0:
         return None
-    lethal = ((cost_nav >= path_cost.lethal_cost) & (cost_nav != 255)).view(np.uint8)
+    lethal = (cost_nav >= path_cost.lethal_cost) & (cost_nav != 255)
+    if observed is not None:
+        lethal &= observed
+    lethal = lethal.view(np.uint8)
     if not lethal.any():
         return None
     d = np.arange(-rad, rad + 1)

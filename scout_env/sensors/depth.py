@@ -91,7 +91,8 @@ def camera_ray_directions(config: DepthSensorConfig) -> np.ndarray:
     if config.pattern == "ground":
         d = np.concatenate([rows, d])
     if config.pattern == "grid+far":
-        _, rows = ground_pattern_pixels(config, min_forward_m=config.ground_min_m, max_radius_m=config.ground_max_m)
+        _, rows = ground_pattern_pixels(config, min_forward_m=config.ground_min_m,
+                                        max_radius_m=config.ground_max_m)
         d = np.concatenate([d, rows])
     return d / np.linalg.norm(d, axis=1, keepdims=True)
 
