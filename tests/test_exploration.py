@@ -144,9 +144,7 @@ def test_path_cost_not_straight_line_distance():
 def test_cost_based_discarding():
     cost, obs, origin = designed_map()
     roi = RegionOfInterest((0.0, 0.0), 20.0)
-    # lethal at 190 here, so that 160 is costly but passable
-    pc = PathCost(lethal_cost=190, inflation_cost=189)
-    cfg = ExplorationConfig(cluster_split_m=None, path_cost=pc)
+    cfg = ExplorationConfig(cluster_split_m=None)
     ring_e = np.zeros_like(obs)
     ring_e[165:235, 245:315] = True
     ring_e &= obs

@@ -87,10 +87,10 @@ def test_unknown_handling_and_lethal_start():
 def test_inflation_prices_cells_near_lethal():
     cost = np.zeros((21, 21), np.uint8)
     cost[10, 10] = 252
-    pc = PathCost(inflation_radius_m=0.2, inflation_cost=149)
+    pc = PathCost(inflation_radius_m=0.2, inflation_cost=189)
     J = cost_to_go(cost, (0, 10), R, pc).J
     # (8, 10) is 2 cells from the rock: inflated, entered straight from (7, 10)
-    assert J[8, 10] - J[7, 10] == pytest.approx(R + 0.002 * 149, abs=1e-12)
+    assert J[8, 10] - J[7, 10] == pytest.approx(R + 0.002 * 189, abs=1e-12)
     assert np.isinf(J[10, 10])
 
 
@@ -155,8 +155,8 @@ def test_random_costs_match_mcp_literal_mode():
     # skimage MCP sums the cost of every cell on the path (start included): our literal
     # per-cell mode with lambda_d = 0, plus the start cell's cost
     rng = np.random.default_rng(3)
+    cost = rng.integers(0, 190, (50, 40)).astype(np.uint8)
     pc = PathCost(lambda_d=0.0, lambda_c=0.01, length_weighted=False, **NO_INFL)
-    cost = rng.integers(0, pc.lethal_cost, (50, 40)).astype(np.uint8)  # nothing lethal
     J = cost_to_go(cost, (20, 20), R, pc).J
     c = 0.01 * cost.astype(float)
     ref, _ = MCP(c, fully_connected=True).find_costs([(20, 20)])

@@ -34,14 +34,12 @@ class PathCost:
     # J in "equivalent metres": one metre of free terrain costs 1.
     lambda_d: float = 1.0
     # per cell and cost unit: C_nav = 50 (T_c ~ 0.8, flat regolith) adds 1 per metre
-    # (2x a free metre), C_nav = 149 just below lethal adds ~3 (4x): detours of a few
+    # (2x a free metre), C_nav = 189 just below lethal adds ~3.8 (4.8x): detours of a few
     # times the straight length are preferred to crossing poor terrain.
     lambda_c: float = 0.002
-    # C_nav >= 150 <=> T_c <= 0.41 <=> (s/s0)^2 + (r/r0)^2 >= 0.89 (eq. 4, s0 = r0 = 0.5): on smooth
-    # ground a slope of >= 0.47 rad (27 deg), past the 20-25 deg the policy was trained on. The falls
-    # of the exploration sweeps were on crater walls of 26-32 deg (eval/NOTES.md); on RoI-C seeds 1-5
-    # (exploration) 190 -> 150 cut the falls from 10 to 1 at equal coverage.
-    lethal_cost: int = 150
+    # C_nav >= 190 <=> T_c <= 0.25 <=> (s/s0)^2 + (r/r0)^2 >= 1.39 (eq. 4, s0 = r0 = 0.5):
+    # on smooth ground that is a slope of >= 0.59 rad (34 deg), beyond what the Go2 climbs.
+    lethal_cost: int = 190
     # unknown cells: allowed (approach phase, robot standing on unmapped cells) but priced
     # like poor terrain (C_nav 150 ~ T_c 0.41): known routes are preferred, and the route
     # is replanned as the camera maps it. None: unknown cells are never entered.
@@ -52,7 +50,7 @@ class PathCost:
     # (costly, not blocked, so a robot standing there can still leave). 0.25 m ~ the Go2's
     # half-width plus a margin; its half-length 0.35 m would close 0.7 m gaps between rocks.
     inflation_radius_m: float = 0.25
-    inflation_cost: int = 149  # just below lethal_cost
+    inflation_cost: int = 189  # just below lethal_cost
     # a robot standing in lethal cells (mapped so after it entered them, e.g. by a proprioceptive
     # penalty on its own trail) must be able to walk out: lethal cells within this radius of the
     # start are passable at the highest non-lethal cost. 0.5 m: the Go2's half-length (0.35 m)
