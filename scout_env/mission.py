@@ -160,7 +160,8 @@ def run_mission(config: MissionConfig = MissionConfig(), progress: bool = True, 
                    bar_format="{desc}: {n:.1f}/{total:.0f} {bar} [{elapsed}, sim {postfix}]")
     obs, info = env.reset(seed=config.seed)
     falls = rescues = 0
-    while True:
+    # the episode can end in reset (the approach failed and nothing is reachable, or the goal is met)
+    while not env.decision.done:
         obs, r, term, trunc, info = env.step(agent(obs, info))
         if bar is not None:
             bar.n = info["coverage_pct"]

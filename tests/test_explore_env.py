@@ -87,6 +87,17 @@ def test_mission_plumbing_writes_all_stages(terrain):
     assert res.roi_mask.sum() * res.resolution ** 2 == pytest.approx(400.0)
 
 
+def test_mission_ends_cleanly_when_the_episode_ends_in_reset():
+    """Exploration can be over before the first high-level step (here: the coverage goal is met on
+    arrival; in sweep 8 a failed approach left nothing reachable): no agent call, a summary all the same."""
+    from scout_env.exploration import ExplorationConfig
+    ex = ExploreConfig(roi_center=(0.0, 0.0), exploration=ExplorationConfig(coverage_goal=1e-4))
+    res = run_mission(MissionConfig(roi="A", seed=2, explore=ex, renavigate=False), progress=False,
+                      base_env=KinematicScoutTestDouble(generate_terrain(2, TerrainConfig(size=30.0))))
+    assert res.summary["stop_reason"] == "coverage" and res.summary["targets"] == 0
+    assert 0 < res.summary["coverage_pct"] < 100
+
+
 def explored(terrain, steps: int):
     """An env after `steps` FrontierAgent steps from reset(seed=1), and the last step info."""
     env = make(terrain)

@@ -39,8 +39,8 @@ class ExplorationConfig:
     # is dropped when the mean C_nav of the known cells in its sub-region (a square window,
     # 0.5 m ~ one Go2 footprint) exceeds the threshold = min(frontier_cost_max, the given
     # percentile of the known C_nav in the RoI; None = absolute level only).
-    # 150 ~ T_c 0.41 ~ a 0.47 rad slope (27 deg), the lethal level of PathCost: a sub-region that is
-    # lethal on average is no viewpoint even if some of its cells are not.
+    # 150 ~ T_c 0.41 ~ a 0.47 rad slope (27 deg): the Go2 can walk it but it is poor ground to stand on
+    # (the exploration falls were on 26-32 deg crater walls, eval/NOTES.md).
     frontier_cost_max: float = 150.0
     frontier_cost_window_m: float = 0.5
     frontier_cost_percentile: float | None = None
