@@ -132,7 +132,7 @@ def test_sweep_interrupt_keeps_finished_and_stops_workers(tmp_path, monkeypatch)
     assert not (tmp_path / "paper" / "A" / "seed2" / "summary.json").exists()
     mine = [p for p in mp.active_children() if p not in before]
     for p in mine:
-        p.join(timeout=10)
+        p.join(timeout=30)  # a spawned worker can take >10 s to exit on a loaded 2-core machine
     assert not [p for p in mine if p.is_alive()]
     time.sleep(2.0)  # seed1 was in flight: a worker left running would have written it by now
     assert not (tmp_path / "paper" / "A" / "seed1" / "summary.json").exists()
