@@ -20,7 +20,7 @@ import os
 import statistics
 from concurrent.futures import ProcessPoolExecutor
 
-from eval.explore import ROIS
+from eval.explore import ROIS, _number
 
 for _k in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS"):
     os.environ.setdefault(_k, "1")
@@ -83,15 +83,14 @@ def table(rows: list[dict]) -> str:
 def main(argv=None) -> list[dict]:
     ap = argparse.ArgumentParser(prog="python -m eval.tune_exploration", description=__doc__.split("\n\n")[0])
     ap.add_argument("--rois", nargs="+", choices=sorted(ROIS), default=["B", "C"])
-    ap.add_argument("--seeds", type=int, default=5, help="terrain seeds seed-start .. seed-start + seeds - 1")
-    ap.add_argument("--seed-start", type=int, default=1)
-    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--seeds", type=_number(int, 1, True, "number of terrain seeds"), default=5,
+                    help="terrain seeds seed-start .. seed-start + seeds - 1")
+    ap.add_argument("--seed-start", type=_number(int, 0, True, "first terrain seed"), default=1)
+    ap.add_argument("--workers", type=_number(int, 1, True, "worker processes"), default=2)
     ap.add_argument("--variant", nargs=2, action="append", metavar=("NAME", "JSON"), required=True,
                     help="a name and its JSON overrides; the first variant is the reference")
     ap.add_argument("--jsonl", help="append every episode's numbers to this file")
     args = ap.parse_args(argv)
-    if args.seeds < 1 or args.workers < 1:
-        ap.error(f"--seeds {args.seeds} and --workers {args.workers} must be >= 1")
     variants = [(name, parse_overrides(js)) for name, js in args.variant]
     for _, o in variants:  # bad field names fail here, before any episode runs
         mission_config(args.rois[0], args.seed_start, o)

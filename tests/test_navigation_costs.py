@@ -190,7 +190,6 @@ def test_robot_standing_in_lethal_cells_can_walk_out():
     assert not np.isfinite(trapped[5, 20])
     c[:, :] = 252                            # far lethal cells stay blocked
     assert not np.isfinite(cost_to_go(c, (20, 20), 0.1).J[20, 30])
-
     with pytest.raises(ValueError, match="start_escape_radius_m"):
         PathCost(start_escape_radius_m=-1.0)
 
