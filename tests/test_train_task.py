@@ -27,6 +27,30 @@ def test_command_box_zero_share_and_small_axes():
     assert c[0, 2] == pytest.approx(0.5, abs=1e-6)
 
 
+
+def test_command_turn_in_place_share():
+    u = np.array([[1.0, 1.0, 0.9], [1.0, 1.0, 0.5]])  # planar (0.8, 0.4); wz 0.8 and 0 (too small)
+    u_zero = np.full(2, E.zero_command_prob + 0.5 * E.turn_in_place_prob)  # inside the turn-in-place slice
+    c = task.command_from_uniform(u, u_zero, E)
+    np.testing.assert_allclose(c[0], [0.0, 0.0, 0.8], atol=1e-6)
+    np.testing.assert_allclose(c[1], 0.0, atol=1e-6)  # no turn left: stands
+    # just past the slice: the box command; jax agrees
+    u_past = np.full(2, E.zero_command_prob + E.turn_in_place_prob + 1e-3)
+    np.testing.assert_allclose(task.command_from_uniform(u, u_past, E)[0], [0.8, 0.4, 0.8], atol=1e-6)
+    np.testing.assert_allclose(np.asarray(task.command_from_uniform(jnp.asarray(u), jnp.asarray(u_zero), E, jnp)),
+                               c, atol=1e-6)
+    # recipe 2 (no turn-in-place share): the same draw keeps its planar part
+    e2 = dataclasses.replace(E, turn_in_place_prob=0.0)
+    np.testing.assert_allclose(task.command_from_uniform(u, u_zero, e2)[0], [0.8, 0.4, 0.8], atol=1e-6)
+    # the share over many draws
+    rng = np.random.default_rng(0)
+    c = task.command_from_uniform(rng.random((20000, 3)), rng.random(20000), E)
+    in_place = (np.abs(c[:, :2]).sum(1) == 0) & (c[:, 2] != 0)
+    # the slice, plus box draws with |v_xy| < 0.1 m/s (pi 0.1^2 / (1.4 x 0.8) of the rest); |wz| >= 0.05 in 95 %
+    small_xy = np.pi * 0.1 ** 2 / (1.4 * 0.8)
+    expected = 0.95 * (E.turn_in_place_prob + (1 - E.zero_command_prob - E.turn_in_place_prob) * small_xy)
+    assert abs(in_place.mean() - expected) < 0.006
+
 def test_air_time_first_contact_after_swing():
     dt = 0.02
     air, last = np.zeros(1), np.zeros(1, bool)
@@ -138,3 +162,14 @@ def test_push_interval_and_noise_vector():
     assert v.shape == (spec.OBS_DIM,)
     assert np.all(v[slice(*spec.OBS_LAYOUT["joint_pos"])] == np.float32(0.07))
     assert np.all(v[slice(*spec.OBS_LAYOUT["command"])] == 0.0)  # commands are not noised
+
+
+def test_recipes_differ_only_where_documented():
+    from train.locomotion import make_config, parse_args
+    c3, c2, c1 = (make_config(parse_args(["--out", "unused"] + extra)) for extra in ([], ["--recipe", "2"], ["--recipe", "1"]))
+    assert (c3.env.turn_in_place_prob, c3.terrain.crater_wall_deg) == (0.15, 35.0)
+    for c in (c2, c1):
+        assert (c.env.turn_in_place_prob, c.terrain.crater_wall_deg) == (0.0, 30.0)
+    assert dataclasses.replace(c2, env=dataclasses.replace(c2.env, turn_in_place_prob=0.15),
+                               terrain=c3.terrain) == c3
+    assert c1.env.ground_contact_geoms == ("FL_foot", "FR_foot", "RL_foot", "RR_foot") and c1.reward.feet_clearance == 0.0

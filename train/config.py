@@ -22,6 +22,11 @@ class EnvConfig:
     episode_s: float = 20.0          # s; legged_gym / Playground episode length
     command_resample_s: float = 5.0  # s between command draws inside an episode
     zero_command_prob: float = 0.15  # share of all-zero commands: the policy must learn to stand (brief 10-20 %)
+    # share of turn-in-place commands (vx = vy = 0, wz from its range). The box draw almost never gives
+    # one (|v_xy| < 0.1 m/s: ~1 %), and the run-2 policy turns 0.01 rad/s on a 0.3 rad/s in-place command and
+    # 0.2 on 0.5 (eval.slope_envelope), while the navigator turns the scout in place before most legs.
+    # Recipe 3 (default); 0 in recipes 1 and 2.
+    turn_in_place_prob: float = 0.15
     small_command: float = 0.05      # |v| (m/s) and |wz| (rad/s) below which a command axis counts as zero
     fall_height: float = 0.12        # m base clearance: stands in for trunk-ground contact (the trunk does not collide in MJX)
     fall_tilt_deg: float = 60.0      # base tilt; same as ScoutLocomotion-v0's fall test
@@ -120,6 +125,9 @@ class TrainConfig:
 
 
 FEET_CONTACT = ("FL_foot", "FR_foot", "RL_foot", "RR_foot")  # run-1 recipe: only the feet touch the ground
+# recipe 3 (default) also walls its top-level craters at 35 deg: the exploration falls are on 26-32 deg
+# crater walls (eval/NOTES.md) and 35 deg planes topple the run-2 policy (eval.slope_envelope)
+RECIPE2_CRATER_WALL_DEG = 30.0
 
 # A few-second terrain for CPU smoke tests: 2 x 2 tiles of 2 m at 0.1 m.
 TINY_TERRAIN = CurriculumTerrainConfig(levels=2, columns=2, tile_size=2.0, resolution=0.1, border=1.0,

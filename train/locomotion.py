@@ -48,9 +48,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--save-every", type=int, default=50)
     p.add_argument("--steps-per-env", type=int, default=None, help="override PPO rollout length")
     p.add_argument("--tiny-terrain", action="store_true", help="2 x 2 tiles at 0.1 m (CPU smoke tests)")
-    p.add_argument("--recipe", type=int, choices=(1, 2), default=2,
-                   help="2 (default): train/config.py as is; 1: the shipped run-1 policies' recipe "
-                        "(only the feet touch the ground, no swing-foot clearance reward)")
+    p.add_argument("--recipe", type=int, choices=(1, 2, 3), default=3,
+                   help="3 (default): train/config.py as is; 2: the shipped run-2 policy's recipe (no turn-in-place "
+                        "commands, 30 deg crater walls); 1: run 1's (as 2, and only the feet touch the ground, "
+                        "no swing-foot clearance reward)")
     p.add_argument("--quiet", action="store_true", help="no per-iteration progress bar")
     p.add_argument("--distributed", action="store_true",
                    help="one rank of a torchrun job (NCCL on cuda, gloo on cpu); --num-envs is per rank")
@@ -81,9 +82,12 @@ def _setup_jax_env(device: str, out: Path) -> None:
 
 
 def make_config(args):
-    from train.config import FEET_CONTACT, GRAVITY, TINY_TERRAIN, EnvConfig, TrainConfig
+    from train.config import FEET_CONTACT, GRAVITY, RECIPE2_CRATER_WALL_DEG, TINY_TERRAIN, EnvConfig, TrainConfig
     env = EnvConfig(gravity=GRAVITY[args.gravity])
     cfg = TrainConfig(env=env)
+    if args.recipe <= 2:
+        env = dataclasses.replace(env, turn_in_place_prob=0.0)
+        cfg = dataclasses.replace(cfg, env=env, terrain=dataclasses.replace(cfg.terrain, crater_wall_deg=RECIPE2_CRATER_WALL_DEG))
     if args.recipe == 1:
         cfg = dataclasses.replace(cfg, env=dataclasses.replace(env, ground_contact_geoms=FEET_CONTACT),
                                   reward=dataclasses.replace(cfg.reward, feet_clearance=0.0))

@@ -50,12 +50,14 @@ def command_from_uniform(u_cmd, u_zero, e: EnvConfig, xp=np):
 
     Uniform over the command box of `spec`; axes below `small_command` snap to 0 (the planar pair
     together), and with probability `zero_command_prob` the whole command is zero (stand still).
+    With probability `turn_in_place_prob` (the next slice of u_zero) the planar pair is zero: a turn in place.
     """
     lo, hi = xp.asarray(spec.COMMAND_LOW), xp.asarray(spec.COMMAND_HIGH)
     c = lo + u_cmd * (hi - lo)
     small_xy = xp.linalg.norm(c[..., :2], axis=-1, keepdims=True) < 2 * e.small_command
     small_wz = xp.abs(c[..., 2:3]) < e.small_command
-    c = xp.concatenate([xp.where(small_xy, 0.0, c[..., :2]), xp.where(small_wz, 0.0, c[..., 2:3])], axis=-1)
+    turn = ((u_zero >= e.zero_command_prob) & (u_zero < e.zero_command_prob + e.turn_in_place_prob))[..., None]
+    c = xp.concatenate([xp.where(small_xy | turn, 0.0, c[..., :2]), xp.where(small_wz, 0.0, c[..., 2:3])], axis=-1)
     return xp.where((u_zero < e.zero_command_prob)[..., None], 0.0, c)
 
 

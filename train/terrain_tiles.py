@@ -25,7 +25,7 @@ class CurriculumTerrainConfig:
     resolution: float = 0.05       # m; same grid step as scout_env.terrain's default DEM (0.1 m rocks = 2 cells)
     border: float = 2.0            # m of flat ground around the tiles
     max_slope_deg: float = 25.0    # pyramid / pit faces at the hardest level (brief: slopes to 20-25 deg)
-    crater_wall_deg: float = 30.0  # steepest crater wall at the hardest level (fresh crater walls ~30 deg)
+    crater_wall_deg: float = 35.0  # steepest crater wall at the hardest level (fresh walls ~30 deg, + margin; recipe 2: 30)
     crater_radius: float = 1.6     # m; bowl fills most of a 4 m tile
     rough_amplitude: float = 0.06  # m of undulation at the hardest level
     rock_height: float = 0.18      # m tallest rock at the hardest level (target: step over 0.15 m rocks)
