@@ -8,7 +8,8 @@ The exploration falls sit on crater walls, mostly while the navigator turns the 
 (eval/NOTES.md). This measures the policy alone: for each slope and command, the robot starts
 on an infinite-looking inclined plane at `--headings` yaw angles evenly spread relative to the
 fall line (0 = facing uphill) and holds the command for `--seconds`; a run fails at the first
-fall (ScoutLocomotion-v0's test). Prints falls / runs per cell and writes them to JSON.
+fall (ScoutLocomotion-v0's test). Prints falls / runs per cell, with the achieved mean yaw rate
+(in-place turns) or forward speed, and writes them to JSON.
 """
 from __future__ import annotations
 
@@ -27,6 +28,7 @@ DEFAULT_COMMANDS = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.5), (0.0, 0.0, 0.7), (0.0, 0.0
                     (0.25, 0.0, 0.6), (0.5, 0.0, 0.0))
 PLANE_SIZE_M = 16.0  # the robot stays within a few m of the centre in 15 s of turning or slow walking
 PLANE_OFFSET_M = 5.0  # keeps the whole plane above z = 0 (MuJoCo hfields start at 0)
+SETTLE_S = 1.0  # s after the start left out of the achieved velocities (as eval.tracking's settle_s)
 
 
 def inclined_plane(slope_deg: float, size: float = PLANE_SIZE_M, resolution: float = 0.05):
@@ -68,19 +70,25 @@ def run_cell(controller, gravity: float, slope_deg: float, command, headings: in
     model = build_model(terrain, gravity) if model is None else model
     steps = int(round(seconds / 0.02))
     cmd = np.asarray(command, dtype=np.float64)
-    fall_times, reasons = [], []
+    settle = int(round(SETTLE_S / 0.02))
+    fall_times, reasons, tracked = [], [], []
     for yaw in np.deg2rad(np.arange(headings) * 360.0 / headings):
         ro = Rollout(model, controller, terrain=terrain)
         ro.reset(yaw=float(yaw))
         for k in range(steps):
-            ro.step(cmd)
+            v, _ = ro.step(cmd)
+            if k >= settle:
+                tracked.append(v)
             why = ro.fall_reason()
             if why is not None:
                 fall_times.append(round((k + 1) * 0.02, 2))
                 reasons.append(why)
                 break
+    # what the robot did, over every run's steps after SETTLE_S (up to its fall): yaw-frame (vx, vy, wz)
+    achieved = np.mean(tracked, axis=0).tolist() if tracked else [float("nan")] * 3
     return {"slope_deg": slope_deg, "command": list(map(float, command)), "runs": headings,
-            "falls": len(fall_times), "fall_times_s": fall_times, "fall_reasons": reasons}
+            "falls": len(fall_times), "fall_times_s": fall_times, "fall_reasons": reasons,
+            "achieved_mean": [round(float(a), 3) for a in achieved]}
 
 
 def run_envelope(controller, gravity: float, slopes, commands, headings: int, seconds: float, progress=True) -> list:
@@ -104,13 +112,16 @@ def run_envelope(controller, gravity: float, slopes, commands, headings: int, se
 
 
 def table(cells, slopes, commands) -> str:
-    """Markdown table: rows = commands, columns = slopes, entries falls / runs."""
+    """Markdown table: rows = commands, columns = slopes, entries falls / runs and the achieved mean wz
+    (in-place turns) or vx (otherwise)."""
     key = {(c["slope_deg"], tuple(c["command"])): c for c in cells}
     head = "| command (vx, vy, wz) | " + " | ".join(f"{s:g} deg" for s in slopes) + " |"
     rows = [head, "|" + " --- |" * (len(slopes) + 1)]
     for cmd in commands:
         cmd = tuple(map(float, cmd))
-        entries = [f"{key[(s, cmd)]['falls']}/{key[(s, cmd)]['runs']}" for s in slopes]
+        axis = 2 if cmd[0] == cmd[1] == 0.0 else 0
+        entries = [f"{key[(s, cmd)]['falls']}/{key[(s, cmd)]['runs']} ({'wz' if axis == 2 else 'vx'} "
+                   f"{key[(s, cmd)].get('achieved_mean', [np.nan] * 3)[axis]:.2f})" for s in slopes]
         rows.append(f"| ({cmd[0]:g}, {cmd[1]:g}, {cmd[2]:g}) | " + " | ".join(entries) + " |")
     return "\n".join(rows)
 

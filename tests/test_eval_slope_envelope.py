@@ -38,13 +38,14 @@ class _Topple(StanceController):
 
 
 def test_run_cell_counts_falls_per_heading():
-    stand = se.run_cell(StanceController(), 1.62, 10.0, (0.0, 0.0, 0.0), headings=2, seconds=1.0)
+    stand = se.run_cell(StanceController(), 1.62, 10.0, (0.0, 0.0, 0.0), headings=2, seconds=1.5)
     assert stand["runs"] == 2 and stand["falls"] == 0 and stand["fall_times_s"] == []
     down = se.run_cell(_Topple(), 1.62, 10.0, (0.0, 0.0, 0.0), headings=2, seconds=2.0)
     assert down["falls"] == 2 and all(0 < t <= 2.0 for t in down["fall_times_s"])
     assert len(down["fall_reasons"]) == 2
     md = se.table([stand, dict(down, slope_deg=20.0)], [10.0, 20.0], [(0.0, 0.0, 0.0)])
-    assert "| (0, 0, 0) | 0/2 | 2/2 |" in md
+    assert "| (0, 0, 0) | 0/2 (wz " in md and "| 2/2 (wz nan) |" in md  # fell before SETTLE_S
+    assert abs(stand["achieved_mean"][0]) < 0.05  # the stance controller does not walk
 
 
 def test_cli_writes_json_and_figure(tmp_path, capsys):
