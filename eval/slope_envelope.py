@@ -26,7 +26,7 @@ DEFAULT_SLOPES = (10.0, 20.0, 25.0, 30.0, 35.0)
 # in place at the navigator's rotate-to-heading and recovery rates, arcs, straight walking, standing
 DEFAULT_COMMANDS = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.5), (0.0, 0.0, 0.7), (0.0, 0.0, 1.0), (0.3, 0.0, 1.0),
                     (0.25, 0.0, 0.6), (0.5, 0.0, 0.0))
-PLANE_SIZE_M = 16.0  # the robot stays within a few m of the centre in 15 s of turning or slow walking
+PLANE_SIZE_M = 30.0  # m; 15 s at 0.6 m/s from the centre stays 6 m inside the edge (a 16 m plane let runs walk off)
 PLANE_OFFSET_M = 5.0  # keeps the whole plane above z = 0 (MuJoCo hfields start at 0)
 SETTLE_S = 1.0  # s after the start left out of the achieved velocities (as eval.tracking's settle_s)
 

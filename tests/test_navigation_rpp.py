@@ -55,6 +55,15 @@ def test_rotate_to_heading_when_path_behind():
     assert d.mode == "rotate" and cmd[0] == 0.0 and abs(cmd[2]) == CFG.rotate_to_heading_wz
     cmd, d = rpp_command((0.0, 0.0, 0.0), np.array([[0.0, 0.0], [0.0, 3.0]]), 0.0, 0.0, CFG)
     assert d.mode == "rotate" and cmd[2] == CFG.rotate_to_heading_wz  # path to the left: turn left
+    # on a tight walking arc instead of in place: the same turn, at rotate_to_heading_vx (both kernels)
+    arc_cfg = dataclasses.replace(CFG, rotate_to_heading_vx=0.3)
+    for fn in (rpp_command, rpp_command_numpy):
+        cmd, d = fn((0.0, 0.0, 0.0), line(0, -5), 0.0, 0.0, arc_cfg)
+        assert d.mode == "rotate" and cmd[0] == 0.3 and abs(cmd[2]) == CFG.rotate_to_heading_wz
+    with pytest.raises(ValueError, match="rotate_to_heading_vx 0.7 must be <= v_max 0.6"):
+        dataclasses.replace(CFG, rotate_to_heading_vx=0.7)
+    with pytest.raises(ValueError, match="rotate_to_heading_vx must be finite and >= 0"):
+        dataclasses.replace(CFG, rotate_to_heading_vx=-0.1)
 
 
 def test_approach_slowdown_and_goal_reached():

@@ -47,6 +47,10 @@ class NavigationConfig:
     rotate_to_heading_min_angle: float = 1.2
     # Nav2 uses 1.8 rad/s; the policy accepts |wz| <= 1.0 and tracks it within ~0.12 rad/s
     rotate_to_heading_wz: float = 1.0
+    # forward speed while rotating to heading: 0 = in place (Nav2). A tight walking arc (radius vx / wz)
+    # is an option for legged bases: eval.slope_envelope (run-2 policy) has (0, 0, 1) falling in 8 of 16
+    # runs on 20 deg planes and (0.3, 0, 1) in none up to 25 deg, turning at 0.92 rad/s.
+    rotate_to_heading_vx: float = 0.0
     wz_max: float = 1.0  # policy command limit
     # when |v * kappa| exceeds wz_max, slow v so the robot stays on the arc (a tracking aid;
     # Nav2 clamps wz alone and drifts off the arc)
@@ -84,7 +88,7 @@ class NavigationConfig:
                "approach_dist", "goal_tolerance", "closest_search_dist", "replan_period_s",
                "stuck_window_s", "stuck_min_progress_m", "stuck_min_yaw", "v_max",
                "rotate_to_heading_wz", "wz_max", "goal_timeout_base_s", "goal_timeout_factor"]
-        nonneg = ["regulated_min_speed", "min_approach_speed", "goal_search_radius_m",
+        nonneg = ["regulated_min_speed", "min_approach_speed", "goal_search_radius_m", "rotate_to_heading_vx",
                   "cost_regulation_threshold", "recovery_backup_speed", "recovery_backup_s",
                   "recovery_rotate_wz", "recovery_rotate_s", "rotate_to_heading_min_angle", "collision_check_s"]
         for f in fields(self):
@@ -101,6 +105,8 @@ class NavigationConfig:
             raise ValueError(f"min_lookahead {self.min_lookahead} > max_lookahead {self.max_lookahead}")
         if not 0.0 < self.cost_min_scale <= 1.0:
             raise ValueError(f"cost_min_scale must be in (0, 1], got {self.cost_min_scale!r}")
+        if self.rotate_to_heading_vx > self.v_max:
+            raise ValueError(f"rotate_to_heading_vx {self.rotate_to_heading_vx!r} must be <= v_max {self.v_max!r}")
         if self.rotate_to_heading_wz > self.wz_max or self.recovery_rotate_wz > self.wz_max:
             raise ValueError("rotate_to_heading_wz and recovery_rotate_wz must be <= wz_max")
         if self.recovery_backup_speed > -VX_LIMITS[0]:

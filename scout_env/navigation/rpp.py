@@ -4,7 +4,7 @@ Per step: closest path point (searched in a window ahead of the last progress in
 lookahead L = clamp(|v| * lookahead_time, min, max); carrot = the path point at distance
 L from the robot (segment-circle interpolation; the goal if the path ends first);
 curvature kappa = 2 y_c / (x_c^2 + y_c^2) in the robot frame; if |heading to carrot| >
-rotate_to_heading_min_angle: rotate in place. Otherwise v = v_max regulated by curvature
+rotate_to_heading_min_angle: rotate (in place, or on a tight arc at rotate_to_heading_vx). Otherwise v = v_max regulated by curvature
 (v * R / R_min below R_min) and by C_nav at the robot, floored at regulated_min_speed,
 then by the approach (v * remaining / approach_dist, floored at min_approach_speed);
 wz = v * kappa within +-wz_max.
@@ -45,14 +45,14 @@ def _params(cfg: NavigationConfig) -> tuple:
     return (cfg.v_max, cfg.lookahead_time, cfg.min_lookahead, cfg.max_lookahead,
             cfg.regulated_min_radius, cfg.regulated_min_speed, cfg.cost_regulation_threshold,
             cfg.cost_min_scale, cfg.approach_dist, cfg.min_approach_speed,
-            cfg.rotate_to_heading_min_angle, cfg.rotate_to_heading_wz, cfg.wz_max,
+            cfg.rotate_to_heading_min_angle, cfg.rotate_to_heading_wz, cfg.rotate_to_heading_vx, cfg.wz_max,
             cfg.keep_curvature_on_wz_limit, cfg.goal_tolerance, cfg.closest_search_dist)
 
 
 @numba.njit(cache=True)
 def _rpp_kernel(px, py, yaw, path, start, v_cur, cost, v_max, la_time, la_min, la_max,
                 r_min, v_reg_min, c_thr, c_min_scale, d_app, v_app_min, rot_angle, rot_wz,
-                wz_max, keep_curv, goal_tol, search_dist, out):
+                rot_vx, wz_max, keep_curv, goal_tol, search_dist, out):
     n = path.shape[0]
     out[:] = 0.0
     out[_SCURV] = 1.0
@@ -120,6 +120,7 @@ def _rpp_kernel(px, py, yaw, path, start, v_cur, cost, v_max, la_time, la_min, l
     ang = math.atan2(yr, xr)
     if abs(ang) > rot_angle:
         out[_MODE] = 1
+        out[_VX] = rot_vx
         out[_WZ] = rot_wz if ang > 0.0 else -rot_wz
         return
     v = v_max
@@ -194,7 +195,7 @@ def rpp_command_numpy(pose_xy_yaw, path, v_current, cost_at_robot, config: Navig
     pose, p = _check_inputs(pose_xy_yaw, path, start_index)
     v_current, cost_at_robot = _check_scalars(v_current, cost_at_robot)
     (v_max, la_time, la_min, la_max, r_min, v_reg_min, c_thr, c_min_scale, d_app, v_app_min,
-     rot_angle, rot_wz, wz_max, keep_curv, goal_tol, search_dist) = _params(config)
+     rot_angle, rot_wz, rot_vx, wz_max, keep_curv, goal_tol, search_dist) = _params(config)
     out = np.zeros(12)
     out[[_SCURV, _SCOST, _SAPP]] = 1.0
     xy = pose[:2]
@@ -238,6 +239,7 @@ def rpp_command_numpy(pose_xy_yaw, path, v_current, cost_at_robot, config: Navig
     ang = np.arctan2(rel[1], rel[0])
     if abs(ang) > rot_angle:
         out[_MODE] = 1
+        out[_VX] = rot_vx
         out[_WZ] = np.copysign(rot_wz, ang)
         return _to_result(out)
     v_curv = v_max * min(1.0, (1.0 / abs(kap)) / r_min) if abs(kap) > 1e-9 else v_max
