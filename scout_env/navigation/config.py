@@ -48,7 +48,7 @@ class NavigationConfig:
     # Nav2 uses 1.8 rad/s; the policy accepts |wz| <= 1.0 and tracks it within ~0.12 rad/s
     rotate_to_heading_wz: float = 1.0
     # forward speed while rotating to heading: 0 = in place (Nav2). A tight walking arc (radius vx / wz)
-    # is an option for legged bases: eval.slope_envelope (run-2 policy) has (0, 0, 1) falling in 8 of 16
+    # is an option for legged bases: eval.slope_envelope (run-2 policy) has (0, 0, 1) falling in 6 of 16
     # runs on 20 deg planes and (0.3, 0, 1) in none up to 25 deg, turning at 0.92 rad/s.
     rotate_to_heading_vx: float = 0.0
     wz_max: float = 1.0  # policy command limit
