@@ -49,7 +49,8 @@ class NavigationConfig:
     rotate_to_heading_wz: float = 1.0
     # forward speed while rotating to heading: 0 = in place (Nav2). A tight walking arc (radius vx / wz)
     # is an option for legged bases: eval.slope_envelope (run-2 policy) has (0, 0, 1) falling in 6 of 16
-    # runs on 20 deg planes and (0.3, 0, 1) in none up to 25 deg, turning at 0.92 rad/s.
+    # runs on 20 deg planes and (0.3, 0, 1) in none up to 25 deg, turning at 0.92 rad/s. Off: in exploration
+    # (RoI-C seeds 1-5) a 0.3 m/s arc fell 12 times against 10 in place (eval/NOTES.md, session 5).
     rotate_to_heading_vx: float = 0.0
     wz_max: float = 1.0  # policy command limit
     # when |v * kappa| exceeds wz_max, slow v so the robot stays on the arc (a tracking aid;
