@@ -134,17 +134,20 @@ def figure(cells, slopes, commands, path: Path) -> None:
     key = {(c["slope_deg"], tuple(c["command"])): c for c in cells}
     rate = np.array([[key[(s, tuple(map(float, c)))]["falls"] / key[(s, tuple(map(float, c)))]["runs"]
                       for s in slopes] for c in commands])
-    fig, ax = plt.subplots(figsize=(1.2 * len(slopes) + 2.5, 0.45 * len(commands) + 1.5))
+    fig, ax = plt.subplots(figsize=(1.3 * len(slopes) + 3.0, 0.6 * len(commands) + 1.5))
     im = ax.imshow(rate, vmin=0, vmax=1, cmap="Reds", aspect="auto")
     ax.set_xticks(range(len(slopes)), [f"{s:g}" for s in slopes])
     ax.set_yticks(range(len(commands)), [f"({c[0]:g}, {c[1]:g}, {c[2]:g})" for c in commands])
     ax.set_xlabel("plane slope [deg]")
     ax.set_ylabel("command (vx, vy, wz)")
-    for i in range(len(commands)):
-        for j in range(len(slopes)):
-            ax.text(j, i, f"{rate[i, j]:.2f}", ha="center", va="center", fontsize=8)
+    for i, c in enumerate(commands):
+        axis = 2 if c[0] == c[1] == 0.0 else 0  # what the row asks for: a turn in place, or walking
+        for j, s in enumerate(slopes):
+            got = key[(s, tuple(map(float, c)))].get("achieved_mean", [np.nan] * 3)[axis]
+            ax.text(j, i, f"{rate[i, j]:.2f}\n{'wz' if axis == 2 else 'vx'} {got:.2f}", ha="center", va="center",
+                    fontsize=7)
     fig.colorbar(im, ax=ax, label="fall rate")
-    ax.set_title("policy falls on inclined planes (all start headings)")
+    ax.set_title("fall rate on inclined planes over start headings; achieved mean wz (turns in place) or vx")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
