@@ -147,3 +147,44 @@ def test_rescue_without_a_safe_pose_moves_nothing_and_says_so(terrain):
     assert info["rescued"] is False
     np.testing.assert_allclose(env.pose()[:2], before)
     assert len(env.explorer.blacklist) == n_black + 1  # the trap disc is still blacklisted
+
+
+def test_fall_record_on_an_inclined_plane():
+    from eval.slope_envelope import inclined_plane
+    from scout_env.envs.explore import fall_record
+    plane = inclined_plane(25.0, size=8.0)
+    commands = [[0.0, 0.0, 1.0]] * 30 + [[0.4, 0.0, 0.2]] * 20  # 1 s: 0.6 s turning in place, then walking
+    r = fall_record(12.345, "explore", (0.5, -1.0, 0.3), commands, plane)
+    assert (r["t"], r["stage"], r["x"], r["y"], r["yaw"]) == (12.35, "explore", 0.5, -1.0, 0.3)
+    assert r["command"] == [0.4, 0.0, 0.2]
+    assert r["in_place_turn_share"] == pytest.approx(0.6)
+    assert r["mean_abs_wz"] == pytest.approx(0.68) and r["mean_vx"] == pytest.approx(0.16)
+    assert r["slope_deg"] == pytest.approx(25.0, abs=0.1) and r["slope_body_max_deg"] == pytest.approx(25.0, abs=0.1)
+    off = fall_record(1.0, "renav", (40.0, 0.0, 0.0), [], plane)  # off the DEM, no commands yet
+    assert "slope_deg" not in off and off["in_place_turn_share"] == 0.0 and off["command"] == [0.0, 0.0, 0.0]
+
+
+class _FallsAfter(KinematicScoutTestDouble):
+    """TEST DOUBLE that reports one fall once `fall_at_s` of simulated time has passed."""
+
+    def __init__(self, terrain, fall_at_s):
+        super().__init__(terrain)
+        self.fall_at_s, self.fell = fall_at_s, False
+
+    def step(self, action):
+        obs, r, term, trunc, info = super().step(action)
+        if not self.fell and info["sim_time"] >= self.fall_at_s:
+            self.fell = term = True
+        return obs, r, term, trunc, info
+
+
+def test_mission_reports_every_fall_with_its_context():
+    base = _FallsAfter(generate_terrain(2, TerrainConfig(size=30.0)), fall_at_s=40.0)
+    res = run_mission(MissionConfig(roi="A", seed=2, explore=ExploreConfig(roi_center=(0.0, 0.0)), renavigate=False),
+                      progress=False, base_env=base)
+    s = res.summary
+    assert s["falls"] == 1 and len(s["fall_sites"]) == 1
+    site = s["fall_sites"][0]
+    assert site["stage"] == "explore" and 40.0 <= site["t"] < 40.1
+    assert set(site) >= {"x", "y", "yaw", "command", "in_place_turn_share", "mean_abs_wz", "slope_deg"}
+    assert s["coverage_pct"] > 90  # stood up at its last reached target and went on

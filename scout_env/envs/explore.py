@@ -12,6 +12,7 @@ is reached (and on a fall), and is truncated at the exploration time budget (120
 """
 from __future__ import annotations
 
+import collections
 from dataclasses import dataclass, field
 
 import gymnasium as gym
@@ -23,6 +24,34 @@ from scout_env.mapping.wrappers import PoseNoiseConfig, mapping_stack
 from scout_env.navigation import Navigator, NavigationConfig, world_to_cell
 
 STAGES = {"approach": 0, "explore": 1, "renav": 2}
+# fall records: the commands of the last FALL_CONTEXT_S before a fall, and the ground-truth relief within the
+# body's radius (eval/NOTES.md located falls from 1 Hz trajectories before these existed)
+FALL_CONTEXT_S = 1.0
+FALL_BODY_RADIUS_M = 0.35
+IN_PLACE_VX, IN_PLACE_WZ = 0.05, 0.3  # |vx| below, |wz| above: a command that turns in place
+
+
+def fall_record(t: float, stage: str, pose, commands, terrain=None) -> dict:
+    """One fall, for summary["fall_sites"]: time, stage, base pose, the commands of the context window
+    (`commands` (K, 3) vx, vy, wz, oldest first) and, given the terrain, its slope at and around the base."""
+    c = np.asarray(commands, dtype=np.float64).reshape(-1, 3)
+    x, y, yaw = (float(v) for v in pose)
+    rec = {"t": round(float(t), 2), "stage": stage, "x": round(x, 3), "y": round(y, 3), "yaw": round(yaw, 3),
+           "command": np.round(c[-1], 3).tolist() if len(c) else [0.0, 0.0, 0.0],
+           "in_place_turn_share": float(np.mean((np.abs(c[:, 0]) < IN_PLACE_VX) & (np.abs(c[:, 2]) > IN_PLACE_WZ)))
+           if len(c) else 0.0,
+           "mean_abs_wz": float(np.mean(np.abs(c[:, 2]))) if len(c) else 0.0,
+           "mean_vx": float(np.mean(c[:, 0])) if len(c) else 0.0}
+    if terrain is not None:
+        ang = np.linspace(0.0, 2 * np.pi, 12, endpoint=False)
+        xs = np.r_[x, x + FALL_BODY_RADIUS_M * np.cos(ang)]
+        ys = np.r_[y, y + FALL_BODY_RADIUS_M * np.sin(ang)]
+        inside = terrain.contains(xs, ys)
+        if inside[0]:
+            slope = np.rad2deg(terrain.slope_at(xs[inside], ys[inside]))
+            rec["slope_deg"] = round(float(slope[0]), 1)
+            rec["slope_body_max_deg"] = round(float(slope.max()), 1)
+    return rec
 
 
 @dataclass(frozen=True)
@@ -158,6 +187,7 @@ class ScoutExploreEnv(gym.Env):
         hold = max(1, int(round(1.0 / (self.config.controller_rate_hz * self.base.config.control_dt))))
         k = 0
         action, clipped = self._clip_command(np.zeros(3))
+        recent = self._recent_commands
         while status == "active":
             info = self._info
             t = info["sim_time"]
@@ -179,6 +209,7 @@ class ScoutExploreEnv(gym.Env):
             k += 1
             if clipped:
                 self.n_clipped_commands += 1  # the navigator is built to stay inside; counted, never hidden
+            recent.append(action)
             self._obs_low, _, fallen, _, info = self.stack.step(action)
             self._info = info
             dist += info["distance_m"]
@@ -187,6 +218,9 @@ class ScoutExploreEnv(gym.Env):
                 self.recorder(info, STAGES[stage])
             if fallen:
                 status, reason = "fallen", f"fall at t={info['sim_time']:.1f} s, base {np.round(info['base_pos'], 2).tolist()}"
+                pos = info["base_pos"]
+                self.fall_sites.append(fall_record(info["sim_time"], stage, (pos[0], pos[1], info.get("base_yaw", 0.0)),
+                                                   list(recent), getattr(self.base, "terrain", None)))
                 break
             if info.get("sensor_frame"):
                 cost = self.costmap(cost_source)
@@ -220,6 +254,8 @@ class ScoutExploreEnv(gym.Env):
         if self.recorder is not None:
             self.recorder(self._info, STAGES["approach"])
         self.n_clipped_commands = 0
+        self.fall_sites = []  # fall_record() of every fall, in order (reported by the mission, never hidden)
+        self._recent_commands = collections.deque(maxlen=max(1, int(round(FALL_CONTEXT_S / self.base.config.control_dt))))
         self.explorer = FrontierExplorer(self.roi, self.config.exploration, self.base.terrain.extent)
         self.targets, self.target_times, self.target_status = [], [], []
         self.falls = 0
@@ -331,6 +367,7 @@ class ScoutExploreEnv(gym.Env):
     def respawn(self, pose=None) -> None:
         """Stand the scout up at `pose` (x, y, yaw), by default `safe_pose()`."""
         info = self.base.respawn(self.safe_pose() if pose is None else pose)
+        self._recent_commands.clear()  # a later fall's context starts at the respawn
         err = self._info.get("pose_error", np.zeros(3))
         info["pose_estimate"] = (info["base_pos"] + err, quat_wxyz_to_matrix(info["base_quat"]))
         self._info = {**self._info, **info}
