@@ -405,6 +405,51 @@ def checks_md(rows) -> str:
     return "\n".join(lines)
 
 
+FALL_SITE_FIELDS = ("t", "stage", "x", "y", "yaw", "command", "in_place_turn_share", "mean_abs_wz", "mean_vx",
+                    "slope_deg", "slope_body_max_deg")
+
+
+def fall_site_rows(rows) -> list[dict]:
+    """Every recorded fall (summary["fall_sites"]) with its episode's variant, RoI and seed."""
+    out = []
+    for r in rows:
+        for site in r.get("fall_sites") or []:
+            out.append({"variant": r["variant"], "roi": r["roi"], "seed": r["seed"],
+                        **{k: site.get(k) for k in FALL_SITE_FIELDS}})
+    return out
+
+
+def falls_md(rows) -> str:
+    """Per variant and RoI: falls, by stage, how many came within a second of an in-place turn, and the
+    steepest ground under the body (median over falls). Episodes written before fall sites were
+    recorded are counted apart."""
+    if not rows:
+        return "No episodes."
+    lines = ["| variant | RoI | falls | explore / renav | turning in place in the last 1 s | "
+             "slope under the body, max (median deg) | episodes without fall records |", "|---|---|---|---|---|---|---|"]
+    for variant in variants_in(rows):
+        for roi in sorted({r["roi"] for r in rows if r["variant"] == variant}):
+            sel = [r for r in rows if r["variant"] == variant and r["roi"] == roi]
+            old = [r for r in sel if "fall_sites" not in r]
+            sites = fall_site_rows([r for r in sel if "fall_sites" in r])
+            n = sum(int(r.get("falls", 0)) for r in sel)
+            by_stage = [sum(s_["stage"] == st for s_ in sites) for st in ("explore", "renav")]
+            turning = sum((s_["in_place_turn_share"] or 0) > 0 for s_ in sites)
+            slopes = [s_["slope_body_max_deg"] for s_ in sites if s_.get("slope_body_max_deg") is not None]
+            med = f"{np.median(slopes):.0f}" if slopes else "-"
+            lines.append(f"| {variant} | {roi} | {n} | {by_stage[0]} / {by_stage[1]} | {turning} of {len(sites)} | "
+                         f"{med} | {len(old)} |")
+    return "\n".join(lines)
+
+
+def write_fall_sites_csv(path, rows) -> None:
+    with Path(path).open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["variant", "roi", "seed", *FALL_SITE_FIELDS])
+        w.writeheader()
+        for site in fall_site_rows(rows):
+            w.writerow({**site, "command": " ".join(f"{c:g}" for c in site["command"] or [])})
+
+
 def failures_md(failures) -> str:
     if not failures:
         return "All episodes finished (no failures recorded)."
@@ -417,7 +462,8 @@ def failures_md(failures) -> str:
 
 # ---------------------------------------------------------------- top level
 def write_report(root, failures=None, meta: dict | None = None, alpha: float = StatsConfig.alpha) -> dict[str, Path]:
-    """results.md, results.csv, episodes.csv, coverage_all.png, cot_bars.png (+ variants.png) under root."""
+    """results.md, results.csv, episodes.csv, fall_sites.csv, coverage_all.png, cot_bars.png (+ variants.png)
+    under root."""
     from eval import figures
     from eval.stats import paired_test
 
@@ -428,9 +474,10 @@ def write_report(root, failures=None, meta: dict | None = None, alpha: float = S
     agg = aggregate(rows)
     paths = {k: root / v for k, v in (("md", "results.md"), ("csv", "results.csv"), ("episodes", "episodes.csv"),
                                       ("coverage_all", "coverage_all.png"), ("cot_bars", "cot_bars.png"),
-                                      ("variants", "variants.png"))}
+                                      ("variants", "variants.png"), ("falls", "fall_sites.csv"))}
     write_results_csv(paths["csv"], agg)
     _write_episodes_csv(paths["episodes"], rows)
+    write_fall_sites_csv(paths["falls"], rows)
 
     main_variant = "paper" if any(r["variant"] == "paper" for r in rows) else (variants_in(rows) or ["paper"])[0]
     skipped: list = []
@@ -466,6 +513,8 @@ def write_report(root, failures=None, meta: dict | None = None, alpha: float = S
            "over a whole stage (exploration, re-navigation of the same targets); RT factor = simulated / wall "
            "seconds of the episode on one core.", "",
            "## Issue 6 targets", "", targets_md(rows, main_variant) if rows else "No episodes.", "",
+           "## Falls", "", "Every fall is in `fall_sites.csv` (time, stage, pose, the last second's commands, "
+           "ground-truth slope at and within 0.35 m of the base).", "", falls_md(rows), "",
            "## Consistency checks", "", checks_md(rows), "",
            stats_md(rows, alpha), "", "## Failures", "", failures_md(failures), ""]
     if skipped:

@@ -115,3 +115,20 @@ def test_consistency_checks_catch_bookkeeping_errors(tmp_path):
     assert json.loads((tmp_path / "paper" / "A" / "seed1" / "summary.json").read_text())["eval_checks"]
     md = write_report(tmp_path)["md"].read_text()
     assert "1 of 2 episode(s) failed consistency checks" in md and "paper/A/seed1: exploration mean speed" in md
+
+
+def test_falls_table_and_csv_from_fall_sites(tmp_path):
+    from eval.report import fall_site_rows, falls_md, write_fall_sites_csv
+    site = lambda stage, turn, slope: {"t": 1.0, "stage": stage, "x": 0.0, "y": 0.0, "yaw": 0.0,
+                                       "command": [0.0, 0.0, 1.0], "in_place_turn_share": turn, "mean_abs_wz": 1.0,
+                                       "mean_vx": 0.0, "slope_deg": 20.0, "slope_body_max_deg": slope}
+    rows = [{"variant": "paper", "roi": "A", "seed": 1, "falls": 2,
+             "fall_sites": [site("explore", 0.8, 30.0), site("renav", 0.0, 40.0)]},
+            {"variant": "paper", "roi": "A", "seed": 2, "falls": 0, "fall_sites": []},
+            {"variant": "paper", "roi": "A", "seed": 3, "falls": 1}]  # written before fall sites existed
+    assert len(fall_site_rows(rows)) == 2
+    md = falls_md(rows)
+    assert "| paper | A | 3 | 1 / 1 | 1 of 2 | 35 | 1 |" in md
+    write_fall_sites_csv(tmp_path / "f.csv", rows)
+    lines = (tmp_path / "f.csv").read_text().splitlines()
+    assert len(lines) == 3 and lines[1].startswith("paper,A,1,1.0,explore") and "0 0 1" in lines[1]
