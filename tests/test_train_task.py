@@ -42,6 +42,10 @@ def test_command_turn_in_place_share():
     # recipe 2 (no turn-in-place share): the same draw keeps its planar part
     e2 = dataclasses.replace(E, turn_in_place_prob=0.0)
     np.testing.assert_allclose(task.command_from_uniform(u, u_zero, e2)[0], [0.8, 0.4, 0.8], atol=1e-6)
+    with pytest.raises(ValueError, match="turn_in_place_prob=1.5"):
+        dataclasses.replace(E, turn_in_place_prob=1.5)
+    with pytest.raises(ValueError, match="= 1.05"):
+        dataclasses.replace(E, zero_command_prob=0.5, turn_in_place_prob=0.55)
     # the share over many draws
     rng = np.random.default_rng(0)
     c = task.command_from_uniform(rng.random((20000, 3)), rng.random(20000), E)

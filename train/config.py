@@ -22,9 +22,9 @@ class EnvConfig:
     episode_s: float = 20.0          # s; legged_gym / Playground episode length
     command_resample_s: float = 5.0  # s between command draws inside an episode
     zero_command_prob: float = 0.15  # share of all-zero commands: the policy must learn to stand (brief 10-20 %)
-    # share of turn-in-place commands (vx = vy = 0, wz from its range). The box draw almost never gives
-    # one (|v_xy| < 0.1 m/s: ~1 %), and the run-2 policy turns 0.01 rad/s on a 0.3 rad/s in-place command and
-    # 0.2 on 0.5 (eval.slope_envelope), while the navigator turns the scout in place before most legs.
+    # share of turn-in-place commands (vx = vy = 0, wz from its range). The box draw rarely gives one
+    # (|v_xy| < 0.1 m/s: ~3 %), and the run-2 policy turns 0.02 rad/s on a 0.3 rad/s in-place command and
+    # 0.25 on 0.5 (eval.slope_envelope), while the navigator turns the scout in place before many legs.
     # Recipe 3 (default); 0 in recipes 1 and 2.
     turn_in_place_prob: float = 0.15
     small_command: float = 0.05      # |v| (m/s) and |wz| (rad/s) below which a command axis counts as zero
@@ -38,6 +38,15 @@ class EnvConfig:
     # `--recipe 1` (FEET_CONTACT, no clearance term) is the run-1 recipe (faster; the shanks pass through rocks).
     ground_contact_geoms: tuple[str, ...] = ("FL_foot", "FR_foot", "RL_foot", "RR_foot",
                                              "FL_calf", "FR_calf", "RL_calf", "RR_calf")
+
+    def __post_init__(self):
+        for name in ("zero_command_prob", "turn_in_place_prob"):
+            v = getattr(self, name)
+            if not 0.0 <= v <= 1.0:
+                raise ValueError(f"EnvConfig.{name}={v!r}: must be in [0, 1]")
+        if self.zero_command_prob + self.turn_in_place_prob > 1.0:
+            raise ValueError(f"EnvConfig zero_command_prob + turn_in_place_prob = "
+                             f"{self.zero_command_prob + self.turn_in_place_prob!r}: must be <= 1")
 
 
 @dataclass(frozen=True)

@@ -4,9 +4,10 @@ Per step: closest path point (searched in a window ahead of the last progress in
 lookahead L = clamp(|v| * lookahead_time, min, max); carrot = the path point at distance
 L from the robot (segment-circle interpolation; the goal if the path ends first);
 curvature kappa = 2 y_c / (x_c^2 + y_c^2) in the robot frame; if |heading to carrot| >
-rotate_to_heading_min_angle: rotate (in place, or on a tight arc at rotate_to_heading_vx). Otherwise v = v_max regulated by curvature
-(v * R / R_min below R_min) and by C_nav at the robot, floored at regulated_min_speed,
-then by the approach (v * remaining / approach_dist, floored at min_approach_speed);
+rotate_to_heading_min_angle: rotate (in place, or on a tight arc at rotate_to_heading_vx).
+Otherwise v = v_max regulated by curvature (v * R / R_min below R_min) and by C_nav at the
+robot, floored at regulated_min_speed, then by the approach (v * remaining / approach_dist,
+floored at min_approach_speed);
 wz = v * kappa within +-wz_max.
 """
 from __future__ import annotations
