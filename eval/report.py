@@ -82,6 +82,9 @@ def episode_checks(summary: dict, trace: dict | None, cfg: CheckConfig = CheckCo
     if np.isfinite(num("sim_s")) and num("sim_s") + cfg.clock_tolerance_s < stages:
         out.append(f"sim_s {num('sim_s'):.1f} s is less than approach + exploration + re-navigation = {stages:.1f} s "
                    f"(simulation clock reset?)")
+    sites = summary.get("fall_sites")
+    if sites is not None and np.isfinite(num("falls")) and len(sites) != num("falls"):
+        out.append(f"falls {num('falls'):.0f} but {len(sites)} fall site(s) recorded (a fall counted twice or not at all)")
     cfg_renav = (summary.get("config") or {}).get("renavigate", True)
     if cfg_renav and summary.get("targets") and not np.isfinite(num("cot_renav")):
         out.append("re-navigation was requested but gave no CoT (no distance walked?)")

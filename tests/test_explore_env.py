@@ -188,3 +188,15 @@ def test_mission_reports_every_fall_with_its_context():
     assert site["stage"] == "explore" and 40.0 <= site["t"] < 40.1
     assert set(site) >= {"x", "y", "yaw", "command", "in_place_turn_share", "mean_abs_wz", "slope_deg"}
     assert s["coverage_pct"] > 90  # stood up at its last reached target and went on
+
+
+def test_an_approach_fall_is_counted_and_the_approach_retried():
+    base = _FallsAfter(generate_terrain(2, TerrainConfig(size=30.0)), fall_at_s=2.0)
+    res = run_mission(MissionConfig(roi="A", seed=2, explore=ExploreConfig(roi_center=(0.0, 0.0)), renavigate=False),
+                      progress=False, base_env=base)
+    s = res.summary
+    assert s["falls"] == 1 and s["approach_falls"] == 1
+    assert [f["stage"] for f in s["fall_sites"]] == ["approach"]
+    assert s["approach_status"] != "fallen" and s["coverage_pct"] > 90  # stood up at the start, went in again
+    with pytest.raises(ValueError, match="approach_retries=-1"):
+        ExploreConfig(approach_retries=-1)

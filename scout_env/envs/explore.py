@@ -60,6 +60,10 @@ class ExploreConfig:
     roi_center: tuple[float, float] = (0.0, 0.0)  # the DEM is centred on (0, 0)
     start_offset_m: float = 3.0       # the scout starts this far west of the RoI edge (paper III-B: outside it)
     approach_margin_m: float = 1.0    # exploration starts once the scout is this deep inside the RoI
+    # a fall on the way in is counted like any other; the scout is stood up at the start and sent again,
+    # up to this many times (the map is kept), so that a stumble outside the RoI does not start the
+    # exploration from a robot lying on the ground
+    approach_retries: int = 2
     step_time_limit_s: float = 120.0  # sim time one high-level step may take (the navigator also times out)
     # a frontier target is a viewpoint, not a foothold: within 0.5 m the D455 (4 m of useful range
     # in the 8 m local map) sees what the target would show; a legged base tracks to ~0.1 m/s
@@ -82,6 +86,11 @@ class ExploreConfig:
     navigation: NavigationConfig = field(default_factory=NavigationConfig)
     mapping: MappingConfig = field(default_factory=MappingConfig)
     pose_noise: PoseNoiseConfig = field(default_factory=PoseNoiseConfig)
+
+    def __post_init__(self):
+        r = self.approach_retries
+        if not (isinstance(r, (int, np.integer)) and r >= 0):
+            raise ValueError(f"ExploreConfig.approach_retries={r!r}: must be an integer >= 0")
 
     @property
     def roi_side(self) -> float:
@@ -259,7 +268,13 @@ class ScoutExploreEnv(gym.Env):
         self.explorer = FrontierExplorer(self.roi, self.config.exploration, self.base.terrain.extent)
         self.targets, self.target_times, self.target_status = [], [], []
         self.falls = 0
-        self.approach = self._approach()
+        self.approach_falls = 0
+        for _ in range(1 + self.config.approach_retries):
+            self.approach = self._approach()
+            if self.approach.status != "fallen":
+                break
+            self.approach_falls += 1  # in fall_sites already; the mission adds it to summary["falls"]
+            self.respawn(self.start_pose)
         self.explorer.start(self._info["sim_time"])
         self.explore_start_xy = self.pose()[:2].copy()
         self.explore_t0 = self._info["sim_time"]
@@ -416,5 +431,6 @@ class ScoutExploreEnv(gym.Env):
             "nav_reason": None if result is None else result.reason,
             "step_distance_m": 0.0 if result is None else result.distance_m,
             "step_energy_J": 0.0 if result is None else result.energy_J,
-            "approach_status": self.approach.status, "clipped_commands": self.n_clipped_commands,
+            "approach_status": self.approach.status, "approach_falls": self.approach_falls,
+            "clipped_commands": self.n_clipped_commands,
         }
