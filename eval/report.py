@@ -428,7 +428,7 @@ def falls_md(rows) -> str:
     recorded are counted apart."""
     if not rows:
         return "No episodes."
-    lines = ["| variant | RoI | falls | explore / renav | turning in place in the last 1 s | "
+    lines = ["| variant | RoI | falls | approach / explore / renav | turning in place in the last 1 s | "
              "slope under the body, max (median deg) | episodes without fall records |", "|---|---|---|---|---|---|---|"]
     for variant in variants_in(rows):
         for roi in sorted({r["roi"] for r in rows if r["variant"] == variant}):
@@ -436,11 +436,11 @@ def falls_md(rows) -> str:
             old = [r for r in sel if "fall_sites" not in r]
             sites = fall_site_rows([r for r in sel if "fall_sites" in r])
             n = sum(int(r.get("falls", 0)) for r in sel)
-            by_stage = [sum(s_["stage"] == st for s_ in sites) for st in ("explore", "renav")]
+            by_stage = [sum(s_["stage"] == st for s_ in sites) for st in ("approach", "explore", "renav")]
             turning = sum((s_["in_place_turn_share"] or 0) > 0 for s_ in sites)
             slopes = [s_["slope_body_max_deg"] for s_ in sites if s_.get("slope_body_max_deg") is not None]
             med = f"{np.median(slopes):.0f}" if slopes else "-"
-            lines.append(f"| {variant} | {roi} | {n} | {by_stage[0]} / {by_stage[1]} | {turning} of {len(sites)} | "
+            lines.append(f"| {variant} | {roi} | {n} | {' / '.join(map(str, by_stage))} | {turning} of {len(sites)} | "
                          f"{med} | {len(old)} |")
     return "\n".join(lines)
 

@@ -129,7 +129,7 @@ def test_falls_table_and_csv_from_fall_sites(tmp_path):
             {"variant": "paper", "roi": "A", "seed": 3, "falls": 1}]  # written before fall sites existed
     assert len(fall_site_rows(rows)) == 2
     md = falls_md(rows)
-    assert "| paper | A | 3 | 1 / 1 | 1 of 2 | 35 | 1 |" in md
+    assert "| paper | A | 3 | 0 / 1 / 1 | 1 of 2 | 35 | 1 |" in md
     write_fall_sites_csv(tmp_path / "f.csv", rows)
     lines = (tmp_path / "f.csv").read_text().splitlines()
     assert len(lines) == 3 and lines[1].startswith("paper,A,1,1.0,explore") and "0 0 1" in lines[1]
