@@ -21,7 +21,8 @@ def _flat_cfg(**env_over):
                                rough_amplitude=0.0)
     cfg = TrainConfig(terrain=flat)
     rnd = dataclasses.replace(cfg.randomization, push_velocity=0.0)
-    return dataclasses.replace(cfg, randomization=rnd, env=dataclasses.replace(cfg.env, zero_command_prob=1.0, **env_over))
+    env = dataclasses.replace(cfg.env, zero_command_prob=1.0, turn_in_place_prob=0.0, **env_over)  # stand only
+    return dataclasses.replace(cfg, randomization=rnd, env=env)
 
 
 def test_home_pose_stands_with_four_contacts_on_flat_ground():
