@@ -29,6 +29,7 @@ DEFAULT_COMMANDS = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.5), (0.0, 0.0, 0.7), (0.0, 0.0
 PLANE_SIZE_M = 30.0  # m; 15 s at 0.6 m/s from the centre stays 6 m inside the edge (a 16 m plane let runs walk off)
 PLANE_OFFSET_M = 5.0  # keeps the whole plane above z = 0 (MuJoCo hfields start at 0)
 SETTLE_S = 1.0  # s after the start left out of the achieved velocities (as eval.tracking's settle_s)
+CONTROL_DT = 0.02  # s; eval.tracking.Rollout steps the policy at 50 Hz
 
 
 def inclined_plane(slope_deg: float, size: float = PLANE_SIZE_M, resolution: float = 0.05):
@@ -68,9 +69,9 @@ def run_cell(controller, gravity: float, slope_deg: float, command, headings: in
 
     terrain = inclined_plane(slope_deg) if terrain is None else terrain
     model = build_model(terrain, gravity) if model is None else model
-    steps = int(round(seconds / 0.02))
+    steps = int(round(seconds / CONTROL_DT))
     cmd = np.asarray(command, dtype=np.float64)
-    settle = int(round(SETTLE_S / 0.02))
+    settle = int(round(SETTLE_S / CONTROL_DT))
     fall_times, reasons, tracked = [], [], []
     for yaw in np.deg2rad(np.arange(headings) * 360.0 / headings):
         ro = Rollout(model, controller, terrain=terrain)
@@ -81,7 +82,7 @@ def run_cell(controller, gravity: float, slope_deg: float, command, headings: in
                 tracked.append(v)
             why = ro.fall_reason()
             if why is not None:
-                fall_times.append(round((k + 1) * 0.02, 2))
+                fall_times.append(round((k + 1) * CONTROL_DT, 2))
                 reasons.append(why)
                 break
     # what the robot did, over every run's steps after SETTLE_S (up to its fall): yaw-frame (vx, vy, wz)
