@@ -57,7 +57,8 @@ def parse_command(text: str) -> tuple[float, float, float]:
         raise ValueError(f"command {text!r}: expected three numbers 'vx,vy,wz', got {len(cmd)}")
     lo, hi = spec.COMMAND_LOW, spec.COMMAND_HIGH
     if np.any(np.array(cmd) < lo) or np.any(np.array(cmd) > hi):
-        raise ValueError(f"command {text!r}: outside the policy's range low {lo.tolist()} high {hi.tolist()}")
+        raise ValueError(f"command {text!r}: outside the policy's range low {np.round(lo.astype(float), 3).tolist()} "
+                         f"high {np.round(hi.astype(float), 3).tolist()}")
     return cmd
 
 
