@@ -34,17 +34,13 @@ CONTROL_DT = 0.02  # s; eval.tracking.Rollout steps the policy at 50 Hz
 
 def inclined_plane(slope_deg: float, size: float = PLANE_SIZE_M, resolution: float = 0.05):
     """Terrain DEM of a plane rising along +x at `slope_deg` (centre at height PLANE_OFFSET_M)."""
-    import dataclasses
-
-    from scout_env.terrain import flat_terrain
+    from eval.tracking import _terrain_from_heights
 
     if not 0.0 <= slope_deg < 60.0:
         raise ValueError(f"slope_deg={slope_deg!r}: must be in [0, 60) degrees")
-    base = flat_terrain(size=size, resolution=resolution)
-    n = base.heights.shape[0]
-    x = base.origin[0] + resolution * np.arange(n)
-    h = np.tan(np.deg2rad(slope_deg)) * x + PLANE_OFFSET_M
-    return dataclasses.replace(base, heights=np.tile(h, (n, 1)).astype(np.float32))
+    n = int(round(size / resolution)) + 1
+    x = -size / 2 + resolution * np.arange(n)  # the grid of eval.tracking's slope / rock terrains
+    return _terrain_from_heights(np.tile(np.tan(np.deg2rad(slope_deg)) * x + PLANE_OFFSET_M, (n, 1)), resolution)
 
 
 def parse_command(text: str) -> tuple[float, float, float]:
@@ -113,17 +109,29 @@ def run_envelope(controller, gravity: float, slopes, commands, headings: int, se
     return cells
 
 
-def table(cells, slopes, commands) -> str:
-    """Markdown table: rows = commands, columns = slopes, entries falls / runs and the achieved mean wz
-    (in-place turns) or vx (otherwise)."""
+def _grid(cells, slopes, commands):
+    """[command][slope] -> (cell, label of the achieved axis, its achieved mean): wz for a turn in place
+    (what such a command asks for), vx otherwise."""
     key = {(c["slope_deg"], tuple(c["command"])): c for c in cells}
-    head = "| command (vx, vy, wz) | " + " | ".join(f"{s:g} deg" for s in slopes) + " |"
-    rows = [head, "|" + " --- |" * (len(slopes) + 1)]
+    out = []
     for cmd in commands:
         cmd = tuple(map(float, cmd))
         axis = 2 if cmd[0] == cmd[1] == 0.0 else 0
-        entries = [f"{key[(s, cmd)]['falls']}/{key[(s, cmd)]['runs']} ({'wz' if axis == 2 else 'vx'} "
-                   f"{key[(s, cmd)].get('achieved_mean', [np.nan] * 3)[axis]:.2f})" for s in slopes]
+        row = []
+        for s in slopes:
+            cell = key[(s, cmd)]
+            row.append((cell, "wz" if axis == 2 else "vx", cell.get("achieved_mean", [np.nan] * 3)[axis]))
+        out.append(row)
+    return out
+
+
+def table(cells, slopes, commands) -> str:
+    """Markdown table: rows = commands, columns = slopes, entries falls / runs and the achieved mean wz
+    (in-place turns) or vx (otherwise)."""
+    head = "| command (vx, vy, wz) | " + " | ".join(f"{s:g} deg" for s in slopes) + " |"
+    rows = [head, "|" + " --- |" * (len(slopes) + 1)]
+    for cmd, row in zip(commands, _grid(cells, slopes, commands)):
+        entries = [f"{c['falls']}/{c['runs']} ({name} {got:.2f})" for c, name, got in row]
         rows.append(f"| ({cmd[0]:g}, {cmd[1]:g}, {cmd[2]:g}) | " + " | ".join(entries) + " |")
     return "\n".join(rows)
 
@@ -133,21 +141,17 @@ def figure(cells, slopes, commands, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    key = {(c["slope_deg"], tuple(c["command"])): c for c in cells}
-    rate = np.array([[key[(s, tuple(map(float, c)))]["falls"] / key[(s, tuple(map(float, c)))]["runs"]
-                      for s in slopes] for c in commands])
+    grid = _grid(cells, slopes, commands)
+    rate = np.array([[c["falls"] / c["runs"] for c, _, _ in row] for row in grid])
     fig, ax = plt.subplots(figsize=(1.3 * len(slopes) + 3.0, 0.6 * len(commands) + 1.5))
     im = ax.imshow(rate, vmin=0, vmax=1, cmap="Reds", aspect="auto")
     ax.set_xticks(range(len(slopes)), [f"{s:g}" for s in slopes])
     ax.set_yticks(range(len(commands)), [f"({c[0]:g}, {c[1]:g}, {c[2]:g})" for c in commands])
     ax.set_xlabel("plane slope [deg]")
     ax.set_ylabel("command (vx, vy, wz)")
-    for i, c in enumerate(commands):
-        axis = 2 if c[0] == c[1] == 0.0 else 0  # what the row asks for: a turn in place, or walking
-        for j, s in enumerate(slopes):
-            got = key[(s, tuple(map(float, c)))].get("achieved_mean", [np.nan] * 3)[axis]
-            ax.text(j, i, f"{rate[i, j]:.2f}\n{'wz' if axis == 2 else 'vx'} {got:.2f}", ha="center", va="center",
-                    fontsize=7)
+    for i, row in enumerate(grid):
+        for j, (_, name, got) in enumerate(row):
+            ax.text(j, i, f"{rate[i, j]:.2f}\n{name} {got:.2f}", ha="center", va="center", fontsize=7)
     fig.colorbar(im, ax=ax, label="fall rate")
     ax.set_title("fall rate on inclined planes over start headings; achieved mean wz (turns in place) or vx")
     fig.tight_layout()
