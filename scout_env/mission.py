@@ -159,7 +159,7 @@ def run_mission(config: MissionConfig = MissionConfig(), progress: bool = True, 
         bar = tqdm(total=100.0, desc=f"RoI-{config.roi} seed {config.seed} coverage %", unit="%",
                    bar_format="{desc}: {n:.1f}/{total:.0f} {bar} [{elapsed}, sim {postfix}]")
     obs, info = env.reset(seed=config.seed)
-    falls = rescues = 0
+    rescues = 0
     # the episode can end in reset (the approach failed and nothing is reachable, or the goal is met)
     while not env.decision.done:
         obs, r, term, trunc, info = env.step(agent(obs, info))
@@ -167,8 +167,7 @@ def run_mission(config: MissionConfig = MissionConfig(), progress: bool = True, 
             bar.n = info["coverage_pct"]
             bar.set_postfix_str(f"{info['explore_time_s']:.0f} s, {info['targets']} targets")
         recovered = info["nav_status"] == "fallen"
-        if recovered:
-            falls += 1
+        if recovered:  # counted in env.falls
             # a fall is reported and counted; the scout is stood up at its last reached target and goes on
             info = env.recover_from_fall()
         while env.decision.done and env.decision.reason == "unreachable" and rescues < config.max_rescues:
@@ -186,7 +185,7 @@ def run_mission(config: MissionConfig = MissionConfig(), progress: bool = True, 
         bar.close()
     explore_end_t = env._info["sim_time"]
     coverage = env.coverage_pct()
-    stop_reason = info["stop_reason"] or ("fall" if falls else "")
+    stop_reason = info["stop_reason"] or ("fall" if env.falls else "")
     targets = np.array(env.targets, dtype=np.float64).reshape(-1, 2)
 
     renav = {"time": 0.0, "distance": 0.0, "reached": 0, "falls": 0, "status": {}}
@@ -218,7 +217,7 @@ def run_mission(config: MissionConfig = MissionConfig(), progress: bool = True, 
         "targets": int(len(targets)), "targets_reached": int(sum(s_ in ("reached", "explored") for s_ in env.target_status)),
         "cot_explore": rec.cot(e), "cot_renav": rec.cot(s), "rescues": rescues,
         # approach, exploration and re-navigation falls (sessions 1-4 left the approach's out: 1 in sweep 6)
-        "falls": env.approach_falls + falls + renav["falls"], "approach_falls": env.approach_falls,
+        "falls": env.approach_falls + env.falls + renav["falls"], "approach_falls": env.approach_falls,
         "v_max": config.v_max, "v_max_commanded": rec.v_max_seen, "wall_s": wall, "sim_s": sim_s,
         "realtime_factor": sim_s / wall, "stop_reason": stop_reason,
         "renav_time_s": renav["time"], "renav_distance_m": float(rec.distance[s]),

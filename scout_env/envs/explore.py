@@ -267,13 +267,11 @@ class ScoutExploreEnv(gym.Env):
         self._recent_commands = collections.deque(maxlen=max(1, int(round(FALL_CONTEXT_S / self.base.config.control_dt))))
         self.explorer = FrontierExplorer(self.roi, self.config.exploration, self.base.terrain.extent)
         self.targets, self.target_times, self.target_status = [], [], []
-        self.falls = 0
-        self.approach_falls = 0
+        self.falls = 0  # exploration steps that ended in a fall (approach falls: approach_falls)
         for _ in range(1 + self.config.approach_retries):
             self.approach = self._approach()
             if self.approach.status != "fallen":
                 break
-            self.approach_falls += 1  # in fall_sites already; the mission adds it to summary["falls"]
             self.respawn(self.start_pose)
         self.explorer.start(self._info["sim_time"])
         self.explore_start_xy = self.pose()[:2].copy()
@@ -386,6 +384,11 @@ class ScoutExploreEnv(gym.Env):
         err = self._info.get("pose_error", np.zeros(3))
         info["pose_estimate"] = (info["base_pos"] + err, quat_wxyz_to_matrix(info["base_quat"]))
         self._info = {**self._info, **info}
+
+    @property
+    def approach_falls(self) -> int:
+        """Falls on the way into the RoI (each stood up at the start and retried; the mission counts them)."""
+        return sum(f["stage"] == "approach" for f in self.fall_sites)
 
     # --- observation / info ----------------------------------------------------------------
     def _observation(self):
