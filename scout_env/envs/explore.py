@@ -35,13 +35,13 @@ def fall_record(t: float, stage: str, pose, commands, terrain=None) -> dict:
     """One fall, for summary["fall_sites"]: time, stage, base pose, the commands of the context window
     (`commands` (K, 3) vx, vy, wz, oldest first) and, given the terrain, its slope at and around the base."""
     c = np.asarray(commands, dtype=np.float64).reshape(-1, 3)
+    if not len(c):
+        c = np.zeros((1, 3))  # no command yet: the robot stood still
     x, y, yaw = (float(v) for v in pose)
     rec = {"t": round(float(t), 2), "stage": stage, "x": round(x, 3), "y": round(y, 3), "yaw": round(yaw, 3),
-           "command": np.round(c[-1], 3).tolist() if len(c) else [0.0, 0.0, 0.0],
-           "in_place_turn_share": float(np.mean((np.abs(c[:, 0]) < IN_PLACE_VX) & (np.abs(c[:, 2]) > IN_PLACE_WZ)))
-           if len(c) else 0.0,
-           "mean_abs_wz": float(np.mean(np.abs(c[:, 2]))) if len(c) else 0.0,
-           "mean_vx": float(np.mean(c[:, 0])) if len(c) else 0.0}
+           "command": np.round(c[-1], 3).tolist(),
+           "in_place_turn_share": float(np.mean((np.abs(c[:, 0]) < IN_PLACE_VX) & (np.abs(c[:, 2]) > IN_PLACE_WZ))),
+           "mean_abs_wz": float(np.mean(np.abs(c[:, 2]))), "mean_vx": float(np.mean(c[:, 0]))}
     if terrain is not None:
         ang = np.linspace(0.0, 2 * np.pi, 12, endpoint=False)
         xs = np.r_[x, x + FALL_BODY_RADIUS_M * np.cos(ang)]
