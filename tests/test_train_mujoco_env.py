@@ -92,3 +92,36 @@ def test_cli_rejects_mujoco_on_cuda(tmp_path):
     r = subprocess.run([sys.executable, "-m", "train.locomotion", "--backend", "mujoco", "--device", "cuda",
                         "--out", str(tmp_path)], cwd=REPO, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "--backend mujoco runs on the CPU" in r.stderr
+
+
+def test_solver_warm_start_matches_mj_step():
+    """Each control step starts the solver from the previous step's qacc, as sequential mj_step does
+    (ScoutLocomotion-v0 and MJX); the rollout's states and its rebuilt warm start match mj_step's."""
+    import mujoco
+    from train.mujoco_env import warmstart_from_states
+
+    env = MujocoLocomotionEnv(_flat_cfg(), 2, seed=3, threads=1, variants=1)
+    env.reset(randomize_episode_step=False)
+    rng = np.random.default_rng(0)
+    for _ in range(5):  # walk the joints around so that contacts and qacc are non-trivial
+        env.step(rng.uniform(-0.5, 0.5, (2, 12)).astype(np.float32))
+    assert np.abs(env._warm).max() > 1.0  # warm (a cold start would leave zeros)
+    phys0, warm0 = env.phys.copy(), env._warm.copy()
+    act = rng.uniform(-0.5, 0.5, (2, 12)).astype(np.float32)
+    out = env.step(act)
+    assert not out.done.any()
+    m = env.env_models[0]
+    nq = m.nq
+    for i in range(2):
+        d = mujoco.MjData(m)
+        d.qpos[:], d.qvel[:] = phys0[i, 1:1 + nq], phys0[i, 1 + nq:]
+        d.qacc_warmstart[:] = warm0[i]
+        d.ctrl[:] = spec.action_to_target(spec.clip_action(act[i:i + 1], np), np)[0]
+        for _ in range(env.cfg.env.n_substeps):
+            mujoco.mj_step(m, d)
+        np.testing.assert_allclose(env._traj[i, -1, 1:1 + nq], d.qpos, atol=1e-9)
+        np.testing.assert_allclose(env._warm[i], d.qacc_warmstart, rtol=1e-6, atol=1e-6 * np.abs(d.qacc_warmstart).max())
+    # one physics step per control step: the state before the rollout is the previous one
+    traj = np.zeros((1, 1, 1 + nq + m.nv))
+    traj[0, 0, 1 + nq:] = 1.0
+    np.testing.assert_allclose(warmstart_from_states(traj, np.zeros((1, m.nv)), nq, 0.5), 2.0)

@@ -12,8 +12,14 @@ Differences from the MJX backend, all small and deliberate:
   instead of one model per env (each copy holds the 881 x 881 hfield);
 - foot contact is C MuJoCo's contact sensor (a penetrating contact exists) rather than MJX's
   `dist < contact_distance` on the fixed contact slots;
-- the solver starts cold at every control step (`mujoco.rollout` returns no warm-start) and the
-  first step after a reset has zero foot velocity instead of a stale one.
+- the first step after a reset has zero foot velocity instead of a stale one.
+
+The solver is warm-started at every control step as `mj_step` would (MJX and ScoutLocomotion-v0 carry
+`qacc_warmstart` from step to step): `mujoco.rollout` takes an initial warm start but returns none, so
+it is rebuilt from the last two physics states, qacc = (qvel_k - qvel_{k-1}) / h, which is exact for
+the model's explicit Euler integrator (`eulerdamp` disabled). A cold start at every control step (sessions
+3-5) is measurably different physics for the same policy: in ScoutLocomotion-v0 on terrain seeds 101-112,
+err_v 0.117 vs 0.112 m/s, 9 vs 4 falls, CoT 2.95 vs 2.76 (train/NOTES.md, session 6).
 """
 from __future__ import annotations
 
@@ -63,6 +69,18 @@ def _sensor_columns(m: mujoco.MjModel, names) -> np.ndarray:
         sid = m.sensor(n).id
         cols.extend(range(m.sensor_adr[sid], m.sensor_adr[sid] + m.sensor_dim[sid]))
     return np.asarray(cols)
+
+
+def warmstart_from_states(traj: np.ndarray, qvel_in: np.ndarray, nq: int, h: float) -> np.ndarray:
+    """(N, nv) qacc of each env's last physics step from a rollout's (N, nstep, 1 + nq + nv) states:
+    (qvel_k - qvel_{k-1}) / h, with `qvel_in` (N, nv) as the state before the first step. This is what
+    `mj_step` leaves in `qacc_warmstart` for explicit Euler; non-finite entries become 0 (cold)."""
+    v_last = traj[:, -1, 1 + nq:]
+    v_prev = traj[:, -2, 1 + nq:] if traj.shape[1] > 1 else qvel_in
+    with np.errstate(invalid="ignore", over="ignore"):
+        qacc = (v_last - v_prev) / h
+    qacc[~np.isfinite(qacc)] = 0.0
+    return qacc
 
 
 def randomized_models(base: mujoco.MjModel, count: int, cfg: TrainConfig, rng: np.random.Generator,
@@ -136,7 +154,6 @@ class MujocoLocomotionEnv:
         n, ns = num_envs, cfg.env.n_substeps
         self._traj = np.zeros((n, ns, self.nstate))
         self._sens = np.zeros((n, ns, base.nsensordata))
-        self._warm = np.zeros((n, base.nv))
         self.env_steps = 0
         self.reset()
 
@@ -196,6 +213,7 @@ class MujocoLocomotionEnv:
         self.feet_prev = np.zeros((n, 4, 3))
         self.fresh = np.ones(n, bool)  # no previous foot positions yet
         self.last_contact_now = np.zeros((n, 4), bool)
+        self._warm = np.zeros((n, self.mj_model.nv))  # solver warm start (qacc), cold on fresh episodes
 
     def _ground(self, x, y):
         return height_at(self.heights, self.origin, self.terrain.resolution, x, y, np)
@@ -219,10 +237,12 @@ class MujocoLocomotionEnv:
             raise ValueError(f"actions has shape {actions.shape}, expected ({n}, {spec.NUM_ACTIONS})")
         act = spec.clip_action(actions, np)
         ctrl = spec.action_to_target(act, np).astype(np.float64)[:, None, :]
+        qvel_in = self.phys[:, 1 + self.mj_model.nq:].copy()  # for the warm start when n_substeps == 1
         rollout.rollout(self.env_models, self._datas, self.phys, ctrl, nstep=e.n_substeps,
                         initial_warmstart=self._warm, state=self._traj, sensordata=self._sens, persistent_pool=True)
         nq = self.mj_model.nq
         self.phys = self._traj[:, -1].copy()
+        self._warm = warmstart_from_states(self._traj, qvel_in, nq, self.mj_model.opt.timestep)
         qpos, qvel = self.qpos, self.qvel
         tau = self._sens[:, :, self.col_tau]
         tau2 = np.mean(np.sum(np.square(tau), axis=-1), axis=1)
@@ -298,6 +318,7 @@ class MujocoLocomotionEnv:
         self.track_n = np.where(done, 0, track_n).astype(np.int32)
         self.fresh = done.copy()
         self.phys[~np.isfinite(self.phys)] = 0.0  # a blown-up env was reset above; keep NaNs out of rollout
+        self._warm[done] = 0.0  # a fresh episode starts cold, like a fresh MjData
         self.env_steps += n
 
         obs, priv = self.observe()
