@@ -190,6 +190,43 @@ def test_mission_reports_every_fall_with_its_context():
     assert s["coverage_pct"] > 90  # stood up at its last reached target and went on
 
 
+def test_a_fall_site_is_remembered_as_untraversable(terrain):
+    env, _ = explored(terrain, 3)
+    gm = env.global_map
+    np.testing.assert_array_equal(env.costmap(), gm.cost_nav_uint8())  # no fall yet: the plain C_nav
+    xy = env.pose()[:2].copy()
+    env._remember_fall(xy)
+    cost, plain = env.costmap(), gm.cost_nav_uint8()
+    i, j = np.indices(cost.shape)
+    cx, cy = gm.origin[0] + (j + 0.5) * gm.resolution, gm.origin[1] + (i + 0.5) * gm.resolution
+    d = np.hypot(cx - xy[0], cy - xy[1])
+    assert (cost[d < 0.9] >= 252).all() and (d < 0.9).sum() > 200      # T_c = 0 (or still unknown)
+    np.testing.assert_array_equal(cost[d > 1.2], plain[d > 1.2])        # nothing else changes
+    np.testing.assert_array_equal(env.costmap("geometric")[d < 0.9] >= 252, True)
+    assert all(np.hypot(*(np.array(p[:2]) - xy)) > 1.0 for p in env.safe_poses())  # not stood up there
+    env._decide()
+    cand = env.decision.candidates
+    assert all(np.hypot(*(c - xy)) > 1.0 for c in cand.xy[cand.mask])   # no target inside
+    off = make(terrain, fall_keepout_radius_m=0.0)
+    off.reset(seed=0)
+    off._remember_fall(off.pose()[:2])
+    np.testing.assert_array_equal(off.costmap(), off.global_map.cost_nav_uint8())
+    with pytest.raises(ValueError, match="fall_keepout_radius_m=-1"):
+        ExploreConfig(fall_keepout_radius_m=-1.0)
+
+
+def test_after_a_fall_the_scout_keeps_away_from_where_it_fell():
+    base = _FallsAfter(generate_terrain(2, TerrainConfig(size=30.0)), fall_at_s=40.0)
+    res = run_mission(MissionConfig(roi="A", seed=2, explore=ExploreConfig(roi_center=(0.0, 0.0)), renavigate=False),
+                      progress=False, base_env=base)
+    site = res.summary["fall_sites"][0]
+    tr = res.trace
+    after = tr["t"] > site["t"] + 0.5
+    assert after.sum() > 30 and res.summary["coverage_pct"] > 90
+    d = np.hypot(tr["x"][after] - site["x"], tr["y"][after] - site["y"])
+    assert d.min() > 0.9, d.min()  # keep-out 1 m; the planner's inflation keeps the path off its edge
+
+
 def test_an_approach_fall_is_counted_and_the_approach_retried():
     base = _FallsAfter(generate_terrain(2, TerrainConfig(size=30.0)), fall_at_s=2.0)
     res = run_mission(MissionConfig(roi="A", seed=2, explore=ExploreConfig(roi_center=(0.0, 0.0)), renavigate=False),

@@ -24,6 +24,8 @@ from scout_env.mapping.wrappers import PoseNoiseConfig, mapping_stack
 from scout_env.navigation import Navigator, NavigationConfig, world_to_cell
 
 STAGES = {"approach": 0, "explore": 1, "renav": 2}
+FALL_KEEPOUT_COST = 252  # C_nav of T_c = 0 (eq. 12): where the scout fell
+
 # fall records: the commands of the last FALL_CONTEXT_S before a fall, and the ground-truth relief within the
 # body's radius (eval/NOTES.md located falls from 1 Hz trajectories before these existed)
 FALL_CONTEXT_S = 1.0
@@ -73,6 +75,12 @@ class ExploreConfig:
     trap_blacklist_radius_m: float = 3.0
     # ... and it is stood up only where C_nav <= this (100 ~ T_c 0.6, ordinary regolith)
     safe_pose_max_cost: int = 100
+    # a fall is the worst proprioceptive experience there is: cells within this radius of where the
+    # scout fell (its pose estimate) get C_nav 252 (T_c = 0) for the rest of the episode, so neither the
+    # planner nor the frontier choice sends it back, and it is not stood up inside. Sweep 11 (sessions
+    # 1-5 had no such memory): 12 of 58 falls came within 2 m of an earlier fall of the same episode,
+    # 7 of RoI-C seed 9's 13 in one 3 m patch. 1 m ~ the Go2's length plus a stride. 0 = off.
+    fall_keepout_radius_m: float = 1.0
     # a target whose surroundings got mapped on the way is not worth finishing the walk to: the
     # step ends once less than exploration.min_info_gain_m2 of RoI unknown remains in its sensor disc
     en_route_check_s: float = 1.0     # how often that is checked
@@ -91,6 +99,9 @@ class ExploreConfig:
         r = self.approach_retries
         if not (isinstance(r, (int, np.integer)) and r >= 0):
             raise ValueError(f"ExploreConfig.approach_retries={r!r}: must be an integer >= 0")
+        k = self.fall_keepout_radius_m
+        if not (np.isfinite(k) and k >= 0):
+            raise ValueError(f"ExploreConfig.fall_keepout_radius_m={k!r}: must be finite and >= 0 (0 = off)")
 
     @property
     def roi_side(self) -> float:
@@ -136,6 +147,7 @@ class ScoutExploreEnv(gym.Env):
                              f"is outside the terrain {terrain.extent}")
         self.navigator = Navigator(config.navigation)
         self.recorder = recorder
+        self.fall_keepouts, self._fall_keepout = [], None  # set per episode by reset()
         K = config.exploration.max_candidates
         n = config.crop_cells
         self.action_space = gym.spaces.Discrete(K)
@@ -169,10 +181,34 @@ class ScoutExploreEnv(gym.Env):
         """8-bit C_nav for planning: 'combined' (eq. 12 of T_c) or 'geometric' (T_g only, ablation)."""
         gm = self.global_map
         if source == "combined":
-            return gm.cost_nav_uint8()
-        if source == "geometric":
-            return cost_from_traversability(gm["traversability_geometric"])
-        raise ValueError(f"cost source {source!r}: expected 'combined' or 'geometric'")
+            cost = gm.cost_nav_uint8()
+        elif source == "geometric":
+            cost = cost_from_traversability(gm["traversability_geometric"])
+        else:
+            raise ValueError(f"cost source {source!r}: expected 'combined' or 'geometric'")
+        if self._fall_keepout is not None:  # where the scout fell: T_c = 0 (unknown cells stay 255)
+            cost = np.maximum(cost, self._fall_keepout)
+        return cost
+
+    def _remember_fall(self, xy) -> None:
+        """Cells within `fall_keepout_radius_m` of `xy` (the pose estimate at a fall) become C_nav 252."""
+        rad = self.config.fall_keepout_radius_m
+        if rad <= 0:
+            return
+        gm = self.global_map
+        self.fall_keepouts.append((float(xy[0]), float(xy[1])))
+        if self._fall_keepout is None:
+            self._fall_keepout = np.zeros(gm.observed.shape, np.uint8)
+        r = gm.resolution
+        i, j = world_to_cell(np.asarray(xy, float), gm.origin, r)
+        k = int(np.ceil(rad / r))
+        sl = (slice(max(i - k, 0), i + k + 1), slice(max(j - k, 0), j + k + 1))
+        rows, cols = np.mgrid[sl]
+        self._fall_keepout[sl][(rows - i) ** 2 + (cols - j) ** 2 <= (rad / r) ** 2] = FALL_KEEPOUT_COST
+
+    def _in_fall_keepout(self, xy) -> bool:
+        rad = self.config.fall_keepout_radius_m
+        return any(np.hypot(xy[0] - x, xy[1] - y) <= rad for x, y in self.fall_keepouts)
 
     # --- low-level driving -------------------------------------------------------------------
     def drive(self, goal_xy, stage: str, cost_source: str = "combined", time_limit_s: float | None = None,
@@ -230,6 +266,7 @@ class ScoutExploreEnv(gym.Env):
                 pos = info["base_pos"]
                 self.fall_sites.append(fall_record(info["sim_time"], stage, (pos[0], pos[1], info.get("base_yaw", 0.0)),
                                                    list(recent), getattr(self.base, "terrain", None)))
+                self._remember_fall(self.pose()[:2])
                 break
             if info.get("sensor_frame"):
                 cost = self.costmap(cost_source)
@@ -264,6 +301,8 @@ class ScoutExploreEnv(gym.Env):
             self.recorder(self._info, STAGES["approach"])
         self.n_clipped_commands = 0
         self.fall_sites = []  # fall_record() of every fall, in order (reported by the mission, never hidden)
+        self.fall_keepouts = []  # (x, y) pose estimates of the falls the map remembers (fall_keepout_radius_m)
+        self._fall_keepout = None  # uint8 overlay of costmap(): 252 within the radius of a fall, else 0
         self._recent_commands = collections.deque(maxlen=max(1, int(round(FALL_CONTEXT_S / self.base.config.control_dt))))
         self.explorer = FrontierExplorer(self.roi, self.config.exploration, self.base.terrain.extent)
         self.targets, self.target_times, self.target_status = [], [], []
@@ -333,6 +372,7 @@ class ScoutExploreEnv(gym.Env):
         then where exploration began, then the start."""
         reached = [t for t, st in zip(self.targets, self.target_status) if st == "reached"]
         xys = reached[::-1] + ([self.explore_start_xy] if hasattr(self, "explore_start_xy") else [])
+        xys = [xy for xy in xys if not self._in_fall_keepout(xy)] or xys  # not where it fell (if any is left)
         xys = xys or [np.array(self.start_pose[:2])]
         yaw = float(self.pose()[2])
         return [(float(xy[0]), float(xy[1]), yaw) for xy in xys]
@@ -401,7 +441,7 @@ class ScoutExploreEnv(gym.Env):
         rows = np.clip(np.arange(i - half, i + half, s), 0, gm.shape[0] - 1)
         cols = np.clip(np.arange(j - half, j + half, s), 0, gm.shape[1] - 1)
         obs_mask = gm.observed[np.ix_(rows, cols)]
-        cost = gm.cost_nav_uint8()[np.ix_(rows, cols)].astype(np.float32)
+        cost = self.costmap()[np.ix_(rows, cols)].astype(np.float32)
         elev = gm["elevation"][np.ix_(rows, cols)] - float(self._info["base_pos"][2])
         crop = np.stack([obs_mask.astype(np.float32), np.where(cost == 255, 1.0, cost / 252.0),
                          np.clip(np.nan_to_num(elev, nan=0.0), -2.0, 2.0)]).astype(np.float32)
