@@ -195,16 +195,21 @@ class ScoutExploreEnv(gym.Env):
         rad = self.config.fall_keepout_radius_m
         if rad <= 0:
             return
-        gm = self.global_map
         self.fall_keepouts.append((float(xy[0]), float(xy[1])))
         if self._fall_keepout is None:
-            self._fall_keepout = np.zeros(gm.observed.shape, np.uint8)
+            self._fall_keepout = np.zeros(self.global_map.observed.shape, np.uint8)
+        sl, disc = self._disc(xy, rad)
+        self._fall_keepout[sl][disc] = FALL_KEEPOUT_COST
+
+    def _disc(self, xy, radius: float):
+        """(window slices, bool disc mask in that window) of the global-map cells within `radius` of `xy`."""
+        gm = self.global_map
         r = gm.resolution
         i, j = world_to_cell(np.asarray(xy, float), gm.origin, r)
-        k = int(np.ceil(rad / r))
+        k = int(np.ceil(radius / r))
         sl = (slice(max(i - k, 0), i + k + 1), slice(max(j - k, 0), j + k + 1))
         rows, cols = np.mgrid[sl]
-        self._fall_keepout[sl][(rows - i) ** 2 + (cols - j) ** 2 <= (rad / r) ** 2] = FALL_KEEPOUT_COST
+        return sl, (rows - i) ** 2 + (cols - j) ** 2 <= (radius / r) ** 2
 
     def _in_fall_keepout(self, xy) -> bool:
         rad = self.config.fall_keepout_radius_m
@@ -282,15 +287,9 @@ class ScoutExploreEnv(gym.Env):
     def _unknown_near(self, xy) -> float:
         """m^2 of RoI cells still unknown within the sensor disc around xy."""
         gm = self.global_map
-        r = gm.resolution
-        rad = self.config.exploration.sensor_range_m
-        i, j = world_to_cell(np.asarray(xy, float), gm.origin, r)
-        k = int(np.ceil(rad / r))
-        sl = (slice(max(i - k, 0), i + k + 1), slice(max(j - k, 0), j + k + 1))
-        rows, cols = np.mgrid[sl]
-        disc = (rows - i) ** 2 + (cols - j) ** 2 <= (rad / r) ** 2
+        sl, disc = self._disc(xy, self.config.exploration.sensor_range_m)
         unknown = ~gm.observed[sl] & self.roi_mask()[sl]
-        return float((unknown & disc).sum()) * r * r
+        return float((unknown & disc).sum()) * gm.resolution * gm.resolution
 
     # --- gym API -----------------------------------------------------------------------------
     def reset(self, *, seed=None, options=None):
