@@ -197,8 +197,7 @@ def test_a_fall_site_is_remembered_as_untraversable(terrain):
     xy = env.pose()[:2].copy()
     env._remember_fall(xy)
     cost, plain = env.costmap(), gm.cost_nav_uint8()
-    i, j = np.indices(cost.shape)
-    cx, cy = gm.origin[0] + (j + 0.5) * gm.resolution, gm.origin[1] + (i + 0.5) * gm.resolution
+    cx, cy = np.meshgrid(*gm.cell_centers())
     d = np.hypot(cx - xy[0], cy - xy[1])
     assert (cost[d < 0.9] >= 252).all() and (d < 0.9).sum() > 200      # T_c = 0 (or still unknown)
     np.testing.assert_array_equal(cost[d > 1.2], plain[d > 1.2])        # nothing else changes

@@ -237,10 +237,10 @@ class MujocoLocomotionEnv:
             raise ValueError(f"actions has shape {actions.shape}, expected ({n}, {spec.NUM_ACTIONS})")
         act = spec.clip_action(actions, np)
         ctrl = spec.action_to_target(act, np).astype(np.float64)[:, None, :]
-        qvel_in = self.phys[:, 1 + self.mj_model.nq:].copy()  # for the warm start when n_substeps == 1
+        nq = self.mj_model.nq
+        qvel_in = self.phys[:, 1 + nq:]  # the rollout only reads phys; self.phys is replaced below, not written
         rollout.rollout(self.env_models, self._datas, self.phys, ctrl, nstep=e.n_substeps,
                         initial_warmstart=self._warm, state=self._traj, sensordata=self._sens, persistent_pool=True)
-        nq = self.mj_model.nq
         self.phys = self._traj[:, -1].copy()
         self._warm = warmstart_from_states(self._traj, qvel_in, nq, self.mj_model.opt.timestep)
         qpos, qvel = self.qpos, self.qvel
