@@ -229,6 +229,7 @@ def run_mission(config: MissionConfig = MissionConfig(), progress: bool = True, 
         "policy": _policy_label(base, config), "renav_cost": config.renav_cost,
         "pose_noise_std": config.pose_noise_std, "pose_drift_per_m": config.pose_drift_per_m,
         "clipped_commands": env.n_clipped_commands,
+        "recoveries": env.n_recoveries, "recoveries_no_progress": env.n_recoveries_no_progress,
         # every fall (exploration and re-navigation): time, stage, pose, the last second of commands, slope
         "fall_sites": list(env.fall_sites),
     }

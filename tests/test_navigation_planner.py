@@ -91,6 +91,7 @@ def test_navigator_reaches_goal_and_replans_when_obstacle_appears():
     pose, st, t = drive(nav, pose, cost, obs, on_step=drop_rock)
     assert st.state == "reached", st
     assert st.replans >= 1 and nav.plan is not first
+    assert st.recoveries == 0  # the detour is not a lack of progress
     assert np.linalg.norm(pose[:2] - (8.55, 3.05)) <= CFG.goal_tolerance
 
 
@@ -111,6 +112,80 @@ def test_stuck_robot_recovers_then_fails():
     assert backups >= CFG.max_recoveries * int(CFG.recovery_backup_s / dt) - 1
     # first stuck detection after one window of commanded motion
     assert t >= (CFG.max_recoveries + 1) * CFG.stuck_window_s
+
+
+def rocking_pose(t):
+    """A base that walks nowhere: it rocks +-0.3 m along x (period 4 s) while its heading creeps
+    round at 0.1 rad/s, i.e. 0.6 rad per stuck window (> stuck_min_yaw): only the progress checker
+    can see it."""
+    return np.array([1.05 + 0.3 * np.sin(2 * np.pi * t / 4.0), 3.05, 0.1 * t])
+
+
+@pytest.mark.parametrize("progress_window_s", [10.0, 0.0])
+def test_rocking_robot_fails_for_no_progress_not_by_timeout(progress_window_s):
+    cost, obs = free_map()
+    cfg = dataclasses.replace(CFG, progress_window_s=progress_window_s)
+    nav = Navigator(cfg)
+    nav.set_goal((8.05, 3.05), cost, obs, ORIGIN, R, rocking_pose(0.0))
+    deadline = cfg.goal_timeout_base_s + cfg.goal_timeout_factor * 7.0 / cfg.v_max
+    t, dt, st = 0.0, 0.1, None
+    for _ in range(3000):
+        cmd, st = nav.step(rocking_pose(t), 0.3, cost, t, obs)
+        if st.state != "active":
+            break
+        t += dt
+    assert st.state == "failed"
+    if progress_window_s > 0:
+        assert "no progress along the path" in st.reason, st
+        assert st.recoveries == st.no_progress == cfg.max_recoveries + 1
+        # each attempt: one window without progress, then a recovery (backup + rotate)
+        attempt = cfg.progress_window_s + cfg.recovery_backup_s + cfg.recovery_rotate_s
+        assert (cfg.max_recoveries + 1) * cfg.progress_window_s <= t <= (cfg.max_recoveries + 1) * attempt + 1.0
+        assert t < deadline
+    else:  # without the checker the stuck test never fires and only the per-goal time limit ends it
+        assert "timeout" in st.reason and st.recoveries == 0
+        assert t == pytest.approx(deadline, abs=0.15)
+
+
+def test_progress_checker_semantics():
+    from scout_env.navigation import ProgressChecker
+    go = np.array([0.5, 0.0, 0.0])
+    pc = ProgressChecker(window_s=10.0, min_progress_m=0.5)
+    # steady approach at 0.1 m/s (0.5 m per 5 s): never fires
+    assert not any(pc.update(0.1 * k, 8.0 - 0.01 * k, go) for k in range(700))
+    pc.reset()
+    # standing 5 m short of the goal: fires once a full window has passed, not before
+    flags = [pc.update(0.1 * k, 5.0, go) for k in range(120)]
+    assert not any(flags[:100]) and all(flags[100:])
+    pc.reset()
+    # +-0.4 m of rocking around 5 m: 0.4 m < 0.5 m is no progress
+    flags = [pc.update(0.1 * k, 5.0 + 0.4 * np.sin(0.1 * k), go) for k in range(120)]
+    assert not any(flags[:100]) and flags[-1]
+    pc.reset()
+    # a re-plan that lengthens the route restarts the window; a shorter one does not
+    for k in range(90):
+        pc.update(0.1 * k, 5.0, go)
+    pc.rebase(9.0, 5.3)  # within min_progress of the reference: same window
+    assert pc.update(10.0, 5.0, go)
+    pc.reset()
+    for k in range(90):
+        pc.update(0.1 * k, 5.0, go)
+    pc.rebase(9.0, 7.0)  # a detour of 2 m: new reference at t = 9 s
+    assert not pc.update(18.9, 7.0, go) and pc.update(19.0, 7.0, go)
+    # a zero command (waiting) restarts the window
+    pc.reset()
+    for k in range(90):
+        pc.update(0.1 * k, 5.0, go)
+    pc.update(9.0, 5.0, np.zeros(3))
+    assert not any(pc.update(9.1 + 0.1 * k, 5.0, go) for k in range(100))
+    with pytest.raises(ValueError, match="min_progress_m"):
+        ProgressChecker(10.0, 0.0)
+    with pytest.raises(ValueError, match="remaining_m"):
+        pc.update(30.0, float("nan"), go)
+    with pytest.raises(ValueError, match="time went backwards"):
+        pc.update(1.0, 5.0, go)
+    with pytest.raises(ValueError, match="progress_window_s"):
+        NavigationConfig(progress_window_s=-1.0)
 
 
 def test_navigator_no_path_and_timeout():

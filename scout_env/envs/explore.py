@@ -276,6 +276,9 @@ class ScoutExploreEnv(gym.Env):
             if info.get("sensor_frame"):
                 cost = self.costmap(cost_source)
                 observed = gm.observed
+        nav = self.navigator.status  # this goal's recoveries (also after a fall, when the goal stays open)
+        self.n_recoveries += nav.recoveries
+        self.n_recoveries_no_progress += nav.no_progress
         return DriveResult(status, reason, self._info["sim_time"] - t0, dist, energy, self.coverage_pct() - cov0)
 
     def _clip_command(self, cmd) -> tuple[np.ndarray, bool]:
@@ -299,6 +302,7 @@ class ScoutExploreEnv(gym.Env):
         if self.recorder is not None:
             self.recorder(self._info, STAGES["approach"])
         self.n_clipped_commands = 0
+        self.n_recoveries = self.n_recoveries_no_progress = 0
         self.fall_sites = []  # fall_record() of every fall, in order (reported by the mission, never hidden)
         self.fall_keepouts = []  # (x, y) pose estimates of the falls the map remembers (fall_keepout_radius_m)
         self._fall_keepout = None  # uint8 overlay of costmap(): 252 within the radius of a fall, else 0
@@ -475,4 +479,5 @@ class ScoutExploreEnv(gym.Env):
             "step_energy_J": 0.0 if result is None else result.energy_J,
             "approach_status": self.approach.status, "approach_falls": self.approach_falls,
             "clipped_commands": self.n_clipped_commands,
+            "recoveries": self.n_recoveries, "recoveries_no_progress": self.n_recoveries_no_progress,
         }

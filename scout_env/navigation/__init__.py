@@ -5,11 +5,11 @@ from .grid import cell_to_world, check_grid, in_bounds, world_to_cell
 from .navigator import NavStatus, Navigator
 from .planner import Plan, check_start, path_blocked, path_length, plan_path, smooth_path
 from .rpp import RegulatedPurePursuit, RppDiagnostics, rpp_command, rpp_command_numpy
-from .stuck import StuckDetector
+from .stuck import ProgressChecker, StuckDetector
 
 __all__ = [
     "VX_LIMITS", "VY_LIMITS", "WZ_LIMITS", "NavigationConfig", "CostToGo", "PathCost", "cost_to_go",
     "cell_to_world", "check_grid", "in_bounds", "world_to_cell", "NavStatus", "Navigator", "Plan",
     "check_start", "path_blocked", "path_length", "plan_path", "smooth_path", "RegulatedPurePursuit",
-    "RppDiagnostics", "rpp_command", "rpp_command_numpy", "StuckDetector",
+    "RppDiagnostics", "rpp_command", "rpp_command_numpy", "ProgressChecker", "StuckDetector",
 ]

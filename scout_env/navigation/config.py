@@ -73,6 +73,12 @@ class NavigationConfig:
     stuck_window_s: float = 6.0
     stuck_min_progress_m: float = 0.2
     stuck_min_yaw: float = 0.35
+    # no progress: the path length left must fall by progress_min_m within progress_window_s of
+    # commanded motion (Nav2 SimpleProgressChecker: 0.5 m in 10 s); catches a base rocking in one spot,
+    # which moves and turns enough for the stuck test. 0 s = off. At the 0.25 m/s floor of the
+    # regulated speed 0.5 m takes 2 s; a rotate-to-heading of pi rad at 1 rad/s takes 3.1 s.
+    progress_window_s: float = 10.0
+    progress_min_m: float = 0.5
     # recovery: back up, then rotate, then re-plan (Nav2 default BT: backup 0.3 m, spin)
     recovery_backup_speed: float = 0.2
     recovery_backup_s: float = 1.5
@@ -87,11 +93,12 @@ class NavigationConfig:
     def __post_init__(self):
         pos = ["lookahead_time", "min_lookahead", "max_lookahead", "regulated_min_radius",
                "approach_dist", "goal_tolerance", "closest_search_dist", "replan_period_s",
-               "stuck_window_s", "stuck_min_progress_m", "stuck_min_yaw", "v_max",
+               "stuck_window_s", "stuck_min_progress_m", "stuck_min_yaw", "progress_min_m", "v_max",
                "rotate_to_heading_wz", "wz_max", "goal_timeout_base_s", "goal_timeout_factor"]
         nonneg = ["regulated_min_speed", "min_approach_speed", "goal_search_radius_m", "rotate_to_heading_vx",
                   "cost_regulation_threshold", "recovery_backup_speed", "recovery_backup_s",
-                  "recovery_rotate_wz", "recovery_rotate_s", "rotate_to_heading_min_angle", "collision_check_s"]
+                  "recovery_rotate_wz", "recovery_rotate_s", "rotate_to_heading_min_angle", "collision_check_s",
+                  "progress_window_s"]
         for f in fields(self):
             v = getattr(self, f.name)
             if f.name in pos and not (np.isfinite(v) and v > 0):

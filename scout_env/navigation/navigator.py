@@ -11,7 +11,7 @@ from .costs import cost_lut
 from .grid import in_bounds, world_to_cell
 from .planner import Plan, path_blocked, plan_path
 from .rpp import RegulatedPurePursuit
-from .stuck import StuckDetector
+from .stuck import ProgressChecker, StuckDetector
 
 __all__ = ["NavStatus", "Navigator", "arc_collides"]
 
@@ -25,6 +25,7 @@ class NavStatus:
     replans: int = 0
     recoveries: int = 0
     path_length_m: float = 0.0  # of the current plan
+    no_progress: int = 0  # of the recoveries, those started by the progress checker (the rest: stuck)
 
 
 def arc_collides(pose, v, wz, horizon_m, cost_nav, observed, origin, resolution, lethal_cost) -> bool:
@@ -59,8 +60,8 @@ class Navigator:
     """Drive to a goal on the costmap; `step` once per control tick.
 
     Replans every replan_period_s and whenever a cell of the current path becomes blocked.
-    On stuck: back up (skipped when a lethal cell is behind), rotate (alternating
-    direction), replan; after max_recoveries the goal fails ("stuck").
+    On stuck (no motion) or no progress along the path: back up (skipped when a lethal cell
+    is behind), rotate (alternating direction), replan; after max_recoveries the goal fails.
     Also fails when no path exists or after the per-goal time limit. Fall detection is the
     environment's job.
     """
@@ -90,8 +91,11 @@ class Navigator:
         self._resolution = float(resolution)
         self._rpp = RegulatedPurePursuit(cfg)
         self._stuck = StuckDetector(cfg.stuck_window_s, cfg.stuck_min_progress_m, cfg.stuck_min_yaw)
+        self._progress = (ProgressChecker(cfg.progress_window_s, cfg.progress_min_m)
+                          if cfg.progress_window_s > 0 else None)
         self._replans = -1
         self._recoveries = 0
+        self._no_progress = 0
         self._recovery_t0 = None
         self._t_start = float(t)
         plan = self._plan(cost_nav, observed, robot_pose, t)
@@ -109,11 +113,13 @@ class Navigator:
         if plan.ok:
             self._plan_obj = plan
             self._rpp.set_path(plan.path_xy)
+            if self._progress is not None:
+                self._progress.rebase(t, plan.length_m)
         return plan
 
     def _finish(self, state, reason):
         self._status = NavStatus(state, reason, max(self._replans, 0), self._recoveries,
-                                 getattr(getattr(self, "_plan_obj", None), "length_m", 0.0))
+                                 getattr(getattr(self, "_plan_obj", None), "length_m", 0.0), self._no_progress)
         self._goal = None
         return self._status
 
@@ -147,6 +153,8 @@ class Navigator:
                 return cmd, self._active("recovering")
             self._recovery_t0 = None
             self._stuck.reset()
+            if self._progress is not None:
+                self._progress.reset()
             plan = self._plan(cost_nav, observed, pose, t)
             if not plan.ok:
                 return zero, self._finish("failed", f"after recovery: {plan.reason}")
@@ -161,10 +169,15 @@ class Navigator:
             return zero, self._finish("reached", "")
         if cfg.collision_check_s > 0:
             cmd = self._collision_guard(cmd, diag.carrot_xy, pose, cost_nav, observed)
-        if self._stuck.update(t, pose, cmd):
+        stuck = self._stuck.update(t, pose, cmd)
+        # both checkers see every tick (the progress window runs on while the stuck one fires)
+        no_progress = self._progress is not None and self._progress.update(t, diag.remaining, cmd)
+        if stuck or no_progress:
             self._recoveries += 1
+            self._no_progress += int(not stuck)
             if self._recoveries > cfg.max_recoveries:
-                return zero, self._finish("failed", f"stuck: no progress after {cfg.max_recoveries} recoveries")
+                what = "stuck: no motion" if stuck else "no progress along the path"
+                return zero, self._finish("failed", f"{what} after {cfg.max_recoveries} recoveries")
             self._recovery_t0 = float(t)
             self._recovery_backup = self._backup_clear(cost_nav, observed, pose)
             return self._recovery_cmd(t), self._active("recovering")
@@ -182,7 +195,8 @@ class Navigator:
         return cmd
 
     def _active(self, what):
-        self._status = NavStatus("active", what, self._replans, self._recoveries, self._plan_obj.length_m)
+        self._status = NavStatus("active", what, self._replans, self._recoveries, self._plan_obj.length_m,
+                                 self._no_progress)
         return self._status
 
     def _recovery_cmd(self, t):

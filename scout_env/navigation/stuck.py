@@ -1,11 +1,11 @@
-"""Stuck detection: no progress while motion is commanded."""
+"""Stuck detection: no motion, or no progress along the path, while motion is commanded."""
 from __future__ import annotations
 
 from collections import deque
 
 import numpy as np
 
-__all__ = ["StuckDetector"]
+__all__ = ["ProgressChecker", "StuckDetector"]
 
 
 class StuckDetector:
@@ -46,3 +46,43 @@ class StuckDetector:
         if t - t0 < self.window_s:
             return False
         return bool(np.hypot(x - x0, y - y0) < self.min_progress_m and abs(self._yaw - w0) < self.min_yaw)
+
+
+class ProgressChecker:
+    """No progress = motion was commanded for `window_s` seconds without interruption, yet the
+    path length left to the goal did not fall by `min_progress_m` (Nav2's progress checker, measured
+    along the path instead of from a reference pose: a base rocking back and forth in one spot,
+    or turning on it, moves and turns but does not get closer).
+
+    The reference is the last remaining length that beat the one before it by min_progress_m;
+    `rebase` moves it up when a re-plan lengthens the route (a detour is not a lack of progress).
+    """
+
+    def __init__(self, window_s: float, min_progress_m: float):
+        for name, v in (("window_s", window_s), ("min_progress_m", min_progress_m)):
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be finite and > 0, got {v!r}")
+        self.window_s, self.min_progress_m = float(window_s), float(min_progress_m)
+        self.reset()
+
+    def reset(self) -> None:
+        self._ref = None  # (t, remaining_m)
+
+    def rebase(self, t: float, remaining_m: float) -> None:
+        """A new plan of `remaining_m`: restart the window if it is longer than the reference allows."""
+        if self._ref is not None and remaining_m > self._ref[1] + self.min_progress_m:
+            self._ref = (float(t), float(remaining_m))
+
+    def update(self, t: float, remaining_m: float, cmd) -> bool:
+        if not (np.isfinite(t) and np.isfinite(remaining_m) and remaining_m >= 0):
+            raise ValueError(f"t and remaining_m must be finite (remaining_m >= 0), got t={t!r}, "
+                             f"remaining_m={remaining_m!r}")
+        if self._ref is not None and t < self._ref[0]:
+            raise ValueError(f"time went backwards: {t} < {self._ref[0]}")
+        if not np.any(np.abs(np.asarray(cmd, dtype=np.float64)) > 1e-3):
+            self.reset()  # a stop is not a failure to progress
+            return False
+        if self._ref is None or remaining_m <= self._ref[1] - self.min_progress_m:
+            self._ref = (float(t), float(remaining_m))
+            return False
+        return t - self._ref[0] >= self.window_s
