@@ -88,6 +88,22 @@ def test_cli_trains_on_cpu_then_resumes_with_segments(tmp_path):
     assert [(g["from_iteration"], g["to_iteration"]) for g in infos["segments"]] == [(0, 1), (2, 2)]
 
 
+def test_cli_fine_tuning_overrides_reach_the_optimizer(tmp_path):
+    _cli(tmp_path, "--iterations", "1")
+    _cli(tmp_path, "--iterations", "2", "--resume", str(tmp_path / "model.pt"),
+         "--learning-rate", "2e-4", "--fixed-lr", "--entropy-coef", "0")
+    ck = torch.load(tmp_path / "model.pt", weights_only=False, map_location="cpu")
+    ppo = ck["infos"]["config"]["ppo"]
+    assert ppo["entropy_coef"] == 0.0 and ppo["schedule"] == "fixed" and ppo["learning_rate"] == 2e-4
+    # the resumed optimizer runs at the asked rate, not the checkpoint's adaptive one
+    assert [g["lr"] for g in ck["optimizer_state_dict"]["param_groups"]] == [2e-4]
+    for bad, msg in ((("--entropy-coef", "-1"), "--entropy-coef -1.0: must be finite and >= 0"),
+                     (("--learning-rate", "0"), "--learning-rate 0.0: must be finite and > 0")):
+        r = subprocess.run([sys.executable, "-m", "train.locomotion", "--backend", "mujoco", *bad,
+                            "--out", str(tmp_path)], cwd=REPO, capture_output=True, text=True, timeout=120)
+        assert r.returncode == 2 and msg in r.stderr, r.stderr
+
+
 def test_cli_rejects_mujoco_on_cuda(tmp_path):
     r = subprocess.run([sys.executable, "-m", "train.locomotion", "--backend", "mujoco", "--device", "cuda",
                         "--out", str(tmp_path)], cwd=REPO, capture_output=True, text=True, timeout=120)

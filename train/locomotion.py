@@ -22,6 +22,7 @@ import contextlib
 import dataclasses
 import io
 import json
+import math
 import os
 import sys
 import time
@@ -47,6 +48,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--max-minutes", type=float, default=None, help="wall budget of this command, then save and exit")
     p.add_argument("--save-every", type=int, default=50)
     p.add_argument("--steps-per-env", type=int, default=None, help="override PPO rollout length")
+    p.add_argument("--entropy-coef", type=float, default=None, help="override PPO's entropy bonus (default 0.01)")
+    p.add_argument("--learning-rate", type=float, default=None,
+                   help="override PPO's learning rate (also after --resume, which otherwise keeps the checkpoint's)")
+    p.add_argument("--fixed-lr", action="store_true", help="fixed learning rate instead of the adaptive-KL schedule")
     p.add_argument("--tiny-terrain", action="store_true", help="2 x 2 tiles at 0.1 m (CPU smoke tests)")
     p.add_argument("--recipe", type=int, choices=(1, 2, 3), default=3,
                    help="3 (default): train/config.py as is; 2: the shipped run-2 policy's recipe (no turn-in-place "
@@ -68,6 +73,10 @@ def parse_args(argv=None) -> argparse.Namespace:
         p.error(f"--num-envs {args.num_envs}: must be >= 1")
     if args.iterations < 1:
         p.error(f"--iterations {args.iterations}: must be >= 1")
+    if args.entropy_coef is not None and not (math.isfinite(args.entropy_coef) and args.entropy_coef >= 0):
+        p.error(f"--entropy-coef {args.entropy_coef}: must be finite and >= 0")
+    if args.learning_rate is not None and not (math.isfinite(args.learning_rate) and args.learning_rate > 0):
+        p.error(f"--learning-rate {args.learning_rate}: must be finite and > 0")
     if args.max_minutes is not None and args.max_minutes <= 0:
         p.error(f"--max-minutes {args.max_minutes}: must be > 0")
     return args
@@ -93,8 +102,11 @@ def make_config(args):
                                   reward=dataclasses.replace(cfg.reward, feet_clearance=0.0))
     if args.tiny_terrain:
         cfg = dataclasses.replace(cfg, terrain=TINY_TERRAIN)
-    if args.steps_per_env is not None:
-        cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, num_steps_per_env=args.steps_per_env))
+    ppo = {"num_steps_per_env": args.steps_per_env, "entropy_coef": args.entropy_coef,
+           "learning_rate": args.learning_rate, "schedule": "fixed" if args.fixed_lr else None}
+    ppo = {k: v for k, v in ppo.items() if v is not None}
+    if ppo:
+        cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, **ppo))
     return cfg
 
 
@@ -168,6 +180,10 @@ def main(argv=None) -> int:
     runner.logger.git_status_repos = []  # the model card records the commit; keep DIR small
     if args.resume is not None:
         runner.load(str(args.resume), map_location=torch_device)
+        if args.learning_rate is not None:  # the loaded optimizer state carries the checkpoint's rate
+            runner.alg.learning_rate = args.learning_rate
+            for group in runner.alg.optimizer.param_groups:
+                group["lr"] = args.learning_rate
         print(f"[train] resumed {args.resume} at iteration {start_iter}", flush=True)
     remaining = args.iterations - start_iter
     if remaining <= 0:
