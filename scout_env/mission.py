@@ -157,7 +157,7 @@ def run_mission(config: MissionConfig = MissionConfig(), progress: bool = True, 
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=100.0, desc=f"RoI-{config.roi} seed {config.seed} coverage %", unit="%",
-                   bar_format="{desc}: {n:.1f}/{total:.0f} {bar} [{elapsed}, sim {postfix}]")
+                   bar_format="{desc}: {n:.1f}/{total:.0f} {bar} [{elapsed} wall{postfix}]")
     obs, info = env.reset(seed=config.seed)
     rescues = 0
     # the episode can end in reset (the approach failed and nothing is reachable, or the goal is met)
@@ -165,7 +165,7 @@ def run_mission(config: MissionConfig = MissionConfig(), progress: bool = True, 
         obs, r, term, trunc, info = env.step(agent(obs, info))
         if bar is not None:
             bar.n = info["coverage_pct"]
-            bar.set_postfix_str(f"{info['explore_time_s']:.0f} s, {info['targets']} targets")
+            bar.set_postfix_str(f"sim {info['explore_time_s']:.0f} s, {info['targets']} targets")
         recovered = info["nav_status"] == "fallen"
         if recovered:  # counted in env.falls
             # a fall is reported and counted; the scout is stood up at its last reached target and goes on
