@@ -41,6 +41,19 @@ def test_home_pose_stands_with_four_contacts_on_flat_ground():
     assert env.env_steps == 200 and env.physics_steps == 200 * env.cfg.env.n_substeps
 
 
+def test_foot_contact_follows_mjx_distance_rule():
+    from train.mujoco_env import foot_contact
+    r = np.array([0.022] * 4)
+    # sole heights 0, 3 mm, 6 mm, 10 mm above the ground, no penetration reported: MJX's 5 mm rule
+    h = r + np.array([0.0, 0.003, 0.006, 0.010])
+    assert foot_contact(np.zeros(4), h, r, 0.005).tolist() == [True, True, False, False]
+    # a penetrating contact counts whatever the height estimate says
+    assert foot_contact(np.ones(4), h, r, 0.005).all()
+    env = MujocoLocomotionEnv(_flat_cfg(), 2, seed=0, threads=1, variants=1)
+    assert env.foot_radius == pytest.approx([env.mj_model.geom_size[env.mj_model.geom(f).id, 0]
+                                             for f in ("FL_foot", "FR_foot", "RL_foot", "RR_foot")])
+
+
 def test_randomized_variants_and_bad_inputs():
     env = MujocoLocomotionEnv(TrainConfig(terrain=TINY_TERRAIN), 6, seed=1, threads=1, variants=3)
     rc = env.cfg.randomization

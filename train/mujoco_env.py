@@ -10,8 +10,10 @@ env, constant joint targets); everything else is numpy over a leading (N,) axis.
 Differences from the MJX backend, all small and deliberate:
 - domain randomisation draws `variants` models (default 64) and assigns env i to variant i mod K,
   instead of one model per env (each copy holds the 881 x 881 hfield);
-- foot contact is C MuJoCo's contact sensor (a penetrating contact exists) rather than MJX's
-  `dist < contact_distance` on the fixed contact slots;
+- foot contact is C MuJoCo's contact sensor (a penetrating contact exists) or the foot sphere's height over
+  the bilinear ground within `EnvConfig.contact_distance`, which stands in for MJX's `dist < contact_distance`
+  on its fixed contact slots (C MuJoCo makes no contact for a sphere hovering above the ground at margin 0:
+  penetration alone flags fewer frames and changes the air-time, slip and stand-still rewards);
 - the first step after a reset has zero foot velocity instead of a stale one.
 
 The solver is warm-started at every control step as `mj_step` would (MJX and ScoutLocomotion-v0 carry
@@ -69,6 +71,12 @@ def _sensor_columns(m: mujoco.MjModel, names) -> np.ndarray:
         sid = m.sensor(n).id
         cols.extend(range(m.sensor_adr[sid], m.sensor_adr[sid] + m.sensor_dim[sid]))
     return np.asarray(cols)
+
+
+def foot_contact(sensor_found, foot_height, foot_radius, contact_distance: float):
+    """(..., 4) bool: a penetrating contact, or the sole (sphere centre height over the ground minus the
+    radius) within contact_distance of the ground, as MJX's distance rule."""
+    return (np.asarray(sensor_found) > 0.5) | (np.asarray(foot_height) - foot_radius < contact_distance)
 
 
 def warmstart_from_states(traj: np.ndarray, qvel_in: np.ndarray, nq: int, h: float) -> np.ndarray:
@@ -144,6 +152,7 @@ class MujocoLocomotionEnv:
         self.col_feet = _sensor_columns(base, [f"train_pos_{f}" for f in FEET])
         self.col_contact = _sensor_columns(base, [f"train_contact_{f}" for f in FEET])
         foot_geoms = np.array([base.geom(f).id for f in FEET])
+        self.foot_radius = base.geom_size[foot_geoms, 0].copy()  # sphere radius per foot
         variants = min(variants, num_envs)
         self._variants, dr = randomized_models(base, variants, cfg, np.random.default_rng(seed + 7919),
                                                foot_geoms, base.geom("terrain").id, base.body("base").id)
@@ -251,7 +260,7 @@ class MujocoLocomotionEnv:
         foot_vel = np.where(self.fresh[:, None, None], 0.0, (feet1 - self.feet_prev) / dt)
         self.feet_prev = feet1
         foot_h = feet1[..., 2] - self._ground(feet1[..., 0], feet1[..., 1])
-        contact = self._sens[:, -1, self.col_contact] > 0.5
+        contact = foot_contact(self._sens[:, -1, self.col_contact], foot_h, self.foot_radius, e.contact_distance)
 
         # --- rewards (train/task.py, shared with the MJX backend) --------------------------
         track = spec.tracking_velocity(qpos, qvel, np)
