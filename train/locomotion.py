@@ -51,7 +51,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--entropy-coef", type=float, default=None, help="override PPO's entropy bonus (default 0.01)")
     p.add_argument("--learning-rate", type=float, default=None,
                    help="override PPO's learning rate (also after --resume, which otherwise keeps the checkpoint's)")
-    p.add_argument("--fixed-lr", action="store_true", help="fixed learning rate instead of the adaptive-KL schedule (with --resume and no "
+    p.add_argument("--fixed-lr", action="store_true",
+                   help="fixed learning rate instead of the adaptive-KL schedule (with --resume and no "
                         "--learning-rate: the checkpoint's last rate)")
     p.add_argument("--tiny-terrain", action="store_true", help="2 x 2 tiles at 0.1 m (CPU smoke tests)")
     p.add_argument("--recipe", type=int, choices=(1, 2, 3), default=3,

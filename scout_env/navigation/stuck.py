@@ -8,15 +8,24 @@ import numpy as np
 __all__ = ["ProgressChecker", "StuckDetector"]
 
 
+def _commanded(cmd) -> bool:
+    """Motion is commanded (both checkers: a stop is not a failure to move or to progress)."""
+    return bool(np.any(np.abs(np.asarray(cmd, dtype=np.float64)) > 1e-3))
+
+
+def _check_positive(**values) -> None:
+    for name, v in values.items():
+        if not (np.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be finite and > 0, got {v!r}")
+
+
 class StuckDetector:
     """Stuck = a non-zero command was issued during the last `window_s` seconds without
     interruption, yet the base moved less than `min_progress_m` (net, start to now) and
     turned less than `min_yaw` rad (so in-place rotations are progress, not stuck)."""
 
     def __init__(self, window_s: float, min_progress_m: float, min_yaw: float):
-        for name, v in (("window_s", window_s), ("min_progress_m", min_progress_m), ("min_yaw", min_yaw)):
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be finite and > 0, got {v!r}")
+        _check_positive(window_s=window_s, min_progress_m=min_progress_m, min_yaw=min_yaw)
         self.window_s, self.min_progress_m, self.min_yaw = float(window_s), float(min_progress_m), float(min_yaw)
         self.reset()
 
@@ -26,13 +35,12 @@ class StuckDetector:
         self._last_yaw = None
 
     def update(self, t: float, pose_xy_yaw, cmd) -> bool:
-        cmd = np.asarray(cmd, dtype=np.float64)
         x, y, yaw = (float(v) for v in pose_xy_yaw)
         if not np.all(np.isfinite([t, x, y, yaw])):
             raise ValueError(f"t and pose must be finite, got t={t!r}, pose={pose_xy_yaw!r}")
         if self._hist and t < self._hist[-1][0]:
             raise ValueError(f"time went backwards: {t} < {self._hist[-1][0]}")
-        if not np.any(np.abs(cmd) > 1e-3):
+        if not _commanded(cmd):
             self.reset()  # a stop is not a failure to move
             return False
         if self._last_yaw is not None:
@@ -59,9 +67,7 @@ class ProgressChecker:
     """
 
     def __init__(self, window_s: float, min_progress_m: float):
-        for name, v in (("window_s", window_s), ("min_progress_m", min_progress_m)):
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be finite and > 0, got {v!r}")
+        _check_positive(window_s=window_s, min_progress_m=min_progress_m)
         self.window_s, self.min_progress_m = float(window_s), float(min_progress_m)
         self.reset()
 
@@ -79,7 +85,7 @@ class ProgressChecker:
                              f"remaining_m={remaining_m!r}")
         if self._ref is not None and t < self._ref[0]:
             raise ValueError(f"time went backwards: {t} < {self._ref[0]}")
-        if not np.any(np.abs(np.asarray(cmd, dtype=np.float64)) > 1e-3):
+        if not _commanded(cmd):
             self.reset()  # a stop is not a failure to progress
             return False
         if self._ref is None or remaining_m <= self._ref[1] - self.min_progress_m:
