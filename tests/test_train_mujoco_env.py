@@ -117,6 +117,23 @@ def test_cli_fine_tuning_overrides_reach_the_optimizer(tmp_path):
         assert r.returncode == 2 and msg in r.stderr, r.stderr
 
 
+def test_cli_critic_warmup_freezes_the_actor_only(tmp_path):
+    _cli(tmp_path, "--iterations", "1")
+    before = torch.load(tmp_path / "model.pt", weights_only=False, map_location="cpu")
+    _cli(tmp_path / "w", "--iterations", "3", "--resume", str(tmp_path / "model.pt"), "--critic-warmup", "2")
+    after = torch.load(tmp_path / "w" / "model.pt", weights_only=False, map_location="cpu")
+    for key in ("actor_state_dict", "critic_state_dict"):  # weights, std and normaliser statistics
+        same = {k: torch.equal(v, after[key][k]) for k, v in before[key].items()}
+        assert (all(same.values()) if key == "actor_state_dict" else not all(same.values())), (key, same)
+    # after the warm-up the actor learns again
+    _cli(tmp_path / "w", "--iterations", "5", "--resume", str(tmp_path / "w" / "model.pt"), "--critic-warmup", "1")
+    last = torch.load(tmp_path / "w" / "model.pt", weights_only=False, map_location="cpu")
+    assert not all(torch.equal(v, last["actor_state_dict"][k]) for k, v in before["actor_state_dict"].items())
+    r = subprocess.run([sys.executable, "-m", "train.locomotion", "--backend", "mujoco", "--critic-warmup", "-3",
+                        "--out", str(tmp_path)], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "--critic-warmup -3: must be >= 0" in r.stderr, r.stderr
+
+
 def test_cli_rejects_mujoco_on_cuda(tmp_path):
     r = subprocess.run([sys.executable, "-m", "train.locomotion", "--backend", "mujoco", "--device", "cuda",
                         "--out", str(tmp_path)], cwd=REPO, capture_output=True, text=True, timeout=120)

@@ -54,6 +54,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--fixed-lr", action="store_true",
                    help="fixed learning rate instead of the adaptive-KL schedule (with --resume and no "
                         "--learning-rate: the checkpoint's last rate)")
+    p.add_argument("--critic-warmup", type=int, default=0, metavar="N",
+                   help="first N iterations of this run: only the critic learns (actor, its std and its "
+                        "observation normaliser frozen), e.g. to refit a critic to another backend's physics")
     p.add_argument("--tiny-terrain", action="store_true", help="2 x 2 tiles at 0.1 m (CPU smoke tests)")
     p.add_argument("--recipe", type=int, choices=(1, 2, 3), default=3,
                    help="3 (default): train/config.py as is; 2: the shipped run-2 policy's recipe (no turn-in-place "
@@ -79,6 +82,8 @@ def parse_args(argv=None) -> argparse.Namespace:
         p.error(f"--entropy-coef {args.entropy_coef}: must be finite and >= 0")
     if args.learning_rate is not None and not (math.isfinite(args.learning_rate) and args.learning_rate > 0):
         p.error(f"--learning-rate {args.learning_rate}: must be finite and > 0")
+    if args.critic_warmup < 0:
+        p.error(f"--critic-warmup {args.critic_warmup}: must be >= 0")
     if args.max_minutes is not None and args.max_minutes <= 0:
         p.error(f"--max-minutes {args.max_minutes}: must be > 0")
     return args
@@ -90,6 +95,19 @@ def _setup_jax_env(device: str, out: Path) -> None:
         os.environ["JAX_PLATFORMS"] = "cpu"
     os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
     os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(Path(".ckpt") / "jax_cache"))
+
+
+def freeze_actor(actor, frozen: bool) -> None:
+    """Freeze (or release) the actor's weights, its action std and its observation normaliser.
+
+    Parameters without gradients are skipped by Adam and give PPO's KL estimate 0, so the adaptive learning
+    rate holds still while only the critic is fitted."""
+    for prm in actor.parameters():
+        prm.requires_grad_(not frozen)
+    if frozen:
+        actor.update_normalization = lambda obs: None  # instance attribute shadows the method
+    else:
+        actor.__dict__.pop("update_normalization", None)
 
 
 def make_config(args):
@@ -251,6 +269,16 @@ def main(argv=None) -> int:
                 raise _BudgetReached
 
     runner.iteration_callbacks.append(on_iteration)
+    if args.critic_warmup > 0:
+        freeze_actor(runner.alg.actor, True)
+
+        def end_warmup(r, it, loss_dict, stats_dict) -> None:
+            if it - start_iter + 1 == args.critic_warmup:
+                freeze_actor(r.alg.actor, False)
+                if is_main:
+                    print(f"[train] critic warm-up done after iteration {it}; the actor learns from now on", flush=True)
+
+        runner.iteration_callbacks.insert(0, end_warmup)
     quiet_log = runner.logger.log
 
     def _log(*a, **k):
