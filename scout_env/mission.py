@@ -232,6 +232,8 @@ def run_mission(config: MissionConfig = MissionConfig(), progress: bool = True, 
         "recoveries": env.n_recoveries, "recoveries_no_progress": env.n_recoveries_no_progress,
         # every fall (exploration and re-navigation): time, stage, pose, the last second of commands, slope
         "fall_sites": list(env.fall_sites),
+        # where a navigator recovery started and the costmap got a hard-going floor (ExploreConfig.hard_going_*)
+        "hard_going_sites": [[round(x, 3), round(y, 3)] for x, y in env.hard_going_sites],
     }
     layers = {k: v.copy() for k, v in gm.layers.items()}
     layers["cost_nav"] = gm.cost_nav_uint8().astype(np.float32)

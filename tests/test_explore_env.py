@@ -214,6 +214,53 @@ def test_a_fall_site_is_remembered_as_untraversable(terrain):
         ExploreConfig(fall_keepout_radius_m=-1.0)
 
 
+class _Mud(KinematicScoutTestDouble):
+    """Test double that cannot walk forwards faster than 0.03 m/s inside a disc (backing up and turning work)."""
+
+    def __init__(self, terrain, radius=0.6):
+        super().__init__(terrain)
+        self.centre, self.radius = None, radius
+
+    def step(self, action):
+        a = np.array(action, np.float32)
+        if self.centre is not None and np.hypot(*(self.pose[:2] - self.centre)) < self.radius:
+            a[0] = min(a[0], 0.03)
+        return super().step(a)
+
+
+@pytest.mark.parametrize("radius", [1.0, 0.0])
+def test_a_recovery_marks_the_impasse_ahead_and_the_replan_goes_around(terrain, radius):
+    base = _Mud(terrain)
+    env = ScoutExploreEnv(ExploreConfig(roi=6.0, hard_going_radius_m=radius), base_env=base)
+    env.reset(seed=1)
+    p = env.pose()
+    heading = np.array([np.cos(p[2]), np.sin(p[2])])
+    base.centre, goal = p[:2] + 1.2 * heading, p[:2] + 3.0 * heading  # mud across the straight route
+    plain = env.global_map.cost_nav_uint8()
+    r = env.drive(goal, "explore")
+    if radius == 0:  # no memory: the re-plans take the straight route into the mud again, until the timeout
+        assert r.status == "failed" and "timeout" in r.reason and env.hard_going_sites == []
+        np.testing.assert_array_equal(env.costmap(), env.global_map.cost_nav_uint8())
+        return
+    assert r.status == "reached", r
+    first = np.array(env.hard_going_sites[0])
+    assert np.hypot(*(first - base.centre)) < base.radius  # marked ahead of the robot, in the mud
+    gm = env.global_map
+    cx, cy = np.meshgrid(*gm.cell_centers())
+    d = np.hypot(cx - first[0], cy - first[1])
+    cost = env.costmap()
+    assert (cost[d < 0.9] >= 189).all()
+    near = np.zeros_like(d, bool)
+    for x, y in env.hard_going_sites:
+        near |= np.hypot(cx - x, cy - y) < 1.2
+    np.testing.assert_array_equal(cost[~near], gm.cost_nav_uint8()[~near])  # nothing else changes
+    assert plain.shape == cost.shape
+    with pytest.raises(ValueError, match="hard_going_radius_m=-1"):
+        ExploreConfig(hard_going_radius_m=-1.0)
+    with pytest.raises(ValueError, match="hard_going_cost=300"):
+        ExploreConfig(hard_going_cost=300)
+
+
 def test_after_a_fall_the_scout_keeps_away_from_where_it_fell():
     base = _FallsAfter(generate_terrain(2, TerrainConfig(size=30.0)), fall_at_s=40.0)
     res = run_mission(MissionConfig(roi="A", seed=2, explore=ExploreConfig(roi_center=(0.0, 0.0)), renavigate=False),

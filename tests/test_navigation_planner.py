@@ -95,6 +95,22 @@ def test_navigator_reaches_goal_and_replans_when_obstacle_appears():
     assert np.linalg.norm(pose[:2] - (8.55, 3.05)) <= CFG.goal_tolerance
 
 
+def test_point_ahead_walks_the_path_from_the_tracked_point():
+    cost, obs = free_map()
+    nav = Navigator(CFG)
+    assert nav.point_ahead(1.0) is None  # no path yet
+    pose = np.array([1.05, 3.05, 0.0])
+    nav.set_goal((8.05, 3.05), cost, obs, ORIGIN, R, pose)
+    np.testing.assert_allclose(nav.point_ahead(0.0), (1.05, 3.05), atol=1e-9)
+    np.testing.assert_allclose(nav.point_ahead(2.25), (3.30, 3.05), atol=1e-9)  # between waypoints
+    np.testing.assert_allclose(nav.point_ahead(50.0), (8.05, 3.05), atol=1e-9)  # past the end: the goal
+    pose = np.array([2.55, 3.05, 0.0])
+    nav.step(pose, 0.5, cost, 1.0, obs)  # the tracked point moves on with the robot
+    np.testing.assert_allclose(nav.point_ahead(1.0), (3.55, 3.05), atol=0.11)
+    with pytest.raises(ValueError, match="distance_m must be finite and >= 0, got -1"):
+        nav.point_ahead(-1.0)
+
+
 def test_stuck_robot_recovers_then_fails():
     cost, obs = free_map()
     nav = Navigator(CFG)

@@ -43,6 +43,10 @@ class EnvState(NamedTuple):
     track_sum: jax.Array     # (N,) running sum of the lin-vel tracking kernel this episode
     track_n: jax.Array       # (N,) control steps summed into track_sum (episodes start mid-way at reset)
     key: jax.Array           # (N, 2) per-env PRNG keys
+    # (N,) bool: first control step of an episode. A reset writes qpos without kinematics, so the feet's
+    # site_xpos are stale (zeros at init, the old episode's after an auto-reset): no foot velocity then,
+    # as in the C-MuJoCo backend; else feet_slip saw metres per step and zeroed that step's clipped reward
+    fresh: jax.Array
 
 
 class StepOut(NamedTuple):
@@ -157,7 +161,8 @@ class MjxLocomotionEnv:
         return EnvState(data=data, last_action=z((n, 12)), last_qvel=z((n, 12)), command=cmd,
                         cmd_timer=jnp.full((n,), self._cmd_steps, jnp.int32), push_timer=push, step=steps,
                         air_time=z((n, 4)), last_contact=jnp.zeros((n, 4), bool), level=levels, col=cols,
-                        track_sum=z((n,)), track_n=jnp.zeros((n,), jnp.int32), key=sub[:, 1])
+                        track_sum=z((n,)), track_n=jnp.zeros((n,), jnp.int32), key=sub[:, 1],
+                        fresh=jnp.ones((n,), bool))
 
     @property
     def _cmd_steps(self) -> int:
@@ -200,7 +205,7 @@ class MjxLocomotionEnv:
         tau2, power = jnp.mean(tau2), jnp.mean(power)
         qpos, qvel = data.qpos, data.qvel
         feet1 = data.site_xpos[self.foot_sites]
-        foot_vel = (feet1 - feet0) / dt
+        foot_vel = jnp.where(st.fresh, 0.0, (feet1 - feet0) / dt)
         foot_h = feet1[:, 2] - height_at(heights, self.origin, self.terrain.resolution, feet1[:, 0], feet1[:, 1], jnp)
         dist = jnp.min(jnp.where(self.foot_slots, data._impl.contact.dist[:, None], jnp.inf), axis=0)
         contact = dist < e.contact_distance
@@ -263,7 +268,7 @@ class MjxLocomotionEnv:
             cmd_timer=jnp.where(done, self._cmd_steps, cmd_timer), push_timer=jnp.where(done, push_new, push_timer),
             step=jnp.where(done, 0, step), air_time=jnp.where(done, 0.0, air_time),
             last_contact=jnp.where(done, False, contact), level=level, col=col,
-            track_sum=jnp.where(done, 0.0, track_sum), track_n=jnp.where(done, 0, track_n), key=key)
+            track_sum=jnp.where(done, 0.0, track_sum), track_n=jnp.where(done, 0, track_n), key=key, fresh=done)
         obs = self._observe(data, command, last_action, k_obs)
         h_now = qpos[2] - height_at(heights, self.origin, self.terrain.resolution, qpos[0], qpos[1], jnp)
         priv = task.privileged_obs(qpos, qvel, h_now, contact, dr, jnp)

@@ -81,6 +81,15 @@ class ExploreConfig:
     # 1-5 had no such memory): 12 of 58 falls came within 2 m of an earlier fall of the same episode,
     # 7 of RoI-C seed 9's 13 in one 3 m patch. 1 m ~ the Go2's length plus a stride. 0 = off.
     fall_keepout_radius_m: float = 1.0
+    # where the navigator started a recovery (stuck, or 10 s of walking without closing 0.5 m of the
+    # route: a slope or rock the scout labours on), cells within this radius of the path point that far
+    # ahead get at least hard_going_cost, so the re-plan after the recovery prefers another way to the
+    # same impasse. 189 = the planner's inflation cost: the dearest passable C_nav, a penalty, never a
+    # wall (the goal may lie inside). Off (0) by default: at 1 m, sweep 15 (eval/NOTES.md) fell 21 vs 26
+    # times on RoI-C and took 22 s less on RoI-B (both n.s.), but RoI-C seed 6 was re-routed along a
+    # crater rim, slid in three times and ended trapped at 44 % coverage.
+    hard_going_radius_m: float = 0.0
+    hard_going_cost: int = 189
     # a target whose surroundings got mapped on the way is not worth finishing the walk to: the
     # step ends once less than exploration.min_info_gain_m2 of RoI unknown remains in its sensor disc
     en_route_check_s: float = 1.0     # how often that is checked
@@ -102,6 +111,12 @@ class ExploreConfig:
         k = self.fall_keepout_radius_m
         if not (np.isfinite(k) and k >= 0):
             raise ValueError(f"ExploreConfig.fall_keepout_radius_m={k!r}: must be finite and >= 0 (0 = off)")
+        k = self.hard_going_radius_m
+        if not (np.isfinite(k) and k >= 0):
+            raise ValueError(f"ExploreConfig.hard_going_radius_m={k!r}: must be finite and >= 0 (0 = off)")
+        c = self.hard_going_cost
+        if not (isinstance(c, (int, np.integer)) and 0 <= c <= 254):
+            raise ValueError(f"ExploreConfig.hard_going_cost={c!r}: must be an integer C_nav in [0, 254]")
 
     @property
     def roi_side(self) -> float:
@@ -147,7 +162,7 @@ class ScoutExploreEnv(gym.Env):
                              f"is outside the terrain {terrain.extent}")
         self.navigator = Navigator(config.navigation)
         self.recorder = recorder
-        self.fall_keepouts, self._fall_keepout = [], None  # set per episode by reset()
+        self.fall_keepouts, self.hard_going_sites, self._cost_floor = [], [], None  # set per episode by reset()
         K = config.exploration.max_candidates
         n = config.crop_cells
         self.action_space = gym.spaces.Discrete(K)
@@ -186,9 +201,17 @@ class ScoutExploreEnv(gym.Env):
             cost = cost_from_traversability(gm["traversability_geometric"])
         else:
             raise ValueError(f"cost source {source!r}: expected 'combined' or 'geometric'")
-        if self._fall_keepout is not None:  # where the scout fell: T_c = 0 (unknown cells stay 255)
-            cost = np.maximum(cost, self._fall_keepout)
+        if self._cost_floor is not None:  # falls, hard going (unknown cells stay 255)
+            cost = np.maximum(cost, self._cost_floor)
         return cost
+
+    def _raise_cost_floor(self, xy, radius: float, cost: int) -> None:
+        """Cells within `radius` of `xy` get C_nav >= `cost` for the rest of the episode."""
+        if self._cost_floor is None:
+            self._cost_floor = np.zeros(self.global_map.observed.shape, np.uint8)
+        sl, disc = self._disc(xy, radius)
+        window = self._cost_floor[sl]
+        window[disc] = np.maximum(window[disc], np.uint8(cost))
 
     def _remember_fall(self, xy) -> None:
         """Cells within `fall_keepout_radius_m` of `xy` (the pose estimate at a fall) become C_nav 252."""
@@ -196,10 +219,21 @@ class ScoutExploreEnv(gym.Env):
         if rad <= 0:
             return
         self.fall_keepouts.append((float(xy[0]), float(xy[1])))
-        if self._fall_keepout is None:
-            self._fall_keepout = np.zeros(self.global_map.observed.shape, np.uint8)
-        sl, disc = self._disc(xy, rad)
-        self._fall_keepout[sl][disc] = FALL_KEEPOUT_COST
+        self._raise_cost_floor(xy, rad, FALL_KEEPOUT_COST)
+
+    def _remember_hard_going(self) -> bool:
+        """A recovery started: cells within `hard_going_radius_m` of the path point that far ahead of
+        the robot (the impasse lies ahead, and the robot, after backing up, stands at the disc's edge
+        rather than inside it) get C_nav >= `hard_going_cost`; False when that memory is off."""
+        rad = self.config.hard_going_radius_m
+        if rad <= 0:
+            return False
+        xy = self.navigator.point_ahead(rad)
+        if xy is None:
+            xy = self.pose()[:2]
+        self.hard_going_sites.append((float(xy[0]), float(xy[1])))
+        self._raise_cost_floor(xy, rad, self.config.hard_going_cost)
+        return True
 
     def _disc(self, xy, radius: float):
         """(window slices, bool disc mask in that window) of the global-map cells within `radius` of `xy`."""
@@ -238,6 +272,7 @@ class ScoutExploreEnv(gym.Env):
         k = 0
         action, clipped = self._clip_command(np.zeros(3))
         recent = self._recent_commands
+        recoveries = st.recoveries
         while status == "active":
             info = self._info
             t = info["sim_time"]
@@ -255,6 +290,9 @@ class ScoutExploreEnv(gym.Env):
                 if st.state != "active":
                     status, reason = st.state, st.reason
                     break
+                if st.recoveries > recoveries and self._remember_hard_going():
+                    cost = self.costmap(cost_source)  # the re-plan after this recovery sees it
+                recoveries = st.recoveries
                 action, clipped = self._clip_command(cmd)  # held until the next navigator tick
             k += 1
             if clipped:
@@ -305,7 +343,8 @@ class ScoutExploreEnv(gym.Env):
         self.n_recoveries = self.n_recoveries_no_progress = 0
         self.fall_sites = []  # fall_record() of every fall, in order (reported by the mission, never hidden)
         self.fall_keepouts = []  # (x, y) pose estimates of the falls the map remembers (fall_keepout_radius_m)
-        self._fall_keepout = None  # uint8 overlay of costmap(): 252 within the radius of a fall, else 0
+        self.hard_going_sites = []  # (x, y) pose estimates where a navigator recovery started (hard_going_radius_m)
+        self._cost_floor = None  # uint8 floor of costmap(): 252 near falls, hard_going_cost where it laboured
         self._recent_commands = collections.deque(maxlen=max(1, int(round(FALL_CONTEXT_S / self.base.config.control_dt))))
         self.explorer = FrontierExplorer(self.roi, self.config.exploration, self.base.terrain.extent)
         self.targets, self.target_times, self.target_status = [], [], []

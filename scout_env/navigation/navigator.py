@@ -137,6 +137,25 @@ class Navigator:
     def plan(self) -> Plan | None:
         return getattr(self, "_plan_obj", None)
 
+    def point_ahead(self, distance_m: float) -> np.ndarray | None:
+        """World xy `distance_m` along the current path past the point the robot last tracked (the
+        path's end if it is shorter); None without a path. Where the stretch the robot is on leads."""
+        if not (np.isfinite(distance_m) and distance_m >= 0):
+            raise ValueError(f"distance_m must be finite and >= 0, got {distance_m!r}")
+        rpp = getattr(self, "_rpp", None)  # made by set_goal
+        path = None if rpp is None else rpp.path
+        if path is None:
+            return None
+        rest = path[min(rpp.progress_index, len(path) - 1):]
+        arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(rest, axis=0).T))])
+        k = int(np.searchsorted(arc, distance_m))
+        if k >= len(rest):
+            return rest[-1].copy()
+        if k == 0:
+            return rest[0].copy()
+        w = (distance_m - arc[k - 1]) / (arc[k] - arc[k - 1])
+        return rest[k - 1] + w * (rest[k] - rest[k - 1])
+
     # ------------------------------------------------------------------------ control
     def step(self, robot_pose, v_current: float, cost_nav, t: float, observed=None):
         """One control tick -> (cmd (3,) = (vx, vy, wz), NavStatus)."""
