@@ -4,6 +4,7 @@ import os
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
 import dataclasses  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
@@ -32,3 +33,15 @@ def test_first_step_after_reset_has_no_foot_velocity_artefact():
     # fix the feet were differenced against site_xpos = 0 (metres in 20 ms; -0.069 here, -68 per step for
     # feet_slip on the full terrain), while the next steps see the settling feet's true millimetres
     assert abs(clearance[0]) < 1e-5 and all(-0.02 < c < -1e-4 for c in clearance[1:]), clearance
+
+
+def test_compare_backends_rejects_bad_arguments(capsys, tmp_path):
+    from train.compare_backends import parse_args
+    ck = str(Path(__file__).resolve().parent.parent / "policies" / "ckpt" / "go2_moon_run2_it697.pt")
+    for argv, msg in (([
+            "--policy", str(tmp_path / "none.pt")], "--policy " + str(tmp_path / "none.pt") + ": no such checkpoint"),
+            (["--policy", ck, "--num-envs", "0"], "--num-envs 0: must be >= 1"),
+            (["--policy", ck, "--steps", "-5"], "--steps -5: must be >= 1")):
+        with pytest.raises(SystemExit) as e:
+            parse_args(argv)
+        assert e.value.code == 2 and msg in capsys.readouterr().err
