@@ -121,6 +121,7 @@ def test_recovery_after_a_fall_keeps_map_and_clock_and_moves_to_a_reached_target
 
 def test_rescue_from_a_trap_tries_safe_poses_until_a_frontier_is_reachable(terrain):
     env, _ = explored(terrain, 4)
+    env.config = dataclasses.replace(env.config, trap_rescue_min_distance_m=0.0)  # recency order only
     poses = env.safe_poses()
     assert len(poses) >= 2 and np.allclose(poses[-1][:2], env.explore_start_xy)
     real_decide, calls = env._decide, []
@@ -136,6 +137,27 @@ def test_rescue_from_a_trap_tries_safe_poses_until_a_frontier_is_reachable(terra
     assert info["rescued"] and len(calls) == 2 and env.decision.reason != "unreachable"
     np.testing.assert_allclose(calls[0], poses[0][:2], atol=1e-9)
     np.testing.assert_allclose(env.pose()[:2], poses[1][:2], atol=1e-9)
+
+
+def test_rescue_stands_the_scout_up_away_from_the_trap_first(terrain):
+    env, _ = explored(terrain, 4)
+    poses = env.safe_poses()
+    trap = np.array(poses[0][:2]) + 0.3  # enclosed right beside the most recent reached target
+    env.respawn((trap[0], trap[1], 0.0))
+    far = [p for p in env.safe_poses() if np.hypot(*(np.array(p[:2]) - trap)) > 1.5]
+    assert far and np.hypot(*(np.array(poses[0][:2]) - trap)) < 1.5
+    info = env.recover_from_trap()
+    assert info["rescued"]
+    np.testing.assert_allclose(env.pose()[:2], far[0][:2], atol=1e-9)  # the most recent pose off the rim
+    # with every known pose near the trap the nearest ones are still tried (last resort)
+    env2, _ = explored(terrain, 4)
+    env2.config = dataclasses.replace(env2.config, trap_rescue_min_distance_m=1e6)
+    p0 = env2.safe_poses()[0]
+    env2.respawn((p0[0] + 0.3, p0[1] + 0.3, 0.0))
+    assert env2.recover_from_trap()["rescued"]
+    np.testing.assert_allclose(env2.pose()[:2], p0[:2], atol=1e-9)
+    with pytest.raises(ValueError, match="trap_rescue_min_distance_m=-1"):
+        ExploreConfig(trap_rescue_min_distance_m=-1.0)
 
 
 def test_rescue_without_a_safe_pose_moves_nothing_and_says_so(terrain):

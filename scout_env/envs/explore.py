@@ -73,6 +73,10 @@ class ExploreConfig:
     # after a rescue from a trap no frontier within this radius of it is a target: the trap is
     # usually a crater (<= 9 m across, paper III-A), whose floor the scout would walk into again
     trap_blacklist_radius_m: float = 3.0
+    # ... and it is stood up farther than this from where it was enclosed when any such pose is known
+    # (nearer ones only as a last resort): RoI-C seed 6 (sweeps 15-16) was stood up 0.7 m from the pit,
+    # on its rim, and walked back in within 3 s, three times. 1.5 m ~ two body lengths: off the rim slope.
+    trap_rescue_min_distance_m: float = 1.5
     # ... and it is stood up only where C_nav <= this (100 ~ T_c 0.6, ordinary regolith)
     safe_pose_max_cost: int = 100
     # a fall is the worst proprioceptive experience there is: cells within this radius of where the
@@ -85,10 +89,10 @@ class ExploreConfig:
     # route: a slope or rock the scout labours on), cells within this radius of the path point that far
     # ahead get at least hard_going_cost, so the re-plan after the recovery prefers another way to the
     # same impasse. 189 = the planner's inflation cost: the dearest passable C_nav, a penalty, never a
-    # wall (the goal may lie inside). Off (0) by default: at 1 m, sweep 15 (eval/NOTES.md) fell 21 vs 26
-    # times on RoI-C and took 22 s less on RoI-B (both n.s.), but RoI-C seed 6 was re-routed along a
-    # crater rim, slid in three times and ended trapped at 44 % coverage.
-    hard_going_radius_m: float = 0.0
+    # wall (the goal may lie inside). 0.6 m ~ the Go2's length: paired over 30 episodes (sweeps 16-17,
+    # eval/NOTES.md) it saved 16 s per mission (p 0.008) and 30 s on RoI-C; 1 m (sweep 15) re-routed one
+    # RoI-C run along a crater rim into a pit. 0 = off.
+    hard_going_radius_m: float = 0.6
     hard_going_cost: int = 189
     # a target whose surroundings got mapped on the way is not worth finishing the walk to: the
     # step ends once less than exploration.min_info_gain_m2 of RoI unknown remains in its sensor disc
@@ -111,6 +115,9 @@ class ExploreConfig:
         k = self.fall_keepout_radius_m
         if not (np.isfinite(k) and k >= 0):
             raise ValueError(f"ExploreConfig.fall_keepout_radius_m={k!r}: must be finite and >= 0 (0 = off)")
+        k = self.trap_rescue_min_distance_m
+        if not (np.isfinite(k) and k >= 0):
+            raise ValueError(f"ExploreConfig.trap_rescue_min_distance_m={k!r}: must be finite and >= 0")
         k = self.hard_going_radius_m
         if not (np.isfinite(k) and k >= 0):
             raise ValueError(f"ExploreConfig.hard_going_radius_m={k!r}: must be finite and >= 0 (0 = off)")
@@ -439,8 +446,9 @@ class ScoutExploreEnv(gym.Env):
 
     def recover_from_trap(self, max_tries: int = 10) -> dict:
         """The robot is enclosed (decision "unreachable", e.g. in a crater whose walls are lethal):
-        stand it up at the most recent of `safe_poses()` from which a frontier is reachable again
-        (up to `max_tries` of them; the mission counts it as one rescue) and decide from there.
+        stand it up at the most recent of `safe_poses()` from which a frontier is reachable again,
+        those farther than `trap_rescue_min_distance_m` from the trap first (up to `max_tries` of them;
+        the mission counts it as one rescue) and decide from there.
         Frontier cells within `trap_blacklist_radius_m` of the trap are no targets any more.
         The step info's "rescued" says whether the scout was stood up anywhere: False when no safe
         pose has C_nav <= `safe_pose_max_cost` (the scout stays where it is, still trapped)."""
@@ -448,7 +456,9 @@ class ScoutExploreEnv(gym.Env):
         self.explorer.blacklist.append((x, y, self.config.trap_blacklist_radius_m))
         cost, gm = self.costmap(), self.global_map
         rescued = False
-        for pose in self.safe_poses()[:max_tries]:
+        poses = self.safe_poses()
+        far = [p for p in poses if np.hypot(p[0] - x, p[1] - y) > self.config.trap_rescue_min_distance_m]
+        for pose in (far + [p for p in poses if p not in far])[:max_tries]:  # most recent first in each group
             i, j = world_to_cell(pose[:2], gm.origin, gm.resolution)
             if cost[i, j] > self.config.safe_pose_max_cost:
                 continue  # e.g. a target reached on a crater rim: the scout would slide back in
