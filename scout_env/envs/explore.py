@@ -350,7 +350,7 @@ class ScoutExploreEnv(gym.Env):
         self.n_recoveries = self.n_recoveries_no_progress = 0
         self.fall_sites = []  # fall_record() of every fall, in order (reported by the mission, never hidden)
         self.fall_keepouts = []  # (x, y) pose estimates of the falls the map remembers (fall_keepout_radius_m)
-        self.hard_going_sites = []  # (x, y) pose estimates where a navigator recovery started (hard_going_radius_m)
+        self.hard_going_sites = []  # (x, y) path points just ahead of where a recovery started (hard_going_radius_m)
         self._cost_floor = None  # uint8 floor of costmap(): 252 near falls, hard_going_cost where it laboured
         self._recent_commands = collections.deque(maxlen=max(1, int(round(FALL_CONTEXT_S / self.base.config.control_dt))))
         self.explorer = FrontierExplorer(self.roi, self.config.exploration, self.base.terrain.extent)
