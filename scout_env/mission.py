@@ -30,6 +30,10 @@ class MissionConfig:
     pose_noise_std: float = 0.0     # m, white noise on the registration pose (ablation)
     pose_drift_per_m: float = 0.0   # m of registration drift per m travelled (ablation)
     renavigate: bool = True
+    # turn-rate cap (rad/s) of the navigator during re-navigation only (also its rotate-to-heading rate);
+    # None = the exploration settings. Half of sweep 18's falls came re-navigating on tight pivot arcs
+    # (|wz| ~ 1 rad/s); capped everywhere the scout fell less but explored 107 s slower (eval/NOTES.md).
+    renav_wz_max: float | None = None
     # times the scout may be stood up at its last reached target when it is enclosed (decision
     # "unreachable"); each is counted in summary["rescues"] like a fall
     max_rescues: int = 3
@@ -42,6 +46,9 @@ class MissionConfig:
             raise ValueError(f"v_max={self.v_max!r}: must be in (0, 0.8] m/s (the policy's vx limit)")
         if not self.time_budget_s > 0:
             raise ValueError(f"time_budget_s={self.time_budget_s!r}: must be > 0")
+        w = self.renav_wz_max
+        if w is not None and not (np.isfinite(w) and 0 < w <= 1.0):
+            raise ValueError(f"renav_wz_max={w!r}: must be None or in (0, 1.0] rad/s (the policy's wz limit)")
         if not (isinstance(self.max_rescues, int) and self.max_rescues >= 0):
             raise ValueError(f"max_rescues={self.max_rescues!r}: must be an integer >= 0")
 
@@ -195,10 +202,14 @@ def run_mission(config: MissionConfig = MissionConfig(), progress: bool = True, 
         # targets the scout actually reached (not those abandoned, or cut short once mapped en route)
         t0 = env._info["sim_time"]
         route = np.vstack([env.explore_start_xy, targets[visited]])
+        w = config.renav_wz_max
+        renav_nav = {} if w is None else {"wz_max": w, "rotate_to_heading_wz": min(w, env.navigator.config.rotate_to_heading_wz),
+                                          "recovery_rotate_wz": min(w, env.navigator.config.recovery_rotate_wz)}
         for k, goal in enumerate(route):
             # a known route: intermediate waypoints are passed through (no stop), the last one is a goal
             res = env.drive(goal, "renav", cost_source=config.renav_cost, time_limit_s=env.config.step_time_limit_s,
-                            goal_tolerance=env.config.target_tolerance_m, pass_through=k < len(route) - 1)
+                            goal_tolerance=env.config.target_tolerance_m, pass_through=k < len(route) - 1,
+                            nav_overrides=renav_nav)
             renav["reached"] += int(res.status == "reached")
             renav["status"][res.status] = renav["status"].get(res.status, 0) + 1
             if progress and res.status != "reached":

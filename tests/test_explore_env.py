@@ -305,3 +305,30 @@ def test_an_approach_fall_is_counted_and_the_approach_retried():
     assert s["approach_status"] != "fallen" and s["coverage_pct"] > 90  # stood up at the start, went in again
     with pytest.raises(ValueError, match="approach_retries=-1"):
         ExploreConfig(approach_retries=-1)
+
+
+class _CommandLog(KinematicScoutTestDouble):
+    """Test double that logs (sim time, commanded wz) of every control step."""
+
+    def __init__(self, terrain):
+        super().__init__(terrain)
+        self.log = []
+
+    def step(self, action):
+        out = super().step(action)
+        self.log.append((self.time, float(action[2])))
+        return out
+
+
+def test_renav_turn_rate_cap_applies_to_re_navigation_only():
+    base = _CommandLog(generate_terrain(2, TerrainConfig(size=30.0)))
+    res = run_mission(MissionConfig(roi="A", seed=2, explore=ExploreConfig(roi_center=(0.0, 0.0)), renav_wz_max=0.3),
+                      progress=False, base_env=base)
+    s = res.summary
+    t_renav = s["approach_time_s"] + s["time_s"]
+    t, wz = np.array(base.log).T
+    assert s["renav_time_s"] > 20 and (t > t_renav + 0.1).sum() > 100
+    assert np.abs(wz[t > t_renav + 0.1]).max() <= 0.3 + 1e-6    # capped while re-navigating
+    assert np.abs(wz[t <= t_renav]).max() > 0.5                  # exploration keeps the full rate
+    with pytest.raises(ValueError, match="renav_wz_max=0.0"):
+        MissionConfig(renav_wz_max=0.0)

@@ -258,12 +258,14 @@ class ScoutExploreEnv(gym.Env):
 
     # --- low-level driving -------------------------------------------------------------------
     def drive(self, goal_xy, stage: str, cost_source: str = "combined", time_limit_s: float | None = None,
-              goal_tolerance: float | None = None, until=None, pass_through: bool = False) -> DriveResult:
+              goal_tolerance: float | None = None, until=None, pass_through: bool = False,
+              nav_overrides: dict | None = None) -> DriveResult:
         """Navigate to `goal_xy` on the live map: planner + RPP -> velocity commands -> policy.
 
         `until(info)` may end the drive early (returns True): then status is "explored".
         `pass_through`: an intermediate waypoint of a known route (Nav2's NavigateThroughPoses):
         no approach slow-down, the next leg starts while the robot is still walking.
+        `nav_overrides`: NavigationConfig fields for this goal only (e.g. a lower wz_max).
         """
         gm = self.global_map
         t0 = self._info["sim_time"]
@@ -271,7 +273,8 @@ class ScoutExploreEnv(gym.Env):
         cost = self.costmap(cost_source)
         observed = gm.observed
         st = self.navigator.set_goal(goal_xy, cost, observed, gm.origin, gm.resolution, self.pose(), t=t0,
-                                     goal_tolerance=goal_tolerance, **({"approach_dist": 1e-3} if pass_through else {}))
+                                     goal_tolerance=goal_tolerance, **(nav_overrides or {}),
+                                     **({"approach_dist": 1e-3} if pass_through else {}))
         dist = energy = 0.0
         status, reason = st.state, st.reason
         last_check = t0
