@@ -112,15 +112,11 @@ class ExploreConfig:
         r = self.approach_retries
         if not (isinstance(r, (int, np.integer)) and r >= 0):
             raise ValueError(f"ExploreConfig.approach_retries={r!r}: must be an integer >= 0")
-        k = self.fall_keepout_radius_m
-        if not (np.isfinite(k) and k >= 0):
-            raise ValueError(f"ExploreConfig.fall_keepout_radius_m={k!r}: must be finite and >= 0 (0 = off)")
-        k = self.trap_rescue_min_distance_m
-        if not (np.isfinite(k) and k >= 0):
-            raise ValueError(f"ExploreConfig.trap_rescue_min_distance_m={k!r}: must be finite and >= 0")
-        k = self.hard_going_radius_m
-        if not (np.isfinite(k) and k >= 0):
-            raise ValueError(f"ExploreConfig.hard_going_radius_m={k!r}: must be finite and >= 0 (0 = off)")
+        for name, note in (("fall_keepout_radius_m", " (0 = off)"), ("trap_rescue_min_distance_m", ""),
+                           ("hard_going_radius_m", " (0 = off)")):
+            k = getattr(self, name)
+            if not (np.isfinite(k) and k >= 0):
+                raise ValueError(f"ExploreConfig.{name}={k!r}: must be finite and >= 0{note}")
         c = self.hard_going_cost
         if not (isinstance(c, (int, np.integer)) and 0 <= c <= 254):
             raise ValueError(f"ExploreConfig.hard_going_cost={c!r}: must be an integer C_nav in [0, 254]")
@@ -459,9 +455,8 @@ class ScoutExploreEnv(gym.Env):
         self.explorer.blacklist.append((x, y, self.config.trap_blacklist_radius_m))
         cost, gm = self.costmap(), self.global_map
         rescued = False
-        poses = self.safe_poses()
-        far = [p for p in poses if np.hypot(p[0] - x, p[1] - y) > self.config.trap_rescue_min_distance_m]
-        for pose in (far + [p for p in poses if p not in far])[:max_tries]:  # most recent first in each group
+        near = lambda p: np.hypot(p[0] - x, p[1] - y) <= self.config.trap_rescue_min_distance_m
+        for pose in sorted(self.safe_poses(), key=near)[:max_tries]:  # far ones first; stable: most recent first in each
             i, j = world_to_cell(pose[:2], gm.origin, gm.resolution)
             if cost[i, j] > self.config.safe_pose_max_cost:
                 continue  # e.g. a target reached on a crater rim: the scout would slide back in
