@@ -15,6 +15,7 @@ DEFAULT_RUNNER = "scout_env.mission:run_mission"
 ROIS = ("A", "B", "C")
 GRAVITIES = ("moon", "earth")
 RENAV_COSTS = ("combined", "geometric")
+RENAV_WZ_MAX = 0.6  # = MissionConfig.renav_wz_max (not imported here: this module loads no simulator)
 
 
 def _number(kind, low: float, inclusive: bool, what: str):
@@ -29,6 +30,19 @@ def _number(kind, low: float, inclusive: bool, what: str):
             raise argparse.ArgumentTypeError(f"{text!r} must be {'>=' if inclusive else '>'} {low} ({what})")
         return v
     return parse
+
+
+def _turn_rate_cap(text: str):
+    """'off' -> None (no cap), else a float in (0, 1.0] rad/s (the policy's wz range)."""
+    if text.strip().lower() == "off":
+        return None
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is neither 'off' nor a number") from None
+    if not (math.isfinite(v) and 0 < v <= 1.0):
+        raise argparse.ArgumentTypeError(f"{text!r} must be 'off' or in (0, 1.0] rad/s (the policy's wz limit)")
+    return v
 
 
 def _existing_file(text: str) -> str:
@@ -55,6 +69,8 @@ def add_mission_arguments(ap: argparse.ArgumentParser, single: bool = True) -> N
                     help="cap of the navigation commands [m/s]")
     ap.add_argument("--budget", type=_number(float, 0.0, False, "s"), default=1200.0,
                     help="exploration time budget [s] (paper III-C: 1200)")
+    ap.add_argument("--renav-wz-max", type=_turn_rate_cap, default=RENAV_WZ_MAX,
+                    help=f"turn-rate cap of re-navigation [rad/s] or 'off' (default {RENAV_WZ_MAX})")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -69,7 +85,7 @@ def mission_kwargs(args: argparse.Namespace) -> dict:
     """MissionConfig keyword arguments from parsed options."""
     return dict(roi=args.roi, seed=args.seed, gravity=args.gravity, policy_path=args.policy, v_max=args.v_max,
                 time_budget_s=args.budget, renav_cost=args.renav_cost, pose_noise_std=args.pose_noise,
-                pose_drift_per_m=args.pose_drift, renavigate=not args.no_renav)
+                pose_drift_per_m=args.pose_drift, renavigate=not args.no_renav, renav_wz_max=args.renav_wz_max)
 
 
 def load_runner(spec: str):

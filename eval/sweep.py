@@ -24,7 +24,8 @@ from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 
-from eval.explore import DEFAULT_RUNNER, GRAVITIES, ROIS, _existing_file, _number, load_runner
+from eval.explore import (DEFAULT_RUNNER, GRAVITIES, RENAV_WZ_MAX, ROIS, _existing_file, _number, _turn_rate_cap,
+                          load_runner)
 
 
 @dataclass(frozen=True)
@@ -207,6 +208,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--earth-policy", type=_existing_file, default=None, help="policy of the earth variant")
     ap.add_argument("--v-max", type=_number(float, 0.0, False, "m/s"), default=0.6)
     ap.add_argument("--budget", type=_number(float, 0.0, False, "s"), default=1200.0)
+    ap.add_argument("--renav-wz-max", type=_turn_rate_cap, default=RENAV_WZ_MAX,
+                    help=f"turn-rate cap of re-navigation [rad/s] or 'off' (default {RENAV_WZ_MAX})")
     ap.add_argument("--pose-noise", type=_number(float, 0.0, True, "m"), default=SweepConfig.pose_noise_std,
                     help="posenoise variant: pose noise std [m]")
     ap.add_argument("--pose-drift", type=_number(float, 0.0, True, "m per m"), default=SweepConfig.pose_drift_per_m,
@@ -221,7 +224,8 @@ def main(argv=None) -> dict:
     args = build_parser().parse_args(argv)
     cfg = SweepConfig(pose_noise_std=args.pose_noise, pose_drift_per_m=args.pose_drift)
     base = dict(gravity=args.gravity, policy_path=args.policy, v_max=args.v_max, time_budget_s=args.budget,
-                renav_cost="combined", pose_noise_std=0.0, pose_drift_per_m=0.0, renavigate=True)
+                renav_cost="combined", pose_noise_std=0.0, pose_drift_per_m=0.0, renavigate=True,
+                renav_wz_max=args.renav_wz_max)
     seeds = range(args.seed_start, args.seed_start + args.seeds)
     variants = list(dict.fromkeys(args.variants))
     episodes = plan_episodes(args.rois, seeds, variants, base, args.out, cfg, args.earth_policy)

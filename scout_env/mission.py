@@ -32,8 +32,10 @@ class MissionConfig:
     renavigate: bool = True
     # turn-rate cap (rad/s) of the navigator during re-navigation only (also its rotate-to-heading rate);
     # None = the exploration settings. Half of sweep 18's falls came re-navigating on tight pivot arcs
-    # (|wz| ~ 1 rad/s); capped everywhere the scout fell less but explored 107 s slower (eval/NOTES.md).
-    renav_wz_max: float | None = None
+    # (|wz| ~ 1 rad/s); capped everywhere the scout fell less but explored 107 s slower. Capped in
+    # re-navigation only at 0.6 (sweep 20, 30 episodes): falls 40 -> 32, exploration unchanged,
+    # re-navigation CoT 2.33 -> 2.27 and 172 s longer (eval/NOTES.md). Kept in sync with eval.explore.
+    renav_wz_max: float | None = 0.6
     # times the scout may be stood up at its last reached target when it is enclosed (decision
     # "unreachable"); each is counted in summary["rescues"] like a fall
     max_rescues: int = 3

@@ -18,6 +18,8 @@ FAKE = "test_eval_helpers:run_mission"
     (["--roi", "A", "--seed", "0", "--out", "x", "--gravity", "mars"], "'mars'"),
     (["--roi", "A", "--seed", "0", "--out", "x", "--policy", "/no/such.pt"], "'/no/such.pt' does not exist"),
     (["--roi", "A", "--seed", "0", "--out", "x", "--pose-noise", "nan"], "'nan' is not finite"),
+    (["--roi", "A", "--seed", "0", "--out", "x", "--renav-wz-max", "1.5"], "'1.5' must be 'off' or in (0, 1.0]"),
+    (["--roi", "A", "--seed", "0", "--out", "x", "--renav-wz-max", "fast"], "'fast' is neither 'off' nor a number"),
 ])
 def test_explore_bad_arguments_name_the_value(argv, message, capsys):
     with pytest.raises(SystemExit) as e:
@@ -31,8 +33,14 @@ def test_explore_kwargs_and_run(tmp_path, capsys):
          "--renav-cost", "geometric", "--pose-noise", "0.02", "--pose-drift", "0.01", "--no-renav", "--budget", "600"])
     kw = explore.mission_kwargs(args)
     assert kw == dict(roi="B", seed=4, gravity="earth", policy_path=None, v_max=0.5, time_budget_s=600.0,
-                      renav_cost="geometric", pose_noise_std=0.02, pose_drift_per_m=0.01, renavigate=False)
+                      renav_cost="geometric", pose_noise_std=0.02, pose_drift_per_m=0.01, renavigate=False,
+                      renav_wz_max=0.6)
     MissionConfig(**kw)  # the kwargs fit the contract's MissionConfig
+    from scout_env.mission import MissionConfig as RealMissionConfig
+    assert explore.RENAV_WZ_MAX == RealMissionConfig().renav_wz_max  # the CLI default is the library's
+    for text, want in (("off", None), ("0.3", 0.3)):
+        a = explore.build_parser().parse_args(["--roi", "A", "--seed", "0", "--out", "x", "--renav-wz-max", text])
+        assert explore.mission_kwargs(a)["renav_wz_max"] == want
     summary = explore.main(["--roi", "A", "--seed", "2", "--out", str(tmp_path / "ep"), "--runner", FAKE])
     out = capsys.readouterr().out
     assert "real-time factor" in out and "97.72" in out and "wall (total, CLI)" in out

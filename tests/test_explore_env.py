@@ -218,6 +218,8 @@ def test_a_fall_site_is_remembered_as_untraversable(terrain):
     np.testing.assert_array_equal(env.costmap(), gm.cost_nav_uint8())  # no fall yet: the plain C_nav
     xy = env.pose()[:2].copy()
     env._remember_fall(xy)
+    env.respawn()  # stood up elsewhere (a safe pose outside the keep-out), as after a real fall
+    assert np.hypot(*(env.pose()[:2] - xy)) > 1.0
     cost, plain = env.costmap(), gm.cost_nav_uint8()
     cx, cy = np.meshgrid(*gm.cell_centers())
     d = np.hypot(cx - xy[0], cy - xy[1])
@@ -228,6 +230,18 @@ def test_a_fall_site_is_remembered_as_untraversable(terrain):
     env._decide()
     cand = env.decision.candidates
     assert all(np.hypot(*(c - xy)) > 1.0 for c in cand.xy[cand.mask])   # no target inside
+    # standing inside it (backed in by a recovery), the scout is not walled in: dear but passable
+    outside = env.pose().copy()
+    env.respawn((xy[0], xy[1], outside[2]))
+    cost = env.costmap()
+    inside = d < 0.9
+    assert (cost[inside & (plain < 189)] == 189).all() and (cost[inside & (plain < 189)]).size > 200
+    np.testing.assert_array_equal(cost[inside & (plain >= 189)], plain[inside & (plain >= 189)])  # terrain stays
+    np.testing.assert_array_equal(cost[d > 1.2], plain[d > 1.2])
+    res = env.drive(outside[:2], "explore", time_limit_s=60.0)
+    assert res.status == "reached", res.reason
+    env.respawn(tuple(outside))
+    assert (env.costmap()[d < 0.9] >= 252).all()  # out again: the keep-out is back
     off = make(terrain, fall_keepout_radius_m=0.0)
     off.reset(seed=0)
     off._remember_fall(off.pose()[:2])

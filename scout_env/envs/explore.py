@@ -199,14 +199,30 @@ class ScoutExploreEnv(gym.Env):
         """8-bit C_nav for planning: 'combined' (eq. 12 of T_c) or 'geometric' (T_g only, ablation)."""
         gm = self.global_map
         if source == "combined":
-            cost = gm.cost_nav_uint8()
+            plain = gm.cost_nav_uint8()
         elif source == "geometric":
-            cost = cost_from_traversability(gm["traversability_geometric"])
+            plain = cost_from_traversability(gm["traversability_geometric"])
         else:
             raise ValueError(f"cost source {source!r}: expected 'combined' or 'geometric'")
+        cost = plain
         if self._cost_floor is not None:  # falls, hard going (unknown cells stay 255)
             cost = np.maximum(cost, self._cost_floor)
+            self._open_keepout_underfoot(cost, plain)
         return cost
+
+    def _open_keepout_underfoot(self, cost: np.ndarray, plain: np.ndarray) -> None:
+        """A fall keep-out the scout stands in (a recovery backed it in, or it slid) is a memory, not
+        a wall: its cells get at most `hard_going_cost` (dear but passable) while the scout is inside,
+        so the planner leads it out by the shortest way instead of finding no path at all (RoI-B
+        seed 2, sweep 20: 92 re-navigation goals failed in a row, the start cell walled in by 252s)."""
+        rad = self.config.fall_keepout_radius_m
+        x, y = self.pose()[:2]
+        cap = np.uint8(self.config.hard_going_cost)
+        for fx, fy in self.fall_keepouts:
+            if np.hypot(x - fx, y - fy) <= rad:
+                sl, disc = self._disc((fx, fy), rad)
+                window, base = cost[sl], plain[sl]
+                window[disc] = np.maximum(base[disc], np.minimum(window[disc], cap))
 
     def _raise_cost_floor(self, xy, radius: float, cost: int) -> None:
         """Cells within `radius` of `xy` get C_nav >= `cost` for the rest of the episode."""
