@@ -346,3 +346,27 @@ def test_renav_turn_rate_cap_applies_to_re_navigation_only():
     assert np.abs(wz[t <= t_renav]).max() > 0.5                  # exploration keeps the full rate
     with pytest.raises(ValueError, match="renav_wz_max=0.0"):
         MissionConfig(renav_wz_max=0.0)
+
+
+def test_turn_rate_is_capped_where_the_map_is_steep():
+    from eval.slope_envelope import inclined_plane
+    from scout_env.navigation import NavigationConfig
+
+    def turn_back(steep, slope_deg):
+        base = _CommandLog(inclined_plane(slope_deg, size=24.0))
+        nav = NavigationConfig(steep_slope_deg=steep)
+        env = ScoutExploreEnv(ExploreConfig(roi=6.0, roi_center=(4.0, 0.0), navigation=nav), base_env=base)
+        env.reset(seed=0)
+        n0 = len(base.log)
+        x, y, _ = env.pose()
+        res = env.drive((x - 2.0, y), "explore", time_limit_s=30.0)  # behind it: a turn to heading first
+        return env, res, np.abs(np.array(base.log)[n0:, 1])
+
+    # (the footprint's cells, mapped from afar on the approach, read ~22 deg at first, 29.5 deg later)
+    env, res, wz = turn_back(20.0, 30.0)
+    assert np.rad2deg(env._slope_under(env.pose()[:2])) == pytest.approx(30.0, abs=3.0)  # the mapped slope
+    assert res.status == "reached" and wz.max() == pytest.approx(0.6, abs=1e-6)          # steep: capped
+    _, res, wz = turn_back(None, 30.0)
+    assert res.status == "reached" and wz.max() == pytest.approx(1.0, abs=1e-6)          # off: full rate
+    _, res, wz = turn_back(20.0, 10.0)
+    assert res.status == "reached" and wz.max() == pytest.approx(1.0, abs=1e-6)          # gentle: full rate

@@ -4,7 +4,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from scout_env.navigation import NavigationConfig, RegulatedPurePursuit, rpp_command, rpp_command_numpy
+from scout_env.navigation import NavigationConfig, RegulatedPurePursuit, cap_turn_rate, rpp_command, rpp_command_numpy
 
 CFG = NavigationConfig()
 
@@ -146,3 +146,29 @@ def test_bad_inputs_raise_naming_the_value():
         rpp_command((0.0, 0.0, 0.0), np.zeros((3, 3)), 0.0, 0.0, CFG)
     with pytest.raises(RuntimeError, match="set_path"):
         RegulatedPurePursuit(CFG).compute((0, 0, 0), 0.0, 0.0)
+
+
+def test_cap_turn_rate_keeps_the_arc_or_only_clamps():
+    np.testing.assert_allclose(cap_turn_rate((0.4, 0.1, 1.0), 0.6), (0.24, 0.06, 0.6))  # same radius vx/wz
+    np.testing.assert_allclose(cap_turn_rate((0.4, 0.0, -1.0), 0.6, keep_curvature=False), (0.4, 0.0, -0.6))
+    np.testing.assert_allclose(cap_turn_rate((0.0, 0.0, -1.0), 0.6), (0.0, 0.0, -0.6))  # in place: slower
+    np.testing.assert_array_equal(cap_turn_rate((0.5, 0.0, 0.3), 0.6), (0.5, 0.0, 0.3))  # under the cap
+
+
+def test_steep_slope_caps_the_navigators_turn_rate():
+    from scout_env.navigation import Navigator
+    cost, obs = np.full((60, 100), 20, np.uint8), np.ones((60, 100), bool)
+    cfg = NavigationConfig(steep_slope_deg=25.0, steep_wz_max=0.5)
+    pose = np.array([1.05, 3.05, np.pi / 2])  # the goal lies to the right: a turn to heading at 1 rad/s
+    cmds = {}
+    for slope in (None, np.deg2rad(20.0), np.deg2rad(30.0)):
+        nav = Navigator(cfg)
+        nav.set_goal((6.05, 3.05), cost, obs, (0.0, 0.0), 0.1, pose)
+        cmds[slope] = nav.step(pose, 0.0, cost, 0.0, obs, slope_rad=slope)[0]
+    assert cmds[None][2] == pytest.approx(-cfg.rotate_to_heading_wz)
+    np.testing.assert_array_equal(cmds[np.deg2rad(20.0)], cmds[None])  # gentle: unregulated
+    assert cmds[np.deg2rad(30.0)][2] == pytest.approx(-0.5)           # steep: capped
+    with pytest.raises(ValueError, match="steep_slope_deg must be None or in"):
+        NavigationConfig(steep_slope_deg=95.0)
+    with pytest.raises(ValueError, match="steep_wz_max must be in"):
+        NavigationConfig(steep_wz_max=0.0)

@@ -264,6 +264,16 @@ class ScoutExploreEnv(gym.Env):
         rows, cols = np.mgrid[sl]
         return sl, (rows - i) ** 2 + (cols - j) ** 2 <= (radius / r) ** 2
 
+    def _slope_under(self, xy) -> float | None:
+        """The map's steepest slope [rad] within the footprint (FALL_BODY_RADIUS_M) of `xy`; None if unmapped."""
+        gm = self.global_map
+        sl, disc = self._disc(xy, FALL_BODY_RADIUS_M)
+        seen = disc & gm.observed[sl]
+        if not seen.any():
+            return None
+        slope = gm["slope"][sl][seen]
+        return float(np.nanmax(slope)) if np.isfinite(slope).any() else None
+
     def _in_fall_keepout(self, xy) -> bool:
         rad = self.config.fall_keepout_radius_m
         return any(np.hypot(xy[0] - x, xy[1] - y) <= rad for x, y in self.fall_keepouts)
@@ -308,7 +318,9 @@ class ScoutExploreEnv(gym.Env):
                     break
             if k % hold == 0:
                 v = float(np.hypot(*info["base_vel_yaw_frame"][:2])) if "base_vel_yaw_frame" in info else 0.0
-                cmd, st = self.navigator.step(self.pose(), v, cost, t, observed)
+                pose = self.pose()
+                slope = self._slope_under(pose[:2]) if self.navigator.config.steep_slope_deg is not None else None
+                cmd, st = self.navigator.step(pose, v, cost, t, observed, slope_rad=slope)
                 if st.state != "active":
                     status, reason = st.state, st.reason
                     break

@@ -56,6 +56,12 @@ class NavigationConfig:
     # when |v * kappa| exceeds wz_max, slow v so the robot stays on the arc (a tracking aid;
     # Nav2 clamps wz alone and drifts off the arc)
     keep_curvature_on_wz_limit: bool = True
+    # slope regulation of the turn rate (not in Nav2): where the map's slope under the footprint exceeds
+    # steep_slope_deg, |wz| is capped at steep_wz_max (v scaled down with it to keep the arc). The
+    # policy's terrain curriculum ends at 20-25 deg slopes; beyond them tight turns are where it fell
+    # (sweep 18: median body-max slope at a fall 35-38 deg, |wz| ~ 1). None = off.
+    steep_slope_deg: float | None = None
+    steep_wz_max: float = 0.6
     goal_tolerance: float = 0.25  # Nav2 xy_goal_tolerance
     # Nav2 use_collision_detection / max_allowed_time_to_collision_up_to_carrot (1 s in Nav2): the
     # commanded arc is projected up to this time (no farther than the carrot); if it enters a known
@@ -115,6 +121,10 @@ class NavigationConfig:
             raise ValueError(f"cost_min_scale must be in (0, 1], got {self.cost_min_scale!r}")
         if self.rotate_to_heading_vx > self.v_max:
             raise ValueError(f"rotate_to_heading_vx {self.rotate_to_heading_vx!r} must be <= v_max {self.v_max!r}")
+        if self.steep_slope_deg is not None and not (np.isfinite(self.steep_slope_deg) and 0 <= self.steep_slope_deg < 90):
+            raise ValueError(f"steep_slope_deg must be None or in [0, 90) deg, got {self.steep_slope_deg!r}")
+        if not (np.isfinite(self.steep_wz_max) and 0 < self.steep_wz_max <= WZ_LIMITS[1]):
+            raise ValueError(f"steep_wz_max must be in (0, {WZ_LIMITS[1]}] rad/s, got {self.steep_wz_max!r}")
         if self.rotate_to_heading_wz > self.wz_max or self.recovery_rotate_wz > self.wz_max:
             raise ValueError("rotate_to_heading_wz and recovery_rotate_wz must be <= wz_max")
         if self.recovery_backup_speed > -VX_LIMITS[0]:

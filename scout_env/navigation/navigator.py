@@ -10,7 +10,7 @@ from .config import NavigationConfig
 from .costs import cost_lut
 from .grid import in_bounds, world_to_cell
 from .planner import Plan, path_blocked, plan_path
-from .rpp import RegulatedPurePursuit
+from .rpp import RegulatedPurePursuit, cap_turn_rate
 from .stuck import ProgressChecker, StuckDetector
 
 __all__ = ["NavStatus", "Navigator", "arc_collides"]
@@ -157,8 +157,9 @@ class Navigator:
         return rest[k - 1] + w * (rest[k] - rest[k - 1])
 
     # ------------------------------------------------------------------------ control
-    def step(self, robot_pose, v_current: float, cost_nav, t: float, observed=None):
-        """One control tick -> (cmd (3,) = (vx, vy, wz), NavStatus)."""
+    def step(self, robot_pose, v_current: float, cost_nav, t: float, observed=None, slope_rad: float | None = None):
+        """One control tick -> (cmd (3,) = (vx, vy, wz), NavStatus). `slope_rad`: the map's slope under
+        the footprint, for the turn-rate regulation (config.steep_slope_deg; None = not known)."""
         zero = np.zeros(3)
         if self._goal is None:
             return zero, self._status
@@ -186,6 +187,9 @@ class Navigator:
         cmd, diag = self._rpp.compute(pose, v_current, self._cost_at(cost_nav, observed, pose))
         if diag.mode == "reached":
             return zero, self._finish("reached", "")
+        if (cfg.steep_slope_deg is not None and slope_rad is not None
+                and slope_rad > np.deg2rad(cfg.steep_slope_deg)):
+            cmd = cap_turn_rate(cmd, cfg.steep_wz_max, cfg.keep_curvature_on_wz_limit)
         if cfg.collision_check_s > 0:
             cmd = self._collision_guard(cmd, diag.carrot_xy, pose, cost_nav, observed)
         stuck = self._stuck.update(t, pose, cmd)

@@ -21,7 +21,7 @@ import numpy as np
 
 from .config import VX_LIMITS, VY_LIMITS, WZ_LIMITS, NavigationConfig
 
-__all__ = ["RppDiagnostics", "rpp_command", "rpp_command_numpy", "RegulatedPurePursuit"]
+__all__ = ["RppDiagnostics", "cap_turn_rate", "rpp_command", "rpp_command_numpy", "RegulatedPurePursuit"]
 
 MODES = ("track", "rotate", "reached")
 # output slots of the kernels
@@ -259,6 +259,18 @@ def rpp_command_numpy(pose_xy_yaw, path, v_current, cost_at_robot, config: Navig
         wz = np.copysign(wz_max, wz)
     out[_VX], out[_WZ] = v, wz
     return _to_result(out)
+
+
+def cap_turn_rate(cmd, wz_cap: float, keep_curvature: bool = True) -> np.ndarray:
+    """(vx, vy, wz) with |wz| <= wz_cap; keep_curvature scales vx, vy by the same factor (same arc,
+    slower), as RPP's own wz limit does. A turn in place (vx = vy = 0) only turns slower."""
+    out = np.array(cmd, dtype=np.float64)
+    wz = abs(out[2])
+    if wz > wz_cap:
+        if keep_curvature:
+            out[:2] *= wz_cap / wz
+        out[2] = np.copysign(wz_cap, out[2])
+    return out
 
 
 class RegulatedPurePursuit:
