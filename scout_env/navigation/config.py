@@ -59,7 +59,8 @@ class NavigationConfig:
     # slope regulation of the turn rate (not in Nav2): where the map's slope under the footprint exceeds
     # steep_slope_deg, |wz| is capped at steep_wz_max (v scaled down with it to keep the arc). The
     # policy's terrain curriculum ends at 20-25 deg slopes; beyond them tight turns are where it fell
-    # (sweep 18: median body-max slope at a fall 35-38 deg, |wz| ~ 1). None = off.
+    # (sweep 18: median body-max slope at a fall 35-38 deg, |wz| ~ 1). Off (None): at 25 deg on RoI-A
+    # seeds 1-10 (paired with sweep 21) falls 3 -> 3, exploration +17 s, its CoT +0.19, one rescue.
     steep_slope_deg: float | None = None
     steep_wz_max: float = 0.6
     goal_tolerance: float = 0.25  # Nav2 xy_goal_tolerance
