@@ -210,3 +210,21 @@ def test_settle_stops_early_with_the_full_sweeps_costs_there():
         np.testing.assert_array_equal(part.path_cells(c), full.path_cells(c))
     with pytest.raises(ValueError, match="buckets"):
         cost_to_go(cost, (20, 25), R, pc, settle=cells, method="heap")
+
+
+def test_footprint_prices_a_cell_at_the_dearest_known_cell_under_the_body():
+    from scout_env.navigation.costs import padded_codes
+    cost = np.full((21, 21), 20, np.uint8)
+    cost[10, 10] = 120          # a poor cell
+    cost[0, 0] = 255            # unknown stays unknown, and does not spread
+    cost[20, 20] = 200          # lethal stays lethal, its surroundings are not raised above inflation_cost
+    pc = PathCost(footprint_radius_m=0.3, inflation_radius_m=0.0)
+    inner = padded_codes(cost, None, 0.1, pc)[1:-1, 1:-1]
+    ii, jj = np.mgrid[:21, :21]
+    d = np.hypot(ii - 10, jj - 10)
+    assert (inner[d <= 3] == 120).all() and (inner[(d > 3.5) & (d < 8)] == 20).all()
+    assert inner[0, 0] == 255 and inner[0, 1] == 20 and inner[20, 20] == 200
+    assert inner[20, 18] == pc.inflation_cost  # within 0.3 m of the lethal cell: dearest passable
+    np.testing.assert_array_equal(padded_codes(cost, None, 0.1, PathCost(inflation_radius_m=0.0))[1:-1, 1:-1], cost)
+    with pytest.raises(ValueError, match="footprint_radius_m must be finite and >= 0, got -1"):
+        PathCost(footprint_radius_m=-1.0)

@@ -51,6 +51,10 @@ class PathCost:
     # half-width plus a margin; its half-length 0.35 m would close 0.7 m gaps between rocks.
     inflation_radius_m: float = 0.25
     inflation_cost: int = 189  # just below lethal_cost
+    # the body, not its centre point, walks the path: a known cell is priced at least the highest
+    # known C_nav within this radius (capped at inflation_cost, so nothing new becomes lethal).
+    # 0 = off (the paper prices the cell under the centre).
+    footprint_radius_m: float = 0.0
     # a robot standing in lethal cells (mapped so after it entered them, e.g. by a proprioceptive
     # penalty on its own trail) must be able to walk out: lethal cells within this radius of the
     # start are passable at the highest non-lethal cost. 0.5 m: the Go2's half-length (0.35 m)
@@ -72,6 +76,8 @@ class PathCost:
             raise ValueError(f"inflation_radius_m must be finite and >= 0, got {self.inflation_radius_m!r}")
         if not (0 <= int(self.inflation_cost) < int(self.lethal_cost)):
             raise ValueError(f"inflation_cost must be in 0..lethal_cost-1 = {int(self.lethal_cost) - 1}, got {self.inflation_cost!r}")
+        if not (np.isfinite(self.footprint_radius_m) and self.footprint_radius_m >= 0):
+            raise ValueError(f"footprint_radius_m must be finite and >= 0, got {self.footprint_radius_m!r}")
         if not (np.isfinite(self.start_escape_radius_m) and self.start_escape_radius_m >= 0):
             raise ValueError(f"start_escape_radius_m must be finite and >= 0, got {self.start_escape_radius_m!r}")
         if self.unknown_cost is not None and not (0 <= self.unknown_cost <= 252):
@@ -99,10 +105,19 @@ def padded_codes(cost_nav: np.ndarray, observed: np.ndarray | None, resolution: 
     if observed is not None:
         inner[~observed] = 255
     near = near_lethal(inner, resolution, path_cost)
+    ic = np.uint8(path_cost.inflation_cost)
     if near is not None:
-        ic = np.uint8(path_cost.inflation_cost)
         zone = near & (inner < ic)  # known cells only: unknown stays unknown
         inner[zone] = ic
+    k = int(np.floor(path_cost.footprint_radius_m / float(resolution) + 1e-9))
+    if k > 0:
+        known = inner != 255
+        d = np.arange(-k, k + 1)
+        disc = ((d[:, None] ** 2 + d[None, :] ** 2) <= k * k).astype(np.uint8)
+        body = cv2.dilate(np.where(known, np.minimum(inner, ic), 0).astype(np.uint8), disc,
+                          borderType=cv2.BORDER_CONSTANT, borderValue=0)
+        zone = known & (inner < ic)
+        inner[zone] = np.maximum(inner[zone], body[zone])
     return code
 
 
