@@ -225,6 +225,6 @@ def test_footprint_prices_a_cell_at_the_dearest_known_cell_under_the_body():
     assert (inner[d <= 3] == 120).all() and (inner[(d > 3.5) & (d < 8)] == 20).all()
     assert inner[0, 0] == 255 and inner[0, 1] == 20 and inner[20, 20] == 200
     assert inner[20, 18] == pc.inflation_cost  # within 0.3 m of the lethal cell: dearest passable
-    np.testing.assert_array_equal(padded_codes(cost, None, 0.1, PathCost(inflation_radius_m=0.0))[1:-1, 1:-1], cost)
+    np.testing.assert_array_equal(padded_codes(cost, None, 0.1, PathCost(inflation_radius_m=0.0, footprint_radius_m=0.0))[1:-1, 1:-1], cost)
     with pytest.raises(ValueError, match="footprint_radius_m must be finite and >= 0, got -1"):
         PathCost(footprint_radius_m=-1.0)

@@ -52,9 +52,11 @@ class PathCost:
     inflation_radius_m: float = 0.25
     inflation_cost: int = 189  # just below lethal_cost
     # the body, not its centre point, walks the path: a known cell is priced at least the highest
-    # known C_nav within this radius (capped at inflation_cost, so nothing new becomes lethal).
-    # 0 = off (the paper prices the cell under the centre).
-    footprint_radius_m: float = 0.0
+    # known C_nav within this radius (capped at inflation_cost, so nothing new becomes lethal), as
+    # Nav2 prices a pose by its footprint. 0.35 m: the Go2's half-length (FALL_BODY_RADIUS_M); RoI-C
+    # seeds 1-10 fell 10 times instead of 19 with it (sweep 23, eval/NOTES.md). 0 = off (the paper
+    # prices the cell under the centre).
+    footprint_radius_m: float = 0.35
     # a robot standing in lethal cells (mapped so after it entered them, e.g. by a proprioceptive
     # penalty on its own trail) must be able to walk out: lethal cells within this radius of the
     # start are passable at the highest non-lethal cost. 0.5 m: the Go2's half-length (0.35 m)
