@@ -8,7 +8,7 @@ from skimage.graph import MCP, MCP_Geometric
 from scout_env.navigation import PathCost, cost_to_go, world_to_cell, cell_to_world, in_bounds
 
 R = 0.1
-NO_INFL = dict(inflation_radius_m=0.0, start_escape_radius_m=0.0)  # the pure eq. 16 model
+NO_INFL = dict(inflation_radius_m=0.0, start_escape_radius_m=0.0, footprint_radius_m=0.0)  # the pure eq. 16 model
 
 
 def octile(di, dj):
