@@ -8,6 +8,7 @@ sweep, a plain-numpy RPP for the controller. One core (OpenCV threads off).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import cv2
@@ -75,24 +76,28 @@ def main(argv=None):
     cv2.setNumThreads(1)
     cfg = ExplorationConfig()
     pc = cfg.path_cost
+    pc_centre = dataclasses.replace(pc, footprint_radius_m=0.0)  # what the footprint pricing costs
     roi = RegionOfInterest((0.0, 0.0), 30.0)
     roi_mask = roi.mask((N, N), ORIGIN, R)
     rows = []
     for name, (cost, obs) in make_maps().items():
         t_front = timeit(lambda: frontier_extraction(cost, obs, roi_mask, cfg), args.repeats)
         t_b = timeit(lambda: cost_to_go(cost, START, R, pc, obs, method="buckets"), args.repeats)
+        t_b0 = timeit(lambda: cost_to_go(cost, START, R, pc_centre, obs, method="buckets"), args.repeats)
         t_h = timeit(lambda: cost_to_go(cost, START, R, pc, obs, method="heap"), args.repeats)
         t_all = timeit(lambda: find_candidates(cost, obs, ORIGIN, R, (0.05, 0.05), roi, cfg), args.repeats)
         t_mcp = timeit(lambda: mcp_sweep(cost, obs, pc), max(3, args.repeats // 3))
-        rows.append((name, t_front, t_b, t_h, t_all, t_mcp))
+        rows.append((name, t_front, t_b, t_h, t_all, t_mcp, t_b0))
     print(f"\nFrontier extraction + eq. (16) sweep, {N} x {N} cells, one core (median, ms)")
     hdr = ("map", "frontiers", "sweep buckets", "sweep heap", "front+buckets", "front+heap",
-           "find_candidates", "front+MCP_Geo", "MCP / ours(buckets)", "MCP / ours(heap)")
+           "find_candidates", "front+MCP_Geo", "MCP / ours(buckets)", "MCP / ours(heap)",
+           f"sweep buckets, footprint {pc.footprint_radius_m:g} m -> 0")
     print(" | ".join(hdr))
-    for name, tf, tb, th, ta, tm in rows:
+    for name, tf, tb, th, ta, tm, tb0 in rows:
         vals = [tf, tb, th, tf + tb, tf + th, ta, tf + tm]
         print(" | ".join([name] + [f"{1e3 * v:.2f}" for v in vals]
-                         + [f"{(tf + tm) / (tf + tb):.1f}x", f"{(tf + tm) / (tf + th):.1f}x"]))
+                         + [f"{(tf + tm) / (tf + tb):.1f}x", f"{(tf + tm) / (tf + th):.1f}x",
+                            f"{1e3 * tb:.2f} -> {1e3 * tb0:.2f}"]))
     # RPP step
     ncfg = NavigationConfig()
     s = np.linspace(0, 40, 400)

@@ -105,21 +105,21 @@ def padded_codes(cost_nav: np.ndarray, observed: np.ndarray | None, resolution: 
     inner = code[1:-1, 1:-1]
     inner[...] = cost_nav
     if observed is not None:
-        inner[~observed] = 255
+        np.maximum(inner, np.logical_not(observed).view(np.uint8) * np.uint8(255), out=inner)
     near = near_lethal(inner, resolution, path_cost)
     ic = np.uint8(path_cost.inflation_cost)
     if near is not None:
-        zone = near & (inner < ic)  # known cells only: unknown stays unknown
-        inner[zone] = ic
+        # raise to ic within the zone; cells already at or above it (unknown 255, lethal) are kept
+        np.maximum(inner, near.view(np.uint8) * ic, out=inner)  # (masked writes are 25x slower)
     k = int(np.floor(path_cost.footprint_radius_m / float(resolution) + 1e-9))
     if k > 0:
-        known = inner != 255
         d = np.arange(-k, k + 1)
         disc = ((d[:, None] ** 2 + d[None, :] ** 2) <= k * k).astype(np.uint8)
-        body = cv2.dilate(np.where(known, np.minimum(inner, ic), 0).astype(np.uint8), disc,
-                          borderType=cv2.BORDER_CONSTANT, borderValue=0)
-        zone = known & (inner < ic)
-        inner[zone] = np.maximum(inner[zone], body[zone])
+        src = np.minimum(inner, ic)
+        np.multiply(src, inner != 255, out=src)  # unknown does not spread
+        body = cv2.dilate(src, disc, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+        # body <= ic, so the max leaves unknown (255) and cells at or above ic as they are
+        np.maximum(inner, body, out=inner)
     return code
 
 
