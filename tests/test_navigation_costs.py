@@ -228,3 +228,41 @@ def test_footprint_prices_a_cell_at_the_dearest_known_cell_under_the_body():
     np.testing.assert_array_equal(padded_codes(cost, None, 0.1, PathCost(inflation_radius_m=0.0, footprint_radius_m=0.0))[1:-1, 1:-1], cost)
     with pytest.raises(ValueError, match="footprint_radius_m must be finite and >= 0, got -1"):
         PathCost(footprint_radius_m=-1.0)
+
+
+def test_padded_codes_match_a_plain_masked_reference_on_random_grids():
+    """The array-maxima implementation against the plain rule: unobserved -> 255; known cells within the
+    inflation radius of a lethal cell raised to inflation_cost; known cells raised to the dearest known
+    C_nav (capped at inflation_cost) within the footprint radius."""
+    import cv2
+    from scout_env.navigation.costs import near_lethal, padded_codes
+
+    def disc(k):
+        d = np.arange(-k, k + 1)
+        return ((d[:, None] ** 2 + d[None, :] ** 2) <= k * k).astype(np.uint8)
+
+    def reference(cost, observed, pc):
+        inner = cost.copy()
+        if observed is not None:
+            inner[~observed] = 255
+        ic = pc.inflation_cost
+        near = near_lethal(inner, 0.1, pc)
+        if near is not None:
+            inner[near & (inner < ic)] = ic
+        k = int(np.floor(pc.footprint_radius_m / 0.1 + 1e-9))
+        if k > 0:
+            known = inner != 255
+            body = cv2.dilate(np.where(known, np.minimum(inner, ic), 0).astype(np.uint8), disc(k),
+                              borderType=cv2.BORDER_CONSTANT, borderValue=0)
+            zone = known & (inner < ic)
+            inner[zone] = np.maximum(inner[zone], body[zone])
+        return inner
+
+    rng = np.random.default_rng(0)
+    for t in range(40):
+        H, W = rng.integers(5, 60, 2)
+        cost = rng.choice([0, 20, 120, 188, 189, 190, 252, 255], size=(H, W)).astype(np.uint8)
+        observed = rng.random((H, W)) > 0.2 if t % 2 else None
+        pc = PathCost(footprint_radius_m=float(rng.choice([0.0, 0.1, 0.35])),
+                      inflation_radius_m=float(rng.choice([0.0, 0.25])))
+        np.testing.assert_array_equal(padded_codes(cost, observed, 0.1, pc)[1:-1, 1:-1], reference(cost, observed, pc))
