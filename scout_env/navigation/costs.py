@@ -53,9 +53,9 @@ class PathCost:
     inflation_cost: int = 189  # just below lethal_cost
     # the body, not its centre point, walks the path: a known cell is priced at least the highest
     # known C_nav within this radius (capped at inflation_cost, so nothing new becomes lethal), as
-    # Nav2 prices a pose by its footprint. 0.35 m: the Go2's half-length (FALL_BODY_RADIUS_M); RoI-C
-    # seeds 1-10 fell 10 times instead of 19 with it (sweep 23, eval/NOTES.md). 0 = off (the paper
-    # prices the cell under the centre).
+    # Nav2 prices a pose by its footprint. 0.35 m: the Go2's half-length (FALL_BODY_RADIUS_M); RoI-A/B/C
+    # seeds 1-10 fell 16 times instead of 31 with it, exploration time unchanged (sweep 24, eval/NOTES.md).
+    # 0 = off (the paper prices the cell under the centre).
     footprint_radius_m: float = 0.35
     # a robot standing in lethal cells (mapped so after it entered them, e.g. by a proprioceptive
     # penalty on its own trail) must be able to walk out: lethal cells within this radius of the
@@ -98,8 +98,9 @@ def cost_lut(path_cost: PathCost) -> np.ndarray:
 
 def padded_codes(cost_nav: np.ndarray, observed: np.ndarray | None, resolution: float,
                  path_cost: PathCost) -> np.ndarray:
-    """uint8 (H+2, W+2): cost_nav with unobserved cells set to 255, lethal cells inflated
-    by the footprint, and a blocked border (PAD_CODE)."""
+    """uint8 (H+2, W+2): cost_nav with unobserved cells set to 255, known cells near a lethal one
+    raised to inflation_cost, known cells priced at the dearest known cell under the footprint
+    (footprint_radius_m), and a blocked border (PAD_CODE)."""
     H, W = cost_nav.shape
     code = np.full((H + 2, W + 2), dijkstra.PAD_CODE, dtype=np.uint8)
     inner = code[1:-1, 1:-1]
