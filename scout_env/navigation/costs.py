@@ -96,6 +96,15 @@ def cost_lut(path_cost: PathCost) -> np.ndarray:
     return lut  # 253 and 254 (the padding code) stay blocked
 
 
+def _disc_kernel(radius_m: float, resolution: float) -> np.ndarray | None:
+    """uint8 structuring element of the cells within radius_m (whole cells) of the centre; None below one cell."""
+    k = int(np.floor(radius_m / float(resolution) + 1e-9))
+    if k <= 0:
+        return None
+    d = np.arange(-k, k + 1)
+    return ((d[:, None] ** 2 + d[None, :] ** 2) <= k * k).astype(np.uint8)
+
+
 def padded_codes(cost_nav: np.ndarray, observed: np.ndarray | None, resolution: float,
                  path_cost: PathCost) -> np.ndarray:
     """uint8 (H+2, W+2): cost_nav with unobserved cells set to 255, known cells near a lethal one
@@ -112,10 +121,8 @@ def padded_codes(cost_nav: np.ndarray, observed: np.ndarray | None, resolution: 
     if near is not None:
         # raise to ic within the zone; cells already at or above it (unknown 255, lethal) are kept
         np.maximum(inner, near.view(np.uint8) * ic, out=inner)  # (masked writes are 25x slower)
-    k = int(np.floor(path_cost.footprint_radius_m / float(resolution) + 1e-9))
-    if k > 0:
-        d = np.arange(-k, k + 1)
-        disc = ((d[:, None] ** 2 + d[None, :] ** 2) <= k * k).astype(np.uint8)
+    disc = _disc_kernel(path_cost.footprint_radius_m, resolution)
+    if disc is not None:
         src = np.minimum(inner, ic)
         np.multiply(src, inner != 255, out=src)  # unknown does not spread
         body = cv2.dilate(src, disc, borderType=cv2.BORDER_CONSTANT, borderValue=0)
@@ -128,8 +135,8 @@ def near_lethal(cost_nav, resolution, path_cost: PathCost = PathCost(), observed
     """Bool mask of the cells within path_cost.inflation_radius_m of a known lethal cell (the lethal
     cells included): where the robot's footprint would touch one. None when there is no such cell
     (no lethal cell, or a zero radius). Unknown cells are 255 in cost_nav, or not `observed`."""
-    rad = int(np.floor(path_cost.inflation_radius_m / float(resolution) + 1e-9))
-    if rad <= 0:
+    disc = _disc_kernel(path_cost.inflation_radius_m, resolution)
+    if disc is None:
         return None
     lethal = (cost_nav >= path_cost.lethal_cost) & (cost_nav != 255)
     if observed is not None:
@@ -137,8 +144,6 @@ def near_lethal(cost_nav, resolution, path_cost: PathCost = PathCost(), observed
     lethal = lethal.view(np.uint8)
     if not lethal.any():
         return None
-    d = np.arange(-rad, rad + 1)
-    disc = ((d[:, None] ** 2 + d[None, :] ** 2) <= rad * rad).astype(np.uint8)
     return cv2.dilate(lethal, disc, borderType=cv2.BORDER_CONSTANT, borderValue=0).view(bool)
 
 
