@@ -1,4 +1,4 @@
-"""MJX training env on the CPU: the first step of an episode has no stale foot velocity."""
+"""MJX training env on the CPU: the first step of an episode has no stale foot velocity; step compiles once."""
 import os
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
@@ -29,6 +29,9 @@ def test_first_step_after_reset_has_no_foot_velocity_artefact():
         clearance.append(float(out.log["Reward/feet_clearance"]))
         assert np.isfinite(float(out.log["Reward/feet_slip"]))
         assert not bool(jnp.any(st.fresh & ~out.done))  # only a reset marks a step fresh
+    # the state from reset is committed to the model's device like a stepped one, so _step_batch compiled once
+    # (twice before: ~50 s more per trainer start on this CPU, and on the GPU)
+    assert env._step_jit._cache_size() == 1
     # the swing-foot clearance term scales with foot speed: 0 on the first step (no velocity yet); before the
     # fix the feet were differenced against site_xpos = 0 (metres in 20 ms; -0.069 here, -68 per step for
     # feet_slip on the full terrain), while the next steps see the settling feet's true millimetres

@@ -90,7 +90,10 @@ class MjxLocomotionEnv:
         self.terrain_geom = m.geom("terrain").id
         self.base_body = m.body("base").id
         self.home_qpos = jnp.asarray(m.key("home").qpos, dtype=jnp.float32)
-        self.heights = jnp.asarray(self.terrain.heights)
+        # put_model commits the model to its device; commit the terrain too, so the state from reset() is
+        # committed like every later step's (else the first step compiles _step_batch a second time)
+        self.device = jax.tree_util.tree_leaves(self.mx)[0].devices().pop()
+        self.heights = jax.device_put(jnp.asarray(self.terrain.heights), self.device)
         self.centres = jnp.asarray(tile_centres(cfg.terrain))
         self.origin = tuple(float(o) for o in self.terrain.origin)
         self.noise_scale = jnp.asarray(task.noise_scale_vector(cfg.randomization))
