@@ -19,7 +19,7 @@ explore: $(STAMP)
 	$(BIN)/python -m eval.explore --roi A --seed 0 --out runs/roi_A_seed0
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -n 2 -q
+	$(BIN)/python -m pytest -n 2 --dist loadgroup -q
 
 bench: $(STAMP)
 	$(BIN)/python -m eval.bench_sensors

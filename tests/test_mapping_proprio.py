@@ -217,6 +217,39 @@ def test_estimator_home_pose_margin_and_trot_window():
     assert sum(np.isfinite(s.margin) for s in steps) == 15
 
 
+def test_gia_uses_the_low_passed_com_acceleration():
+    _, d, feet = _home_state()
+    dt, tau, a_x = 0.02, 0.25, 3.0
+    alpha = dt / (tau + dt)
+    push = np.zeros(18)
+    push[0] = a_x  # base linear acceleration, no velocity: every point of the body (and its CoM) gets it
+    est = ProprioceptiveEstimator(ProprioConfig(com_acc_filter_s=tau))
+    est.update(_sample(d, feet, [True] * 4, dt=dt))
+    spike = est.update(_sample(d, feet, [True] * 4, qacc=push, dt=dt))
+    after = est.update(_sample(d, feet, [True] * 4, dt=dt))
+    assert spike.com_acc[0] == pytest.approx(alpha * a_x, rel=1e-9)  # a one-step impact is damped to alpha
+    assert after.com_acc[0] == pytest.approx((1 - alpha) * alpha * a_x, rel=1e-9)
+    np.testing.assert_allclose(spike.gia, G_MOON - spike.com_acc, atol=1e-12)
+    assert spike.margin == pytest.approx(stability_margin(spike.com, spike.gia, feet), rel=1e-12)
+    # a held acceleration: the step response 1 - (1 - alpha)^n of a first-order filter
+    est.reset()
+    held = [est.update(_sample(d, feet, [True] * 4, qacc=push, dt=dt)) for _ in range(30)]
+    assert held[0].com_acc[0] == pytest.approx(a_x, rel=1e-9)  # the filter starts at the first sample
+    est.reset()
+    est.update(_sample(d, feet, [True] * 4, dt=dt))
+    held = [est.update(_sample(d, feet, [True] * 4, qacc=push, dt=dt)) for _ in range(30)]
+    assert held[-1].com_acc[0] == pytest.approx(a_x * (1 - (1 - alpha) ** 30), rel=1e-9)
+    # 0 = the raw acceleration (eq. 7 on the instantaneous value): the unfiltered spike tilts the GIA so far
+    # back (0.25 m CoM height x 3 / 1.62) that its point leaves the polygon; low-passed it stays inside
+    raw = ProprioceptiveEstimator(ProprioConfig(com_acc_filter_s=0.0))
+    raw.update(_sample(d, feet, [True] * 4, dt=dt))
+    step = raw.update(_sample(d, feet, [True] * 4, qacc=push, dt=dt))
+    assert step.com_acc[0] == pytest.approx(a_x, rel=1e-9)
+    assert step.margin < -0.2 and spike.margin == pytest.approx(0.142, abs=1e-4)
+    with pytest.raises(ValueError, match="com_acc_filter_s must be >= 0, got -0.1"):
+        ProprioConfig(com_acc_filter_s=-0.1)
+
+
 def test_proprio_traversability_eq8():
     assert proprio_traversability(0.0, 1.0) == 1.0
     assert proprio_traversability(1.0, 0.0) == 0.0

@@ -32,10 +32,10 @@ def _rank_summaries(log_dir: Path) -> dict[int, dict]:
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("mjx_compile")
 def test_two_gloo_ranks_train_one_policy(tmp_path):
     out, logs = tmp_path / "out", tmp_path / "logs"
-    env = {**os.environ, **MULTICAST_OFF, "OMP_NUM_THREADS": "1",
-           "JAX_COMPILATION_CACHE_DIR": str(tmp_path / "jax_cache")}
+    env = {**os.environ, **MULTICAST_OFF, "OMP_NUM_THREADS": "1"}  # with conftest's shared JAX cache
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", str(WORLD),
            "--master_addr", "127.0.0.1", "--master_port", str(_free_port()), "--log-dir", str(logs),
            "--redirects", "3", "-m", "train.locomotion", "--distributed", "--device", "cpu",

@@ -11,6 +11,7 @@ import pytest  # noqa: E402
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("mjx_compile")
 def test_first_step_after_reset_has_no_foot_velocity_artefact():
     import jax
     import jax.numpy as jnp

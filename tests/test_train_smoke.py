@@ -9,11 +9,12 @@ import pytest
 import torch
 
 REPO = Path(__file__).resolve().parent.parent
+ENVS = 4  # as the other MJX tests: the same compiled step
 
 
 def _train(out, *extra):
-    env = {**os.environ, "JAX_COMPILATION_CACHE_DIR": str(out / "jax_cache")}  # the resume reuses the compile
-    cmd = [sys.executable, "-m", "train.locomotion", "--device", "cpu", "--num-envs", "8", "--steps-per-env", "4",
+    env = dict(os.environ)  # conftest's shared JAX cache: the resume (and the other MJX tests) reuse the compile
+    cmd = [sys.executable, "-m", "train.locomotion", "--device", "cpu", "--num-envs", str(ENVS), "--steps-per-env", "4",
            "--tiny-terrain", "--quiet", "--out", str(out), *extra]
     r = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=1200, env=env)  # a hang guard, not a speed test: JAX compiles slowly on a loaded 2-core box
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
@@ -22,13 +23,14 @@ def _train(out, *extra):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("mjx_compile")
 def test_train_two_iterations_then_resume(tmp_path):
     s = _train(tmp_path, "--iterations", "2")
-    assert s["iteration"] == 1 and s["iterations_this_run"] == 2 and s["env_steps_total"] == 2 * 4 * 8
+    assert s["iteration"] == 1 and s["iterations_this_run"] == 2 and s["env_steps_total"] == 2 * 4 * ENVS
     ck = torch.load(tmp_path / "model.pt", weights_only=False, map_location="cpu")
     infos = ck["infos"]
-    assert ck["iter"] == 1 and len(infos["levels"]) == 8 and infos["gravity"] == "moon"
+    assert ck["iter"] == 1 and len(infos["levels"]) == ENVS and infos["gravity"] == "moon"
     assert any(p.name.startswith("events.out.tfevents") for p in tmp_path.iterdir())
     s2 = _train(tmp_path, "--iterations", "3", "--resume", str(tmp_path / "model.pt"))
     assert s2["iteration"] == 2 and s2["iterations_this_run"] == 1
-    assert s2["env_steps_total"] == 3 * 4 * 8
+    assert s2["env_steps_total"] == 3 * 4 * ENVS

@@ -294,6 +294,9 @@ class MjxLocomotionEnv:
         return new, StepOut(obs, priv, rew, done, tout, log)
 
     def step(self, state: EnvState, actions) -> tuple[EnvState, StepOut]:
+        # committed like the state (no copy when already there): DLPack actions from torch and plain jnp
+        # arrays then share one compiled step (and one persistent-cache entry)
+        actions = jax.device_put(actions, self.device)
         return self._step_jit(self.model_batch, self.heights, self.dr, state, actions)
 
     def observe(self, state: EnvState) -> tuple[jax.Array, jax.Array]:

@@ -102,6 +102,13 @@ class ProprioConfig:
     # Stability: feet seen in contact within this window form the support polygon, so a trot
     # (2 feet down at a time) still has a 4-foot polygon. 0.5 s ~ one trot cycle at 2 Hz.
     support_window_s: float = 0.5
+    # GIA (eq. 7) from the "estimated" CoM acceleration: a first-order low-pass of Pinocchio's instantaneous
+    # value with this time constant (0 = raw). The raw 500 Hz value carries foot-impact spikes and the
+    # trot's sway, which on the Moon (g = 1.62) tilt the GIA by ~25 deg and swamp the terrain's effect: on
+    # flat ground at 0.5 m/s gamma_bar has a median of 0.28 raw against 0.63 at 0.25 s, while 20 deg downhill
+    # gives 0.07 (inclined planes, eval/NOTES.md). 0.25 s ~ half a trot cycle, and the base crosses
+    # about one 0.1 m cell in that time, so the filter does not smear terrain across cells.
+    com_acc_filter_s: float = 0.25
     # gamma_bar = clip(margin / margin_ref, 0, 1). 0.14 m = half the shorter side of the Go2's
     # home-pose foot rectangle (0.387 m x 0.284 m), so standing still on flat ground gives ~1.
     margin_ref: float = 0.14
@@ -120,7 +127,7 @@ class ProprioConfig:
         for name in ("slip_v_ref", "margin_ref", "support_window_s", "cot_window_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        for name in ("eps_v", "eps_p", "cot_min_distance"):
+        for name in ("eps_v", "eps_p", "cot_min_distance", "com_acc_filter_s"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.cot_power not in ("absolute", "positive"):

@@ -7,6 +7,8 @@ Choices the paper leaves open (documented here and in ProprioConfig):
   (3-D displacement since this stance began).
 - CoT (eq. 6): |tau qdot| summed over the 12 joints as written ("absolute"); "positive" counts
   max(tau qdot, 0). d is the horizontal path length of the base.
+- GIA (eq. 7) uses the "estimated" CoM acceleration: Pinocchio's instantaneous value, low-passed
+  (ProprioConfig.com_acc_filter_s) so that foot impacts and the trot's sway do not swamp the terrain.
 - Stability (eq. 7): the line through the CoM along a_GIA meets the plane fitted to the support
   feet; the signed distance of that point to the support polygon edges (positive inside) is
   the margin. With 3 or 4 feet in contact the polygon is theirs; with fewer it uses every
@@ -86,6 +88,15 @@ def cost_of_transport(joint_torque, joint_vel, dt, mass: float, g: float, distan
 def gravito_inertial_acceleration(gravity, com_acc) -> np.ndarray:
     """Eq. 7: a_GIA = g - p_ddot_CoM (gravity as a vector, e.g. (0, 0, -1.62))."""
     return np.asarray(gravity, dtype=np.float64) - np.asarray(com_acc, dtype=np.float64)
+
+
+def low_pass(previous, sample, dt: float, time_constant: float) -> np.ndarray:
+    """First-order low-pass y += dt / (tau + dt) (x - y), started at the first sample (previous None); tau 0 = x."""
+    x = np.asarray(sample, dtype=np.float64)
+    if previous is None or time_constant <= 0:
+        return x.copy()
+    alpha = dt / (time_constant + dt)
+    return previous + alpha * (x - previous)
 
 
 def convex_hull_2d(pts: np.ndarray) -> np.ndarray:
@@ -447,7 +458,7 @@ class ProprioStep:
     delta_p: np.ndarray  # (4,) m
     slip_ratio: float  # NaN with no stance foot
     com: np.ndarray  # (3,) m
-    com_acc: np.ndarray  # (3,) m/s^2
+    com_acc: np.ndarray  # (3,) m/s^2, low-passed with com_acc_filter_s: the value eq. 7 uses
     gia: np.ndarray  # (3,) m/s^2, eq. 7
     n_support: int  # feet in the support polygon (in contact, or windowed if < 3 are)
     margin: float  # m, NaN if undefined
@@ -483,6 +494,7 @@ class ProprioceptiveEstimator:
         self._last_contact_pos = np.full((N_FEET, 3), np.nan)
         self._last_contact_time = np.full(N_FEET, -np.inf)
         self._prev_base_xy = None
+        self._com_acc_filtered = None  # low-passed CoM acceleration (com_acc_filter_s); the first sample starts it
         self._window = collections.deque()  # (time, dt, energy, distance)
         self._win_energy = 0.0
         self._win_dist = 0.0
@@ -504,7 +516,8 @@ class ProprioceptiveEstimator:
         contact = s.foot_contact
         # GIA from the Pinocchio CoM acceleration
         q, v, a = mujoco_to_pinocchio_state(s.qpos, s.qvel, s.qacc)
-        com, _, com_acc = com_state(self.model, self.data, q, v, a)
+        com, _, com_acc_raw = com_state(self.model, self.data, q, v, a)
+        com_acc = self._com_acc_filtered = low_pass(self._com_acc_filtered, com_acc_raw, s.dt, cfg.com_acc_filter_s)
         a_gia = gravito_inertial_acceleration(s.gravity, com_acc)
         # slip (eq. 5; touchdown position recorded at the first stance sample), the windowed support
         # polygon (each foot's latest contact position), stability (eq. 7) and T_p (eq. 8)
