@@ -105,7 +105,7 @@ class ProprioConfig:
     # GIA (eq. 7) from the "estimated" CoM acceleration: a first-order low-pass of Pinocchio's instantaneous
     # value with this time constant (0 = raw). The raw 500 Hz value carries foot-impact spikes and the
     # trot's sway, which on the Moon (g = 1.62) tilt the GIA by ~25 deg and swamp the terrain's effect: on
-    # flat ground at 0.5 m/s gamma_bar has a median of 0.28 raw against 0.63 at 0.25 s, while 20 deg downhill
+    # flat ground at 0.5 m/s gamma_bar has a median of 0.28 raw against 0.65 at 0.25 s, while 20 deg downhill
     # gives 0.07 (inclined planes, eval/NOTES.md). 0.25 s ~ half a trot cycle, and the base crosses
     # about one 0.1 m cell in that time, so the filter does not smear terrain across cells.
     com_acc_filter_s: float = 0.25
