@@ -13,7 +13,6 @@ acceleration's foot-impact spikes and trot sway drive gamma_bar towards 0 everyw
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import time
 
@@ -70,14 +69,19 @@ def _stats(x) -> list[float]:
     return [round(float(v), 3) for v in (np.median(x), np.percentile(x, 10), np.percentile(x, 90))]
 
 
-def run_plane(slope_deg: float, heading_deg: float, taus, command, seconds: float, gravity: str) -> dict:
+def plane_env(slope_deg: float, gravity: str):
+    """ScoutLocomotion-v0 (shipped policy, no sensor noise) on an inclined plane; one per slope, reset per heading."""
     from eval.slope_envelope import inclined_plane
     from scout_env.envs.locomotion import ScoutLocomotionEnv
+
+    return ScoutLocomotionEnv(terrain=inclined_plane(slope_deg), gravity=gravity, sensor_noise=False)
+
+
+def run_plane(env, slope_deg: float, heading_deg: float, taus, command, seconds: float) -> dict:
     from scout_env.mapping import ProprioceptiveEstimator, ProprioConfig, ProprioSample
 
-    env = ScoutLocomotionEnv(terrain=inclined_plane(slope_deg), gravity=gravity, sensor_noise=False)
     env.reset(seed=0, options={"pose": (0.0, 0.0, float(np.deg2rad(heading_deg)))})
-    estimators = [ProprioceptiveEstimator(dataclasses.replace(ProprioConfig(), com_acc_filter_s=t)) for t in taus]
+    estimators = [ProprioceptiveEstimator(ProprioConfig(com_acc_filter_s=t)) for t in taus]
     gamma = [[] for _ in taus]
     t_p = [[] for _ in taus]
     settle = int(round(SETTLE_S / CONTROL_DT))
@@ -120,8 +124,9 @@ def main(argv=None) -> list:
     rows = []
     with tqdm(total=len(args.slopes) * len(args.headings), desc="planes", unit="run") as bar:
         for s in args.slopes:
+            env = plane_env(s, args.gravity)
             for h in args.headings:
-                rows.append(run_plane(s, h, args.taus, args.command, args.seconds, args.gravity))
+                rows.append(run_plane(env, s, h, args.taus, args.command, args.seconds))
                 bar.update()
     print(f"command {args.command}, {args.seconds:g} s per run, gravity {args.gravity}; median [p10, p90] "
           f"after the first {SETTLE_S:g} s; wall {time.time() - t0:.0f} s")

@@ -235,11 +235,7 @@ def test_padded_codes_match_a_plain_masked_reference_on_random_grids():
     inflation radius of a lethal cell raised to inflation_cost; known cells raised to the dearest known
     C_nav (capped at inflation_cost) within the footprint radius."""
     import cv2
-    from scout_env.navigation.costs import near_lethal, padded_codes
-
-    def disc(k):
-        d = np.arange(-k, k + 1)
-        return ((d[:, None] ** 2 + d[None, :] ** 2) <= k * k).astype(np.uint8)
+    from scout_env.navigation.costs import _disc_kernel, near_lethal, padded_codes
 
     def reference(cost, observed, pc):
         inner = cost.copy()
@@ -249,10 +245,10 @@ def test_padded_codes_match_a_plain_masked_reference_on_random_grids():
         near = near_lethal(inner, 0.1, pc)
         if near is not None:
             inner[near & (inner < ic)] = ic
-        k = int(np.floor(pc.footprint_radius_m / 0.1 + 1e-9))
-        if k > 0:
+        disc = _disc_kernel(pc.footprint_radius_m, 0.1)
+        if disc is not None:
             known = inner != 255
-            body = cv2.dilate(np.where(known, np.minimum(inner, ic), 0).astype(np.uint8), disc(k),
+            body = cv2.dilate(np.where(known, np.minimum(inner, ic), 0).astype(np.uint8), disc,
                               borderType=cv2.BORDER_CONSTANT, borderValue=0)
             zone = known & (inner < ic)
             inner[zone] = np.maximum(inner[zone], body[zone])
