@@ -18,6 +18,7 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
+from eval.cli import number  # noqa: E402
 from scout_env.mapping import (ElevationConfig, ElevationMap, GlobalGridMap, ProprioSample,  # noqa: E402
                                TerrainMapper, geometric_traversability, geometric_traversability_numpy,
                                gravito_inertial_acceleration, measurement_variance, stability_margin,
@@ -185,7 +186,7 @@ def bench_proprio_step(repeats):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=20)
+    ap.add_argument("--repeats", type=number(int, 1, True, "timed repeats"), default=20)
     args = ap.parse_args(argv)
     r = args.repeats
     rows = []

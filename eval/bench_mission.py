@@ -30,6 +30,8 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
+from eval.cli import number  # noqa: E402
+
 # component -> the callables it covers, as "module:attribute path"; targets missing from the
 # checkout are skipped (the same script times older commits too)
 COMPONENTS = {
@@ -148,11 +150,14 @@ def table(rows, header) -> str:
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m eval.bench_mission", description=__doc__.splitlines()[0])
     ap.add_argument("--roi", default="A", choices=("A", "B", "C"))
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--sim-s", type=float, default=60.0, help="exploration budget of the slice [s simulated]")
-    ap.add_argument("--repeats", type=int, default=3, help="plain runs per backend for the real-time factor")
+    ap.add_argument("--seed", type=number(int, 0, True, "terrain seed"), default=0)
+    ap.add_argument("--sim-s", type=number(float, 0.0, False, "s simulated"), default=60.0,
+                    help="exploration budget of the slice [s simulated]")
+    ap.add_argument("--repeats", type=number(int, 1, True, "runs per backend"), default=3,
+                    help="plain runs per backend for the real-time factor")
     ap.add_argument("--policy", default="torch,numpy", help="comma-separated policy backends to compare")
-    ap.add_argument("--profile", type=int, default=0, metavar="N", help="cProfile top N functions instead")
+    ap.add_argument("--profile", type=number(int, 0, True, "functions listed"), default=0, metavar="N",
+                    help="cProfile top N functions instead")
     ap.add_argument("--calls", action="store_true", help="also print how often each timed callable ran")
     args = ap.parse_args(argv)
     backends = [b.strip() for b in args.policy.split(",") if b.strip()]

@@ -16,6 +16,7 @@ import numpy as np
 from scipy.ndimage import gaussian_filter
 from skimage.graph import MCP_Geometric
 
+from eval.cli import number
 from scout_env.exploration import ExplorationConfig, RegionOfInterest, find_candidates
 from scout_env.exploration.frontiers import cluster_frontiers, frontier_mask, subregion_mean_cost
 from scout_env.navigation import NavigationConfig, RegulatedPurePursuit, cost_to_go, rpp_command, rpp_command_numpy
@@ -71,7 +72,7 @@ def mcp_sweep(cost, obs, pc):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--repeats", type=int, default=15)
+    ap.add_argument("--repeats", type=number(int, 1, True, "timed repeats"), default=15)
     args = ap.parse_args(argv)
     cv2.setNumThreads(1)
     cfg = ExplorationConfig()

@@ -12,6 +12,7 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 import mujoco
 import numpy as np
 
+from eval.cli import number
 from scout_env.scene import build_model
 from scout_env.sensors import DepthSensor, DepthSensorConfig
 from scout_env.terrain import TerrainConfig, generate_terrain
@@ -61,7 +62,8 @@ def bench_env(controller, seconds):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per real-time-factor run")
+    ap.add_argument("--seconds", type=number(float, 0.0, False, "s simulated"), default=10.0,
+                    help="simulated seconds per real-time-factor run")
     ap.add_argument("--controllers", nargs="*", default=["stance", "policy"])
     args = ap.parse_args()
     terrain = generate_terrain(0, TerrainConfig())

@@ -7,9 +7,10 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
-import math
 import time
 from pathlib import Path
+
+from eval.cli import existing_file, number, turn_rate_cap
 
 DEFAULT_RUNNER = "scout_env.mission:run_mission"
 ROIS = ("A", "B", "C")
@@ -18,58 +19,25 @@ RENAV_COSTS = ("combined", "geometric")
 RENAV_WZ_MAX = 0.6  # = MissionConfig.renav_wz_max (not imported here: this module loads no simulator)
 
 
-def _number(kind, low: float, inclusive: bool, what: str):
-    def parse(text: str):
-        try:
-            v = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not a {kind.__name__}") from None
-        if isinstance(v, float) and not math.isfinite(v):
-            raise argparse.ArgumentTypeError(f"{text!r} is not finite")
-        if v < low or (v == low and not inclusive):
-            raise argparse.ArgumentTypeError(f"{text!r} must be {'>=' if inclusive else '>'} {low} ({what})")
-        return v
-    return parse
-
-
-def _turn_rate_cap(text: str):
-    """'off' -> None (no cap), else a float in (0, 1.0] rad/s (the policy's wz range)."""
-    if text.strip().lower() == "off":
-        return None
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is neither 'off' nor a number") from None
-    if not (math.isfinite(v) and 0 < v <= 1.0):
-        raise argparse.ArgumentTypeError(f"{text!r} must be 'off' or in (0, 1.0] rad/s (the policy's wz limit)")
-    return v
-
-
-def _existing_file(text: str) -> str:
-    if not Path(text).is_file():
-        raise argparse.ArgumentTypeError(f"policy file {text!r} does not exist")
-    return text
-
-
 def add_mission_arguments(ap: argparse.ArgumentParser, single: bool = True) -> None:
     """The MissionConfig options shared by eval.explore and eval.sweep."""
     if single:
         ap.add_argument("--roi", required=True, choices=ROIS, help="A 20x20 m, B 30x30 m, C 40x40 m")
-        ap.add_argument("--seed", required=True, type=_number(int, 0, True, "terrain seed"))
+        ap.add_argument("--seed", required=True, type=number(int, 0, True, "terrain seed"))
         ap.add_argument("--renav-cost", default="combined", choices=RENAV_COSTS,
                         help="costmap for re-navigation: combined (paper) or geometric (ablation)")
-        ap.add_argument("--pose-noise", type=_number(float, 0.0, True, "m, pose noise std"), default=0.0,
+        ap.add_argument("--pose-noise", type=number(float, 0.0, True, "m, pose noise std"), default=0.0,
                         help="white noise std [m] on the pose used for map registration")
-        ap.add_argument("--pose-drift", type=_number(float, 0.0, True, "m per m travelled"), default=0.0,
+        ap.add_argument("--pose-drift", type=number(float, 0.0, True, "m per m travelled"), default=0.0,
                         help="registration drift [m per m travelled]")
         ap.add_argument("--no-renav", action="store_true", help="skip the re-navigation stage")
     ap.add_argument("--gravity", default="moon", choices=GRAVITIES)
-    ap.add_argument("--policy", type=_existing_file, default=None, help="policy file (default: shipped one)")
-    ap.add_argument("--v-max", type=_number(float, 0.0, False, "m/s"), default=0.6,
+    ap.add_argument("--policy", type=existing_file, default=None, help="policy file (default: shipped one)")
+    ap.add_argument("--v-max", type=number(float, 0.0, False, "m/s"), default=0.6,
                     help="cap of the navigation commands [m/s]")
-    ap.add_argument("--budget", type=_number(float, 0.0, False, "s"), default=1200.0,
+    ap.add_argument("--budget", type=number(float, 0.0, False, "s"), default=1200.0,
                     help="exploration time budget [s] (paper III-C: 1200)")
-    ap.add_argument("--renav-wz-max", type=_turn_rate_cap, default=RENAV_WZ_MAX,
+    ap.add_argument("--renav-wz-max", type=turn_rate_cap, default=RENAV_WZ_MAX,
                     help=f"turn-rate cap of re-navigation [rad/s] or 'off' (default {RENAV_WZ_MAX})")
 
 

@@ -18,46 +18,26 @@ import time
 
 import numpy as np
 
+from eval.cli import command, number
+
 SETTLE_S = 1.0  # s left out at the start (the robot settles from its spawn pose)
 CONTROL_DT = 0.02
 
 
-def _command(text: str) -> tuple[float, float, float]:
-    from eval.slope_envelope import parse_command
-    try:
-        return parse_command(text)
-    except ValueError as e:
-        raise argparse.ArgumentTypeError(str(e)) from None
-
-
-def _non_negative(text: str) -> float:
-    v = float(text)
-    if not v >= 0:
-        raise argparse.ArgumentTypeError(f"{text}: must be >= 0")
-    return v
-
-
-def _slope(text: str) -> float:
-    v = float(text)
-    if not 0 <= v < 60:
-        raise argparse.ArgumentTypeError(f"slope {text}: must be in [0, 60) degrees")
-    return v
-
-
 def parse_args(argv=None):
     ap = argparse.ArgumentParser(prog="python -m eval.gia_filter", description=__doc__.split("\n")[0])
-    ap.add_argument("--slopes", type=_slope, nargs="+", default=[0.0, 10.0, 20.0, 30.0], help="plane slopes, deg")
-    ap.add_argument("--headings", type=float, nargs="+", default=[0.0, 90.0, 180.0],
+    ap.add_argument("--slopes", type=number(float, 0.0, True, "plane slope, deg", high=60.0, high_inclusive=False),
+                    nargs="+", default=[0.0, 10.0, 20.0, 30.0], help="plane slopes, deg")
+    ap.add_argument("--headings", type=number(float, what="heading, deg"), nargs="+", default=[0.0, 90.0, 180.0],
                     help="start yaw relative to the fall line, deg (0 = uphill)")
-    ap.add_argument("--taus", type=_non_negative, nargs="+", default=[0.0, 0.1, 0.25, 0.5],
-                    help="com_acc_filter_s values to compare, s (0 = raw)")
-    ap.add_argument("--command", type=_command, default=(0.5, 0.0, 0.0), help="held command 'vx,vy,wz'")
-    ap.add_argument("--seconds", type=float, default=10.0, help="walk per plane and heading, s")
+    ap.add_argument("--taus", type=number(float, 0.0, True, "filter time constant, s"), nargs="+",
+                    default=[0.0, 0.1, 0.25, 0.5], help="com_acc_filter_s values to compare, s (0 = raw)")
+    ap.add_argument("--command", type=command, default=(0.5, 0.0, 0.0), help="held command 'vx,vy,wz'")
+    ap.add_argument("--seconds", type=number(float, SETTLE_S, False, "s; the first second is left out"), default=10.0,
+                    help="walk per plane and heading, s")
     ap.add_argument("--gravity", default="moon", choices=("moon", "earth"))
     ap.add_argument("--json", default=None, help="write the table as JSON here")
     args = ap.parse_args(argv)
-    if not args.seconds > SETTLE_S:
-        ap.error(f"--seconds {args.seconds}: must be > {SETTLE_S} (the settling time left out)")
     return args
 
 

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from eval.cli import number
 from eval.stats import StatsConfig
 
 
@@ -544,12 +545,11 @@ def _write_episodes_csv(path, rows) -> None:
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(prog="python -m eval.report", description=__doc__.splitlines()[0])
     ap.add_argument("root", type=Path, help="sweep output directory (ROOT/<variant>/<roi>/seed<k>/)")
-    ap.add_argument("--alpha", type=float, default=StatsConfig.alpha)
+    ap.add_argument("--alpha", type=number(float, 0.0, False, "significance level", high=1.0, high_inclusive=False),
+                    default=StatsConfig.alpha)
     args = ap.parse_args(argv)
     if not args.root.is_dir():
         ap.error(f"root {str(args.root)!r} is not a directory")
-    if not 0 < args.alpha < 1:
-        ap.error(f"--alpha {args.alpha!r} must be in (0, 1)")
     paths = write_report(args.root, alpha=args.alpha)
     print(f"wrote {paths['md']}")
 

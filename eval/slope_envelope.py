@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from eval.cli import command, number
 from scout_env.locomotion import spec
 
 DEFAULT_SLOPES = (10.0, 20.0, 25.0, 30.0, 35.0)
@@ -164,25 +165,18 @@ def parse_args(argv=None):
     p = argparse.ArgumentParser(prog="python -m eval.slope_envelope", description=__doc__.split("\n")[0])
     p.add_argument("--json", type=Path, required=True)
     p.add_argument("--figure", type=Path, default=None, help="fall-rate heat map (PNG)")
-    p.add_argument("--slopes", type=float, nargs="+", default=list(DEFAULT_SLOPES), help="plane slopes [deg]")
-    p.add_argument("--commands", nargs="+", default=None, help="'vx,vy,wz' each (default: in-place turns, arcs, walking)")
-    p.add_argument("--headings", type=int, default=16, help="start yaws per cell, evenly spread")
-    p.add_argument("--seconds", type=float, default=15.0, help="s each command is held")
+    p.add_argument("--slopes", type=number(float, 0.0, True, "plane slope, deg", high=60.0, high_inclusive=False),
+                   nargs="+", default=list(DEFAULT_SLOPES), help="plane slopes [deg]")
+    p.add_argument("--commands", type=command, nargs="+", default=list(DEFAULT_COMMANDS),
+                   help="'vx,vy,wz' each (default: in-place turns, arcs, walking)")
+    p.add_argument("--headings", type=number(int, 1, True, "start yaws per cell"), default=16,
+                   help="start yaws per cell, evenly spread")
+    p.add_argument("--seconds", type=number(float, 0.0, False, "s"), default=15.0, help="s each command is held")
     p.add_argument("--gravity", choices=("moon", "earth"), default="moon")
     p.add_argument("--policy", type=Path, default=None)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     a = p.parse_args(argv)
-    if a.headings < 1:
-        p.error(f"--headings {a.headings}: must be >= 1")
-    if not a.seconds > 0:
-        p.error(f"--seconds {a.seconds}: must be > 0")
-    for s in a.slopes:
-        if not 0.0 <= s < 60.0:
-            p.error(f"--slopes {s}: each must be in [0, 60) degrees")
-    try:
-        a.commands = [parse_command(c) for c in a.commands] if a.commands else list(DEFAULT_COMMANDS)
-    except ValueError as e:
-        p.error(str(e))
+    a.commands = [tuple(c) for c in a.commands]
     return a
 
 

@@ -24,8 +24,8 @@ from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 
-from eval.explore import (DEFAULT_RUNNER, GRAVITIES, RENAV_WZ_MAX, ROIS, _existing_file, _number, _turn_rate_cap,
-                          load_runner)
+from eval.cli import existing_file, number, turn_rate_cap
+from eval.explore import DEFAULT_RUNNER, GRAVITIES, RENAV_WZ_MAX, ROIS, load_runner
 
 
 @dataclass(frozen=True)
@@ -197,22 +197,22 @@ def _git_state() -> str:
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m eval.sweep", description=__doc__.splitlines()[0])
     ap.add_argument("--rois", nargs="+", default=list(ROIS), choices=ROIS)
-    ap.add_argument("--seeds", type=_number(int, 1, True, "number of terrain seeds"), default=5)
-    ap.add_argument("--seed-start", type=_number(int, 0, True, "first terrain seed"), default=0)
+    ap.add_argument("--seeds", type=number(int, 1, True, "number of terrain seeds"), default=5)
+    ap.add_argument("--seed-start", type=number(int, 0, True, "first terrain seed"), default=0)
     ap.add_argument("--out", required=True, type=Path)
-    ap.add_argument("--workers", type=_number(int, 1, True, "worker processes"), default=os.cpu_count() or 1)
+    ap.add_argument("--workers", type=number(int, 1, True, "worker processes"), default=os.cpu_count() or 1)
     ap.add_argument("--variants", nargs="+", default=["paper"], choices=VARIANTS,
                     help="paper; geometric (renav on T_g only); earth (Earth gravity + policy); posenoise")
     ap.add_argument("--gravity", default="moon", choices=GRAVITIES, help="gravity of the non-earth variants")
-    ap.add_argument("--policy", type=_existing_file, default=None, help="policy of the non-earth variants")
-    ap.add_argument("--earth-policy", type=_existing_file, default=None, help="policy of the earth variant")
-    ap.add_argument("--v-max", type=_number(float, 0.0, False, "m/s"), default=0.6)
-    ap.add_argument("--budget", type=_number(float, 0.0, False, "s"), default=1200.0)
-    ap.add_argument("--renav-wz-max", type=_turn_rate_cap, default=RENAV_WZ_MAX,
+    ap.add_argument("--policy", type=existing_file, default=None, help="policy of the non-earth variants")
+    ap.add_argument("--earth-policy", type=existing_file, default=None, help="policy of the earth variant")
+    ap.add_argument("--v-max", type=number(float, 0.0, False, "m/s"), default=0.6)
+    ap.add_argument("--budget", type=number(float, 0.0, False, "s"), default=1200.0)
+    ap.add_argument("--renav-wz-max", type=turn_rate_cap, default=RENAV_WZ_MAX,
                     help=f"turn-rate cap of re-navigation [rad/s] or 'off' (default {RENAV_WZ_MAX})")
-    ap.add_argument("--pose-noise", type=_number(float, 0.0, True, "m"), default=SweepConfig.pose_noise_std,
+    ap.add_argument("--pose-noise", type=number(float, 0.0, True, "m"), default=SweepConfig.pose_noise_std,
                     help="posenoise variant: pose noise std [m]")
-    ap.add_argument("--pose-drift", type=_number(float, 0.0, True, "m per m"), default=SweepConfig.pose_drift_per_m,
+    ap.add_argument("--pose-drift", type=number(float, 0.0, True, "m per m"), default=SweepConfig.pose_drift_per_m,
                     help="posenoise variant: registration drift [m per m travelled]")
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--list", action="store_true", help="print the planned episodes (done / to run) and exit")

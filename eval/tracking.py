@@ -22,6 +22,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from eval.cli import number
 from scout_env.envs.locomotion import fall_geom_ids, fall_reason
 from scout_env.locomotion import spec
 from scout_env.scene import build_model, resolve_gravity
@@ -276,18 +277,16 @@ def run_obstacles(controller, gravity: float) -> dict:
 
 def parse_args(argv=None):
     p = argparse.ArgumentParser(prog="python -m eval.tracking", description=__doc__.split("\n")[0])
-    p.add_argument("--seed", type=int, required=True)
-    p.add_argument("--duration", type=float, required=True, help="s of random commands")
+    p.add_argument("--seed", type=number(int, 0, True, "terrain seed"), required=True)
+    p.add_argument("--duration", type=number(float, 0.0, False, "s of random commands"), required=True,
+                   help="s of random commands")
     p.add_argument("--json", type=Path, required=True)
     p.add_argument("--gravity", choices=("moon", "earth"), default="moon")
     p.add_argument("--policy", type=Path, default=None)
-    p.add_argument("--hold", type=float, default=TrackingConfig.hold_s)
+    p.add_argument("--hold", type=number(float, 0.0, False, "s each random command is held"),
+                   default=TrackingConfig.hold_s)
     p.add_argument("--skip-cot", action="store_true", help="skip the flat-ground CoT and stand tests")
     a = p.parse_args(argv)
-    if a.duration <= 0:
-        p.error(f"--duration {a.duration}: must be > 0 s")
-    if a.seed < 0:
-        p.error(f"--seed {a.seed}: must be >= 0")
     return a
 
 

@@ -20,7 +20,8 @@ import os
 import statistics
 from concurrent.futures import ProcessPoolExecutor
 
-from eval.explore import ROIS, _number
+from eval.cli import number
+from eval.explore import ROIS
 
 for _k in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS"):
     os.environ.setdefault(_k, "1")
@@ -83,10 +84,10 @@ def table(rows: list[dict]) -> str:
 def main(argv=None) -> list[dict]:
     ap = argparse.ArgumentParser(prog="python -m eval.tune_exploration", description=__doc__.split("\n\n")[0])
     ap.add_argument("--rois", nargs="+", choices=sorted(ROIS), default=["B", "C"])
-    ap.add_argument("--seeds", type=_number(int, 1, True, "number of terrain seeds"), default=5,
+    ap.add_argument("--seeds", type=number(int, 1, True, "number of terrain seeds"), default=5,
                     help="terrain seeds seed-start .. seed-start + seeds - 1")
-    ap.add_argument("--seed-start", type=_number(int, 0, True, "first terrain seed"), default=1)
-    ap.add_argument("--workers", type=_number(int, 1, True, "worker processes"), default=2)
+    ap.add_argument("--seed-start", type=number(int, 0, True, "first terrain seed"), default=1)
+    ap.add_argument("--workers", type=number(int, 1, True, "worker processes"), default=2)
     ap.add_argument("--variant", nargs=2, action="append", metavar=("NAME", "JSON"), required=True,
                     help="a name and its JSON overrides; the first variant is the reference")
     ap.add_argument("--jsonl", help="append every episode's numbers to this file")

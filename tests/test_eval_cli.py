@@ -139,8 +139,12 @@ def test_sweep_interrupt_keeps_finished_and_stops_workers(tmp_path, monkeypatch)
     assert (tmp_path / "paper" / "A" / "seed0" / "summary.json").exists()
     assert not (tmp_path / "paper" / "A" / "seed2" / "summary.json").exists()
     mine = [p for p in mp.active_children() if p not in before]
+    deadline = time.monotonic() + 30  # a spawned worker can take >10 s to exit on a loaded 2-core machine
     for p in mine:
-        p.join(timeout=30)  # a spawned worker can take >10 s to exit on a loaded 2-core machine
+        p.join(timeout=max(0.0, deadline - time.monotonic()))
+    # join returns once the worker's sentinel pipe closes, which can be a moment before the OS reaps it
+    while any(p.is_alive() for p in mine) and time.monotonic() < deadline:
+        time.sleep(0.05)
     assert not [p for p in mine if p.is_alive()]
     time.sleep(2.0)  # seed1 was in flight: a worker left running would have written it by now
     assert not (tmp_path / "paper" / "A" / "seed1" / "summary.json").exists()

@@ -7,10 +7,12 @@ from eval import gia_filter
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--slopes", "65"], "slope 65: must be in [0, 60) degrees"),
-    (["--taus", "-0.1"], "-0.1: must be >= 0"),
+    (["--slopes", "65"], "'65' must be < 60.0 (plane slope, deg)"),
+    (["--taus", "-0.1"], "'-0.1' must be >= 0.0 (filter time constant, s)"),
+    (["--taus", "nan"], "'nan' is not finite"),
+    (["--headings", "up"], "'up' is not a float (heading, deg)"),
     (["--command", "2,0,0"], "outside the policy's range"),
-    (["--seconds", "0.5"], "--seconds 0.5: must be > 1.0"),
+    (["--seconds", "0.5"], "'0.5' must be > 1.0"),
 ])
 def test_bad_arguments_name_the_value(argv, message, capsys):
     with pytest.raises(SystemExit) as e:

@@ -1,0 +1,64 @@
+"""argparse types shared by the eval command lines: each names the bad value and what is allowed.
+
+Imports no simulator, so `--help` and bad-input errors stay instant.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+
+def number(kind, low: float | None = None, inclusive: bool = True, what: str = "",
+           high: float | None = None, high_inclusive: bool = True):
+    """argparse type: `kind(text)` (int or float), finite, within [low, high] (open ends where not inclusive).
+
+    >>> number(float, 0.0, False, "m/s")("0")
+    Traceback (most recent call last):
+    argparse.ArgumentTypeError: '0' must be > 0.0 (m/s)
+    """
+    suffix = f" ({what})" if what else ""
+
+    def parse(text: str):
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a{'n' if kind is int else ''} {kind.__name__}"
+                                             f"{suffix}") from None
+        if isinstance(v, float) and not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"{text!r} is not finite{suffix}")
+        if low is not None and (v < low or (v == low and not inclusive)):
+            raise argparse.ArgumentTypeError(f"{text!r} must be {'>=' if inclusive else '>'} {low}{suffix}")
+        if high is not None and (v > high or (v == high and not high_inclusive)):
+            raise argparse.ArgumentTypeError(f"{text!r} must be {'<=' if high_inclusive else '<'} {high}{suffix}")
+        return v
+    parse.__name__ = kind.__name__  # argparse's own "invalid <name> value" messages stay readable
+    return parse
+
+
+def turn_rate_cap(text: str):
+    """'off' -> None (no cap), else a float in (0, 1.0] rad/s (the policy's wz range)."""
+    if text.strip().lower() == "off":
+        return None
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is neither 'off' nor a number") from None
+    if not (math.isfinite(v) and 0 < v <= 1.0):
+        raise argparse.ArgumentTypeError(f"{text!r} must be 'off' or in (0, 1.0] rad/s (the policy's wz limit)")
+    return v
+
+
+def existing_file(text: str) -> str:
+    if not Path(text).is_file():
+        raise argparse.ArgumentTypeError(f"policy file {text!r} does not exist")
+    return text
+
+
+def command(text: str) -> tuple[float, float, float]:
+    """'vx,vy,wz' inside the policy's command ranges (eval.slope_envelope.parse_command)."""
+    from eval.slope_envelope import parse_command
+    try:
+        return parse_command(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
