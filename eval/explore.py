@@ -16,6 +16,7 @@ DEFAULT_RUNNER = "scout_env.mission:run_mission"
 ROIS = ("A", "B", "C")
 GRAVITIES = ("moon", "earth")
 RENAV_COSTS = ("combined", "geometric")
+STABILITY_REFERENCES = ("fixed", "gait")  # = scout_env.mission.STABILITY_REFERENCES
 RENAV_WZ_MAX = 0.6  # = MissionConfig.renav_wz_max (not imported here: this module loads no simulator)
 
 
@@ -39,6 +40,8 @@ def add_mission_arguments(ap: argparse.ArgumentParser, single: bool = True) -> N
                     help="exploration time budget [s] (paper III-C: 1200)")
     ap.add_argument("--renav-wz-max", type=turn_rate_cap, default=RENAV_WZ_MAX,
                     help=f"turn-rate cap of re-navigation [rad/s] or 'off' (default {RENAV_WZ_MAX})")
+    ap.add_argument("--stability-ref", choices=STABILITY_REFERENCES, default="fixed",
+                    help="eq. 7 normaliser: fixed margin_ref, or the policy's flat-ground margin per command (gait)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -53,7 +56,8 @@ def mission_kwargs(args: argparse.Namespace) -> dict:
     """MissionConfig keyword arguments from parsed options."""
     return dict(roi=args.roi, seed=args.seed, gravity=args.gravity, policy_path=args.policy, v_max=args.v_max,
                 time_budget_s=args.budget, renav_cost=args.renav_cost, pose_noise_std=args.pose_noise,
-                pose_drift_per_m=args.pose_drift, renavigate=not args.no_renav, renav_wz_max=args.renav_wz_max)
+                pose_drift_per_m=args.pose_drift, renavigate=not args.no_renav, renav_wz_max=args.renav_wz_max,
+                stability_reference=args.stability_ref)
 
 
 def load_runner(spec: str):

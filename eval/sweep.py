@@ -25,7 +25,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from eval.cli import existing_file, number, turn_rate_cap
-from eval.explore import DEFAULT_RUNNER, GRAVITIES, RENAV_WZ_MAX, ROIS, load_runner
+from eval.explore import DEFAULT_RUNNER, GRAVITIES, RENAV_WZ_MAX, ROIS, STABILITY_REFERENCES, load_runner
 
 
 @dataclass(frozen=True)
@@ -210,6 +210,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--budget", type=number(float, 0.0, False, "s"), default=1200.0)
     ap.add_argument("--renav-wz-max", type=turn_rate_cap, default=RENAV_WZ_MAX,
                     help=f"turn-rate cap of re-navigation [rad/s] or 'off' (default {RENAV_WZ_MAX})")
+    ap.add_argument("--stability-ref", choices=STABILITY_REFERENCES, default="fixed",
+                    help="eq. 7 normaliser: fixed margin_ref, or the policy's flat-ground margin per command (gait)")
     ap.add_argument("--pose-noise", type=number(float, 0.0, True, "m"), default=SweepConfig.pose_noise_std,
                     help="posenoise variant: pose noise std [m]")
     ap.add_argument("--pose-drift", type=number(float, 0.0, True, "m per m"), default=SweepConfig.pose_drift_per_m,
@@ -225,15 +227,17 @@ def main(argv=None) -> dict:
     cfg = SweepConfig(pose_noise_std=args.pose_noise, pose_drift_per_m=args.pose_drift)
     base = dict(gravity=args.gravity, policy_path=args.policy, v_max=args.v_max, time_budget_s=args.budget,
                 renav_cost="combined", pose_noise_std=0.0, pose_drift_per_m=0.0, renavigate=True,
-                renav_wz_max=args.renav_wz_max)
+                renav_wz_max=args.renav_wz_max, stability_reference=args.stability_ref)
     seeds = range(args.seed_start, args.seed_start + args.seeds)
     variants = list(dict.fromkeys(args.variants))
     episodes = plan_episodes(args.rois, seeds, variants, base, args.out, cfg, args.earth_policy)
     _, MissionConfig = load_runner(args.runner)
     for ep in episodes:  # fail now, in the parent, rather than once per worker
         try:
-            MissionConfig(**ep.kwargs)
-        except ValueError as e:
+            mc = MissionConfig(**ep.kwargs)
+            if getattr(mc, "stability_reference", "fixed") == "gait":
+                mc.gait_margin_table()  # the policy's table must exist before workers start
+        except (ValueError, FileNotFoundError) as e:
             build_parser().error(f"{ep.name}: {e}")
     if args.list:
         for ep in episodes:

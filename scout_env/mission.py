@@ -16,6 +16,7 @@ import numpy as np
 from scout_env.envs.explore import STAGES, ExploreConfig, ScoutExploreEnv
 
 RENAV_COSTS = ("combined", "geometric")
+STABILITY_REFERENCES = ("fixed", "gait")
 
 
 @dataclass(frozen=True)
@@ -39,6 +40,9 @@ class MissionConfig:
     # times the scout may be stood up at its last reached target when it is enclosed (decision
     # "unreachable"); each is counted in summary["rescues"] like a fall
     max_rescues: int = 3
+    # eq. 7's normaliser: "fixed" = ProprioConfig.margin_ref; "gait" = the policy's flat-ground margin for the
+    # commanded motion (the table beside the policy, `python -m eval.gait_margin`; scout_env.mapping.gait_margin)
+    stability_reference: str = "fixed"
     explore: ExploreConfig = field(default_factory=ExploreConfig)  # everything else (RoI centre, mapping, ...)
 
     def __post_init__(self):
@@ -51,17 +55,30 @@ class MissionConfig:
         w = self.renav_wz_max
         if w is not None and not (np.isfinite(w) and 0 < w <= 1.0):
             raise ValueError(f"renav_wz_max={w!r}: must be None or in (0, 1.0] rad/s (the policy's wz limit)")
+        if self.stability_reference not in STABILITY_REFERENCES:
+            raise ValueError(f"stability_reference={self.stability_reference!r}: expected one of {STABILITY_REFERENCES}")
         if not (isinstance(self.max_rescues, int) and self.max_rescues >= 0):
             raise ValueError(f"max_rescues={self.max_rescues!r}: must be an integer >= 0")
 
     def explore_config(self) -> ExploreConfig:
         from scout_env.mapping.wrappers import PoseNoiseConfig
         e = self.explore
+        if self.stability_reference == "gait":
+            e = dataclasses.replace(e, mapping=dataclasses.replace(e.mapping, proprio=dataclasses.replace(
+                e.mapping.proprio, gait_margin=self.gait_margin_table())))
         return dataclasses.replace(
             e, roi=self.roi,
             exploration=dataclasses.replace(e.exploration, time_budget_s=self.time_budget_s),
             navigation=dataclasses.replace(e.navigation, v_max=self.v_max),
             pose_noise=PoseNoiseConfig(self.pose_noise_std, self.pose_drift_per_m))
+
+
+    def gait_margin_table(self):
+        """The GaitMarginReference measured for this mission's policy (beside the policy file)."""
+        from scout_env.locomotion.policy import POLICY_DIR, SHIPPED
+        from scout_env.mapping import GaitMarginReference
+        from scout_env.mapping.gait_margin import table_path_for
+        return GaitMarginReference.load(table_path_for(self.policy_path or POLICY_DIR / SHIPPED[self.gravity]))
 
 
 @dataclass

@@ -30,14 +30,17 @@ def test_explore_bad_arguments_name_the_value(argv, message, capsys):
 def test_explore_kwargs_and_run(tmp_path, capsys):
     args = explore.build_parser().parse_args(
         ["--roi", "B", "--seed", "4", "--out", str(tmp_path), "--gravity", "earth", "--v-max", "0.5",
-         "--renav-cost", "geometric", "--pose-noise", "0.02", "--pose-drift", "0.01", "--no-renav", "--budget", "600"])
+         "--renav-cost", "geometric", "--pose-noise", "0.02", "--pose-drift", "0.01", "--no-renav", "--budget", "600",
+         "--stability-ref", "gait"])
     kw = explore.mission_kwargs(args)
     assert kw == dict(roi="B", seed=4, gravity="earth", policy_path=None, v_max=0.5, time_budget_s=600.0,
                       renav_cost="geometric", pose_noise_std=0.02, pose_drift_per_m=0.01, renavigate=False,
-                      renav_wz_max=0.6)
+                      renav_wz_max=0.6, stability_reference="gait")
     MissionConfig(**kw)  # the kwargs fit the contract's MissionConfig
     from scout_env.mission import MissionConfig as RealMissionConfig
     assert explore.RENAV_WZ_MAX == RealMissionConfig().renav_wz_max  # the CLI default is the library's
+    from scout_env.mission import STABILITY_REFERENCES
+    assert explore.STABILITY_REFERENCES == STABILITY_REFERENCES
     for text, want in (("off", None), ("0.3", 0.3)):
         a = explore.build_parser().parse_args(["--roi", "A", "--seed", "0", "--out", "x", "--renav-wz-max", text])
         assert explore.mission_kwargs(a)["renav_wz_max"] == want
@@ -148,3 +151,13 @@ def test_sweep_interrupt_keeps_finished_and_stops_workers(tmp_path, monkeypatch)
     assert not [p for p in mine if p.is_alive()]
     time.sleep(2.0)  # seed1 was in flight: a worker left running would have written it by now
     assert not (tmp_path / "paper" / "A" / "seed1" / "summary.json").exists()
+
+
+def test_sweep_gait_reference_needs_the_policy_table(tmp_path, capsys):
+    policy = tmp_path / "mine.pt"
+    policy.write_bytes(b"not read: the table is looked up before any worker starts")
+    with pytest.raises(SystemExit):
+        sweep.main(["--out", str(tmp_path / "s"), "--rois", "A", "--seeds", "1", "--policy", str(policy),
+                    "--stability-ref", "gait", "--runner", FAKE])
+    err = capsys.readouterr().err
+    assert "mine_gait_margin.json not found" in err and "python -m eval.gait_margin" in err

@@ -19,6 +19,7 @@ from .elevation import (ElevationMap, ElevationUpdateStats, as_rotation, depth_n
                         fuse_height, measurement_variance, quat_wxyz_to_matrix, transform_points)
 from .fusion import (COST_MAX_VALID, COST_UNKNOWN, combined_traversability, cost_from_traversability,
                      proprio_penalty, proprio_reward)
+from .gait_margin import GaitMarginReference
 from .global_map import (DERIVED_LAYERS, LAYERS, GlobalGridMap, LayerUpdateStats, grid_index, incremental_mean,
                          local_to_global, pose_to_transform)
 from .pipeline import LOCAL_LAYERS, DepthUpdate, TerrainMapper

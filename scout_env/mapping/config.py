@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from .gait_margin import GaitMarginReference
+
 
 @dataclass(frozen=True)
 class DepthNoiseConfig:
@@ -112,6 +114,10 @@ class ProprioConfig:
     # gamma_bar = clip(margin / margin_ref, 0, 1). 0.14 m = half the shorter side of the Go2's
     # home-pose foot rectangle (0.387 m x 0.284 m), so standing still on flat ground gives ~1.
     margin_ref: float = 0.14
+    # None: eq. 7's margin over the fixed margin_ref. A GaitMarginReference (the policy's own flat-ground
+    # margin per commanded motion, scout_env.mapping.gait_margin): over the margin the same motion keeps on
+    # flat ground, so gamma_bar reads the terrain, not the manoeuvre. Samples must then carry the command.
+    gait_margin: GaitMarginReference | None = None
     # Eq. 8 weights, equal like the paper's s0 = r0 choice (w_s + w_g = 1 is checked).
     w_s: float = 0.5
     w_g: float = 0.5
@@ -132,6 +138,8 @@ class ProprioConfig:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.cot_power not in ("absolute", "positive"):
             raise ValueError(f"cot_power must be 'absolute' or 'positive', got {self.cot_power!r}")
+        if self.gait_margin is not None and not isinstance(self.gait_margin, GaitMarginReference):
+            raise ValueError(f"gait_margin must be None or a GaitMarginReference, got {type(self.gait_margin).__name__}")
 
 
 @dataclass(frozen=True)

@@ -402,15 +402,16 @@ class ProprioSample:
     # gravity vector (3,) m/s^2, or a magnitude g meaning (0, 0, -g)
     gravity: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -1.62]))
     mass: float | None = None  # kg; None = the model's total mass
+    command: np.ndarray | None = None  # (3,) commanded (vx, vy, wz); needed by ProprioConfig.gait_margin
 
     @classmethod
     def from_info(cls, info: dict, dt: float) -> "ProprioSample":
         """From a ScoutLocomotion-v0 step `info` (keys joint_vel, joint_torque, foot_pos, foot_vel,
-        foot_contact, qpos, qvel, qacc, gravity, mass)."""
+        foot_contact, qpos, qvel, qacc, gravity, mass, command)."""
         return cls(joint_vel=info["joint_vel"], joint_torque=info["joint_torque"], foot_pos_world=info["foot_pos"],
                    foot_vel_world=info["foot_vel"], foot_contact=info["foot_contact"], qpos=info["qpos"],
                    qvel=info["qvel"], qacc=info["qacc"], dt=dt, gravity=info.get("gravity", 1.62),
-                   mass=info.get("mass"))
+                   mass=info.get("mass"), command=info.get("command"))
 
     def __post_init__(self):
         g = self.gravity
@@ -437,6 +438,10 @@ class ProprioSample:
             raise ValueError(f"mass must be > 0 kg, got {self.mass}")
         if not vector_norm(self.gravity) > 0:
             raise ValueError("gravity must be a non-zero vector")
+        if self.command is not None:
+            self.command = np.asarray(self.command, dtype=np.float64)
+            if self.command.shape != (3,) or not np.isfinite(self.command).all():
+                raise ValueError(f"command must be 3 finite values (vx, vy, wz), got {self.command}")
 
 
 # ProprioSample's array fields: shape and dtype (np.asarray's dtype objects, compared by identity)
@@ -502,6 +507,16 @@ class ProprioceptiveEstimator:
         self.distance_total = 0.0  # m, horizontal base path
         self._mg_total = 0.0  # for cot_total with the mass/gravity in use
 
+    def margin_reference(self, sample: ProprioSample) -> float:
+        """Eq. 7's normaliser for this sample: the fixed margin_ref, or the gait's flat-ground margin."""
+        table = self.config.gait_margin
+        if table is None:
+            return self.config.margin_ref
+        if sample.command is None:
+            raise ValueError("ProprioConfig.gait_margin normalises by the commanded motion, but the sample has no "
+                             "command (ProprioSample.command / info['command'])")
+        return table(sample.command)
+
     @property
     def cot_total(self) -> float:
         """Eq. 6 over everything since reset (NaN below cot_min_distance)."""
@@ -524,7 +539,7 @@ class ProprioceptiveEstimator:
         slip, dv, dp, rho, n_support, margin, gamma, t_p = _contact_step_kernel(
             contact, s.foot_pos_world, s.foot_vel_world, self.time, com, a_gia, self._prev_contact, self._touchdown,
             self._last_contact_pos, self._last_contact_time, cfg.slip_v_ref, cfg.eps_v, cfg.eps_p,
-            cfg.support_window_s, cfg.margin_ref, cfg.w_s, cfg.w_g)
+            cfg.support_window_s, self.margin_reference(s), cfg.w_s, cfg.w_g)
         # CoT (eq. 6) over a sliding window and in total
         power = float(joint_power(s.joint_torque, s.joint_vel, cfg.cot_power))
         base_xy = s.qpos[:2].copy()
