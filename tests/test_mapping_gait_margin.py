@@ -114,3 +114,12 @@ def test_mission_config_loads_the_policy_table():
     assert isinstance(e.mapping.proprio.gait_margin, GaitMarginReference)
     with pytest.raises(ValueError, match="stability_reference='legs'"):
         MissionConfig(stability_reference="legs")
+
+
+def test_trilinear_matches_scipy():
+    from scipy.interpolate import RegularGridInterpolator
+    ref = _table(lambda a, b, c: np.sin(3 * a) + b * b - np.cos(2 * c))
+    rgi = RegularGridInterpolator(ref._grid, ref._table)
+    rng = np.random.default_rng(0)
+    for p in rng.uniform((-0.6, 0.0, 0.0), (0.8, 0.4, 1.0), size=(50, 3)):
+        assert trilinear(ref._table, ref._grid, p) == pytest.approx(float(rgi(p)[0]), abs=1e-12)
