@@ -1,7 +1,7 @@
 """Measure a policy's flat-ground stability margin per commanded motion (eq. 7's gait reference).
 
     python -m eval.gait_margin [--policy FILE] [--gravity moon] [--out FILE] [--seconds 8]
-                               [--vx ...] [--vy ...] [--wz ...] [--table-only]
+                               [--vx ...] [--vy ...] [--wz ...] [--quiet]
 
 The policy holds each command of a (vx, |vy|, |wz|) grid for `--seconds` on a flat plane (CPU MuJoCo,
 ScoutLocomotion-v0, no sensor noise); both signs of a non-zero vy or wz are run and pooled. The stability
@@ -15,13 +15,13 @@ import argparse
 import hashlib
 import itertools
 import json
-import subprocess
 import time
 from pathlib import Path
 
 import numpy as np
 
 from eval.cli import existing_file, number
+from eval.gia_filter import hold_command, plane_env
 from scout_env.locomotion import spec
 
 SETTLE_S = 1.0  # s left out at the start of each command (the robot settles from its spawn pose)
@@ -58,30 +58,26 @@ def signed_variants(vx: float, vy_abs: float, wz_abs: float) -> list[tuple[float
     return [(vx, vy, wz) for vy in vys for wz in wzs]
 
 
-def hold_command(env, command, seconds: float, dt: float) -> tuple[list[float], float | None]:
+def held_margins(env, command, seconds: float) -> tuple[list[float], float | None]:
     """Margins (m) of eq. 7 after SETTLE_S while `command` is held from a fresh reset; the fall time or None."""
-    from scout_env.mapping import ProprioceptiveEstimator, ProprioConfig, ProprioSample
+    from scout_env.mapping import ProprioceptiveEstimator, ProprioConfig
 
-    env.reset(seed=0, options={"pose": (0.0, 0.0, 0.0)})
     est = ProprioceptiveEstimator(ProprioConfig())
-    settle = int(round(SETTLE_S / dt))
+    settle = int(round(SETTLE_S / env.config.control_dt))
     margins = []
-    cmd = np.asarray(command, dtype=np.float64)
-    for k in range(int(round(seconds / dt))):
-        _, _, terminated, _, info = env.step(cmd)
-        if terminated:
-            return margins, round((k + 1) * dt, 2)
-        step = est.update(ProprioSample.from_info(info, dt))
+
+    def record(k, sample):
+        step = est.update(sample)
         if k >= settle and np.isfinite(step.margin):
             margins.append(step.margin)
-    return margins, None
+
+    return margins, hold_command(env, command, seconds, record)
 
 
 def measure(env, vx, vy_abs, wz_abs, seconds: float, progress: bool = True) -> tuple[np.ndarray, list[dict]]:
     """(median margin per grid point, one record per grid point) on the env's flat plane."""
     from tqdm import tqdm
 
-    dt = env.config.control_dt
     table = np.full((len(vx), len(vy_abs), len(wz_abs)), np.nan)
     records = []
     points = list(itertools.product(range(len(vx)), range(len(vy_abs)), range(len(wz_abs))))
@@ -89,7 +85,7 @@ def measure(env, vx, vy_abs, wz_abs, seconds: float, progress: bool = True) -> t
         for i, j, k in points:
             pooled, falls = [], []
             for cmd in signed_variants(vx[i], vy_abs[j], wz_abs[k]):
-                m, fell = hold_command(env, cmd, seconds, dt)
+                m, fell = held_margins(env, cmd, seconds)
                 pooled += m
                 if fell is not None:
                     falls.append({"command": list(cmd), "fell_at_s": fell})
@@ -103,17 +99,8 @@ def measure(env, vx, vy_abs, wz_abs, seconds: float, progress: bool = True) -> t
     return table, records
 
 
-def _git_commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                              check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
 def main(argv=None) -> dict:
-    from eval.slope_envelope import inclined_plane
-    from scout_env.envs.locomotion import ScoutLocomotionEnv
+    from eval.sweep import _git_state
     from scout_env.locomotion.policy import POLICY_DIR, SHIPPED, load_policy
     from scout_env.mapping import GaitMarginReference, ProprioConfig
     from scout_env.mapping.gait_margin import table_path_for
@@ -121,8 +108,7 @@ def main(argv=None) -> dict:
     a = parse_args(argv)
     policy_path = Path(a.policy) if a.policy else POLICY_DIR / SHIPPED[a.gravity]
     out = a.out or table_path_for(policy_path)
-    env = ScoutLocomotionEnv(terrain=inclined_plane(0.0), gravity=a.gravity, sensor_noise=False,
-                             controller=load_policy(policy_path, gravity=a.gravity))
+    env = plane_env(0.0, a.gravity, controller=load_policy(policy_path, gravity=a.gravity))
     t0 = time.time()
     table, records = measure(env, a.vx, a.vy, a.wz, a.seconds, progress=not a.quiet)
     if not np.isfinite(table).all():
@@ -133,7 +119,7 @@ def main(argv=None) -> dict:
     source = {"policy": str(policy_path), "policy_sha256": hashlib.sha256(policy_path.read_bytes()).hexdigest()[:16],
               "gravity": a.gravity, "seconds_per_command": a.seconds, "settle_s": SETTLE_S,
               "com_acc_filter_s": cfg.com_acc_filter_s, "support_window_s": cfg.support_window_s,
-              "code": _git_commit(), "command": "python -m eval.gait_margin --gravity " + a.gravity +
+              "code": _git_state(), "command": "python -m eval.gait_margin --gravity " + a.gravity +
               (f" --policy {a.policy}" if a.policy else "")}
     ref = GaitMarginReference(vx=tuple(a.vx), vy_abs=tuple(a.vy), wz_abs=tuple(a.wz),
                               margin=tuple(tuple(tuple(float(v) for v in r) for r in p) for p in table),

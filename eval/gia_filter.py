@@ -21,7 +21,6 @@ import numpy as np
 from eval.cli import command, number
 
 SETTLE_S = 1.0  # s left out at the start (the robot settles from its spawn pose)
-CONTROL_DT = 0.02
 
 
 def parse_args(argv=None):
@@ -49,35 +48,47 @@ def _stats(x) -> list[float]:
     return [round(float(v), 3) for v in (np.median(x), np.percentile(x, 10), np.percentile(x, 90))]
 
 
-def plane_env(slope_deg: float, gravity: str):
-    """ScoutLocomotion-v0 (shipped policy, no sensor noise) on an inclined plane; one per slope, reset per heading."""
+def plane_env(slope_deg: float, gravity: str, controller="policy"):
+    """ScoutLocomotion-v0 (no sensor noise; default: the shipped policy) on an inclined plane; reset per run."""
     from eval.slope_envelope import inclined_plane
     from scout_env.envs.locomotion import ScoutLocomotionEnv
 
-    return ScoutLocomotionEnv(terrain=inclined_plane(slope_deg), gravity=gravity, sensor_noise=False)
+    return ScoutLocomotionEnv(terrain=inclined_plane(slope_deg), gravity=gravity, sensor_noise=False,
+                              controller=controller)
+
+
+def hold_command(env, command, seconds: float, on_sample, heading_deg: float = 0.0) -> float | None:
+    """Reset the env at `heading_deg` (0 = facing uphill), hold `command` for `seconds` and call
+    `on_sample(k, ProprioSample)` after every control step k until the robot falls; the fall time or None."""
+    from scout_env.mapping import ProprioSample
+
+    dt = env.config.control_dt
+    env.reset(seed=0, options={"pose": (0.0, 0.0, float(np.deg2rad(heading_deg)))})
+    cmd = np.asarray(command, dtype=np.float64)
+    for k in range(int(round(seconds / dt))):
+        _, _, terminated, _, info = env.step(cmd)
+        if terminated:
+            return round((k + 1) * dt, 2)
+        on_sample(k, ProprioSample.from_info(info, dt))
+    return None
 
 
 def run_plane(env, slope_deg: float, heading_deg: float, taus, command, seconds: float) -> dict:
-    from scout_env.mapping import ProprioceptiveEstimator, ProprioConfig, ProprioSample
+    from scout_env.mapping import ProprioceptiveEstimator, ProprioConfig
 
-    env.reset(seed=0, options={"pose": (0.0, 0.0, float(np.deg2rad(heading_deg)))})
     estimators = [ProprioceptiveEstimator(ProprioConfig(com_acc_filter_s=t)) for t in taus]
     gamma = [[] for _ in taus]
     t_p = [[] for _ in taus]
-    settle = int(round(SETTLE_S / CONTROL_DT))
-    fell_at = None
-    cmd = np.asarray(command, dtype=np.float64)
-    for k in range(int(round(seconds / CONTROL_DT))):
-        _, _, terminated, _, info = env.step(cmd)
-        if terminated:
-            fell_at = round((k + 1) * CONTROL_DT, 2)
-            break
-        sample = ProprioSample.from_info(info, CONTROL_DT)
+    settle = int(round(SETTLE_S / env.config.control_dt))
+
+    def record(k, sample):
         for i, est in enumerate(estimators):
             step = est.update(sample)
             if k >= settle:
                 gamma[i].append(step.gamma_bar)
                 t_p[i].append(step.t_p)
+
+    fell_at = hold_command(env, command, seconds, record, heading_deg)
     return {"slope_deg": slope_deg, "heading_deg": heading_deg, "fell_at_s": fell_at,
             "gamma_bar": {str(t): _stats(g) for t, g in zip(taus, gamma)},
             "t_p": {str(t): _stats(v) for t, v in zip(taus, t_p)}}

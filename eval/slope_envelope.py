@@ -175,9 +175,7 @@ def parse_args(argv=None):
     p.add_argument("--gravity", choices=("moon", "earth"), default="moon")
     p.add_argument("--policy", type=Path, default=None)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    a = p.parse_args(argv)
-    a.commands = [tuple(c) for c in a.commands]
-    return a
+    return p.parse_args(argv)
 
 
 def main(argv=None) -> int:
