@@ -177,3 +177,22 @@ def test_recipes_differ_only_where_documented():
     assert dataclasses.replace(c2, env=dataclasses.replace(c2.env, turn_in_place_prob=0.15),
                                terrain=c3.terrain) == c3
     assert c1.env.ground_contact_geoms == ("FL_foot", "FR_foot", "RL_foot", "RR_foot") and c1.reward.feet_clearance == 0.0
+
+
+def test_reward_override_changes_only_the_named_weight():
+    from train.locomotion import make_config, parse_args
+    base = make_config(parse_args(["--out", "unused"]))
+    c = make_config(parse_args(["--out", "unused", "--reward", "energy=-6e-3", "--reward", "feet_slip=-0.2"]))
+    assert (c.reward.energy, c.reward.feet_slip) == (-6e-3, -0.2)
+    assert dataclasses.replace(c, reward=base.reward) == base
+    c1 = make_config(parse_args(["--out", "unused", "--recipe", "1", "--reward", "feet_clearance=-1.0"]))
+    assert c1.reward.feet_clearance == -1.0  # applied after the recipe
+
+
+@pytest.mark.parametrize("bad, message", [("energy", "expected NAME=VALUE"), ("energi=-1", "not a RewardConfig field"),
+                                          ("energy=abc", "not a number"), ("energy=nan", "must be finite")])
+def test_reward_override_rejects_bad_input(bad, message, capsys):
+    from train.locomotion import parse_args
+    with pytest.raises(SystemExit):
+        parse_args(["--out", "unused", "--reward", bad])
+    assert message in capsys.readouterr().err

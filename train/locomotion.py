@@ -33,6 +33,25 @@ class _BudgetReached(Exception):
     """Raised from the iteration callback when --max-minutes is used up."""
 
 
+def _reward_override(text: str) -> tuple[str, float]:
+    """'name=value' -> (name, value) for a float field of RewardConfig; argparse turns errors into usage errors."""
+    from train.config import RewardConfig
+    fields = [f.name for f in dataclasses.fields(RewardConfig)]
+    name, sep, value = text.partition("=")
+    name = name.strip()
+    if not sep:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected NAME=VALUE")
+    if name not in fields:
+        raise argparse.ArgumentTypeError(f"{name!r} is not a RewardConfig field; one of {', '.join(fields)}")
+    try:
+        v = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{name}={value!r}: not a number") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"{name}={value!r}: must be finite")
+    return name, v
+
+
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="python -m train.locomotion", description=__doc__.split("\n")[0])
     p.add_argument("--gravity", choices=("moon", "earth"), default="moon")
@@ -62,6 +81,9 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help="3 (default): train/config.py as is; 2: the shipped run-2 policy's recipe (no turn-in-place "
                         "commands, 30 deg crater walls); 1: run 1's (as 2, and only the feet touch the ground, "
                         "no swing-foot clearance reward)")
+    p.add_argument("--reward", action="append", default=[], metavar="NAME=VALUE", type=_reward_override,
+                   help="override one RewardConfig weight or target (repeatable), e.g. --reward energy=-6e-3; "
+                        "applied after --recipe and stored in the checkpoint's config")
     p.add_argument("--quiet", action="store_true", help="no per-iteration progress bar")
     p.add_argument("--distributed", action="store_true",
                    help="one rank of a torchrun job (NCCL on cuda, gloo on cpu); --num-envs is per rank")
@@ -122,6 +144,8 @@ def make_config(args):
                                   reward=dataclasses.replace(cfg.reward, feet_clearance=0.0))
     if args.tiny_terrain:
         cfg = dataclasses.replace(cfg, terrain=TINY_TERRAIN)
+    if args.reward:
+        cfg = dataclasses.replace(cfg, reward=dataclasses.replace(cfg.reward, **dict(args.reward)))
     ppo = {"num_steps_per_env": args.steps_per_env, "entropy_coef": args.entropy_coef,
            "learning_rate": args.learning_rate, "schedule": "fixed" if args.fixed_lr else None}
     ppo = {k: v for k, v in ppo.items() if v is not None}
