@@ -298,6 +298,8 @@ def variants_figure(agg: list, metrics=("coverage_pct", "cot_explore", "cot_rena
                     cfg: FigureConfig = FigureConfig()) -> Figure:
     """Ablations side by side: per metric, bars of every variant per RoI (mean, error bar = std over seeds).
 
+    A variant that did not run on a RoI has no bar there (a gap, not a zero).
+
     agg: rows {'variant', 'roi', 'n', 'stats': {metric: Description}} from eval.report.aggregate.
     """
     labels = labels or {}
@@ -309,14 +311,19 @@ def variants_figure(agg: list, metrics=("coverage_pct", "cot_explore", "cot_rena
     for ax, m in zip(axes, metrics):
         for k, v in enumerate(variants):
             d = {g["roi"]: g["stats"][m] for g in agg if g["variant"] == v}
-            means = np.array([d[r].mean if r in d else np.nan for r in rois], dtype=float)
-            errs = np.array([d[r].std if r in d and np.isfinite(d[r].std) else 0.0 for r in rois], dtype=float)
-            ax.bar(np.arange(len(rois)) + (k - (len(variants) - 1) / 2) * w, np.nan_to_num(means), w, yerr=errs,
-                   capsize=3, label=v, alpha=0.85)
+            # only the RoIs this variant ran on: a zero-height bar would read as a measured 0
+            idx = [i for i, r in enumerate(rois) if r in d and np.isfinite(d[r].mean)]
+            means = np.array([d[rois[i]].mean for i in idx], dtype=float)
+            errs = np.array([d[rois[i]].std if np.isfinite(d[rois[i]].std) else 0.0 for i in idx], dtype=float)
+            ax.bar(np.asarray(idx, dtype=float) + (k - (len(variants) - 1) / 2) * w, means, w, yerr=errs,
+                   capsize=3, label=v, alpha=0.85, color=f"C{k}")
         ax.set_xticks(np.arange(len(rois)), [f"RoI-{r}" for r in rois])
+        ax.set_xlim(-0.5, len(rois) - 0.5)
         ax.set_title(labels.get(m, m))
         ax.grid(axis="y", alpha=0.3)
-    axes[0].legend(fontsize=8)
+    handles, names = axes[0].get_legend_handles_labels()
     fig.suptitle("Variants (mean, error bars: std over seeds)")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.9))
+    fig.legend(handles, names, loc="upper center", bbox_to_anchor=(0.5, 0.93), ncol=max(1, len(variants)), fontsize=8,
+               frameon=False)
     return fig

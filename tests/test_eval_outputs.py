@@ -133,3 +133,18 @@ def test_falls_table_and_csv_from_fall_sites(tmp_path):
     write_fall_sites_csv(tmp_path / "f.csv", rows)
     lines = (tmp_path / "f.csv").read_text().splitlines()
     assert len(lines) == 3 and lines[1].startswith("paper,A,1,1.0,explore") and "0 0 1" in lines[1]
+
+
+def test_variants_figure_leaves_a_gap_where_a_variant_did_not_run():
+    from types import SimpleNamespace as NS
+
+    from eval.figures import variants_figure
+    stat = lambda mean, std: {m: NS(mean=mean, std=std) for m in ("coverage_pct", "cot_explore", "cot_renav")}
+    agg = [{"variant": "paper", "roi": r, "n": 5, "stats": stat(98.0 + i, 0.1)} for i, r in enumerate("ABC")]
+    agg.append({"variant": "earth", "roi": "A", "n": 5, "stats": stat(97.0, float("nan"))})
+    fig = variants_figure(agg)
+    for ax in fig.axes:
+        bars = [p for p in ax.patches if p.get_height() != 0]
+        assert len(ax.patches) == 4 == len(bars)  # 3 paper + 1 earth, no zero-height placeholders
+        earth = [p for p in ax.patches if p.get_x() + p.get_width() / 2 < 0.5]
+        assert sorted(p.get_height() for p in earth) == [97.0, 98.0]
