@@ -22,7 +22,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from eval.cli import number
+from eval.cli import existing_file, number
+from eval.outputs import json_clean
 from scout_env.envs.locomotion import fall_geom_ids, fall_reason
 from scout_env.locomotion import spec
 from scout_env.scene import build_model, resolve_gravity
@@ -175,10 +176,12 @@ def run_tracking(controller, gravity: float, seed: int, duration: float, cfg: Tr
             falls += 1
             fall_sites.append({"reason": ro.fall_reason(), **_fall_site(terrain, ro.d.qpos[:2], k * 0.02, cmd)})
             ro.reset(yaw=float(rng.uniform(-np.pi, np.pi)))
-    err_v, err_w, steady = np.array(err_v), np.array(err_w), np.array(steady)
+    err_v, err_w, steady = np.array(err_v), np.array(err_w), np.array(steady, dtype=bool)
     return {
         "mean_abs_err_v": float(err_v.mean()), "mean_abs_err_wz": float(err_w.mean()),
-        "steady_err_v": float(err_v[steady].mean()), "steady_err_wz": float(err_w[steady].mean()),
+        # None when no step was past the settling time (a run shorter than cfg.settle_s after each change)
+        "steady_err_v": float(err_v[steady].mean()) if steady.any() else None,
+        "steady_err_wz": float(err_w[steady].mean()) if steady.any() else None, "steady_steps": int(steady.sum()),
         "falls": falls, "cot": cost_of_transport(energy, ro.mass, gravity, dist) if dist > 0 else None,
         "distance_m": dist, "energy_J": energy, "steered_commands": steered, "fall_sites": fall_sites,
         "terrain": {"seed": seed, "size_m": terrain.size, "resolution_m": terrain.resolution,
@@ -277,17 +280,19 @@ def run_obstacles(controller, gravity: float) -> dict:
 
 def parse_args(argv=None):
     p = argparse.ArgumentParser(prog="python -m eval.tracking", description=__doc__.split("\n")[0])
-    p.add_argument("--seed", type=number(int, 0, True, "terrain seed"), required=True)
-    p.add_argument("--duration", type=number(float, 0.0, False, "s of random commands"), required=True,
-                   help="s of random commands")
-    p.add_argument("--json", type=Path, required=True)
+    p.add_argument("--seed", type=number(int, 0, True, "terrain seed"), required=True,
+                   help="terrain seed of the random-command run (101-112 are the reported unseen seeds)")
+    p.add_argument("--duration", type=number(float, 0.02, True, "s of random commands"), required=True,
+                   help="s of random commands (>= one 0.02 s control step)")
+    p.add_argument("--json", type=Path, required=True, help="output file (the metrics, fall sites, settings)")
     p.add_argument("--gravity", choices=("moon", "earth"), default="moon")
-    p.add_argument("--policy", type=Path, default=None)
-    p.add_argument("--hold", type=number(float, 0.0, False, "s each random command is held"),
-                   default=TrackingConfig.hold_s)
-    p.add_argument("--skip-cot", action="store_true", help="skip the flat-ground CoT and stand tests")
-    a = p.parse_args(argv)
-    return a
+    p.add_argument("--policy", type=existing_file, default=None,
+                   help="TorchScript policy or train.locomotion checkpoint (default: the shipped one for --gravity)")
+    p.add_argument("--hold", type=number(float, 0.02, True, "s each random command is held"),
+                   default=TrackingConfig.hold_s, help="s each random command is held (default %(default)s)")
+    p.add_argument("--skip-cot", action="store_true",
+                   help="only the random-command run: skip the flat-ground CoT, stand, slope and rock tests")
+    return p.parse_args(argv)
 
 
 def main(argv=None) -> int:
@@ -307,7 +312,7 @@ def main(argv=None) -> int:
         out["obstacles"] = run_obstacles(ctrl, g)
     out["wall_s"] = time.time() - t0
     a.json.parent.mkdir(parents=True, exist_ok=True)
-    a.json.write_text(json.dumps(out, indent=1))
+    a.json.write_text(json.dumps(json_clean(out), indent=1, allow_nan=False))
     print(json.dumps({k: out[k] for k in ("mean_abs_err_v", "mean_abs_err_wz", "falls", "cot", "wall_s")}))
     return 0
 

@@ -10,4 +10,7 @@ __version__ = "0.1.0"
 gym.register(id="scout_env/ScoutLocomotion-v0", entry_point="scout_env.envs.locomotion:ScoutLocomotionEnv",
              max_episode_steps=1500)  # 30 s at 50 Hz
 gym.register(id="scout_env/ScoutExplore-v0", entry_point="scout_env.envs.explore:ScoutExploreEnv",
-             max_episode_steps=64)  # high-level steps (targets), each bounded in sim time by the env
+             # the env ends its own episodes (no valid frontier, coverage goal, fall; truncated at the 1200 s
+             # budget); RoI-C takes ~270 targets. This cap only stops an agent that keeps picking masked
+             # candidates (0 s each), which would otherwise never reach the budget.
+             max_episode_steps=2000)

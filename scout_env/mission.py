@@ -10,10 +10,12 @@ import collections
 import dataclasses
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from scout_env.envs.explore import STAGES, ExploreConfig, ScoutExploreEnv
+from scout_env.validation import check_bools, check_choice, check_integers, check_numbers
 
 RENAV_COSTS = ("combined", "geometric")
 STABILITY_REFERENCES = ("fixed", "gait")
@@ -46,6 +48,17 @@ class MissionConfig:
     explore: ExploreConfig = field(default_factory=ExploreConfig)  # everything else (RoI centre, mapping, ...)
 
     def __post_init__(self):
+        try:  # the roi rule is ExploreConfig's (a paper RoI name or a side length in m)
+            dataclasses.replace(self.explore, roi=self.roi)
+        except ValueError as e:
+            raise ValueError(str(e).replace("ExploreConfig.roi", "MissionConfig.roi")) from None
+        check_choice(self, "gravity", ("moon", "earth"))
+        check_integers(self, {"seed": 0, "max_rescues": 0})
+        check_numbers(self, non_negative=("pose_noise_std", "pose_drift_per_m"))
+        check_bools(self, "renavigate")
+        if self.policy_path is not None and not Path(self.policy_path).is_file():
+            raise ValueError(f"MissionConfig.policy_path={self.policy_path!r}: no such file")
+        self._check_explore_overrides()
         if self.renav_cost not in RENAV_COSTS:
             raise ValueError(f"renav_cost={self.renav_cost!r}: expected one of {RENAV_COSTS}")
         if not 0 < self.v_max <= 0.8:
@@ -57,8 +70,22 @@ class MissionConfig:
             raise ValueError(f"renav_wz_max={w!r}: must be None or in (0, 1.0] rad/s (the policy's wz limit)")
         if self.stability_reference not in STABILITY_REFERENCES:
             raise ValueError(f"stability_reference={self.stability_reference!r}: expected one of {STABILITY_REFERENCES}")
-        if not (isinstance(self.max_rescues, int) and self.max_rescues >= 0):
-            raise ValueError(f"max_rescues={self.max_rescues!r}: must be an integer >= 0")
+
+    def _check_explore_overrides(self) -> None:
+        """explore_config() sets these ExploreConfig fields from the mission's own; a different value set on
+        `explore` would be overwritten, so it is an error rather than silently dropped."""
+        from scout_env.mapping.wrappers import PoseNoiseConfig
+        e, d = self.explore, ExploreConfig()
+        owned = [("explore.roi", e.roi, d.roi, self.roi, "roi"),
+                 ("explore.exploration.time_budget_s", e.exploration.time_budget_s, d.exploration.time_budget_s,
+                  self.time_budget_s, "time_budget_s"),
+                 ("explore.navigation.v_max", e.navigation.v_max, d.navigation.v_max, self.v_max, "v_max"),
+                 ("explore.pose_noise", e.pose_noise, d.pose_noise,
+                  PoseNoiseConfig(self.pose_noise_std, self.pose_drift_per_m), "pose_noise_std / pose_drift_per_m")]
+        for where, value, default, mine, field_name in owned:
+            if value != default and value != mine:
+                raise ValueError(f"MissionConfig.{where}={value!r} would be replaced by the mission's own "
+                                 f"{field_name} ({mine!r}); set MissionConfig.{field_name} instead")
 
     def explore_config(self) -> ExploreConfig:
         from scout_env.mapping.wrappers import PoseNoiseConfig
@@ -216,7 +243,8 @@ def run_mission(config: MissionConfig = MissionConfig(), progress: bool = True, 
 
     renav = {"time": 0.0, "distance": 0.0, "reached": 0, "falls": 0, "status": {}}
     visited = np.array([s_ == "reached" for s_ in env.target_status], bool)
-    if config.renavigate and visited.any():
+    renav_ran = bool(config.renavigate and visited.any())
+    if renav_ran:
         # the same target sequence, from where exploration began, on the accumulated map: the
         # targets the scout actually reached (not those abandoned, or cut short once mapped en route)
         t0 = env._info["sim_time"]
@@ -251,7 +279,10 @@ def run_mission(config: MissionConfig = MissionConfig(), progress: bool = True, 
         "v_max": config.v_max, "v_max_commanded": rec.v_max_seen, "wall_s": wall, "sim_s": sim_s,
         "realtime_factor": sim_s / wall, "stop_reason": stop_reason,
         "renav_time_s": renav["time"], "renav_distance_m": float(rec.distance[s]),
-        "renav_targets": int(visited.sum()) + 1 if config.renavigate else 0,
+        # goals of the re-navigation route (the exploration start + the targets reached); 0 when it was skipped
+        "renav_targets": int(visited.sum()) + 1 if renav_ran else 0,
+        "renav_skipped": "" if renav_ran else ("renavigate=False" if not config.renavigate
+                                               else "no target was reached in exploration"),
         "renav_targets_reached": renav["reached"], "renav_status": renav["status"],
         "explore_status": {k: env.target_status.count(k) for k in sorted(set(env.target_status))},
         "approach_time_s": float(env.explore_t0),

@@ -33,7 +33,7 @@ def test_make_vec_two_envs():
 
 
 @pytest.mark.parametrize("bad,msg", [([np.nan, 0, 0], "NaN"), ([1.5, 0, 0], "vx"), ([0, 0, -2.0], "wz"),
-                                     ([0, 0], "3 values")])
+                                     ([0, 0], "expected shape")])
 def test_bad_command_names_value_and_limits(terrain, bad, msg):
     with pytest.raises(ValueError, match=msg):
         check_command(bad)
@@ -110,3 +110,65 @@ def test_fall_is_trunk_on_the_ground_or_tilt_not_low_clearance():
     env.data.qpos[3:7] = [np.cos(a / 2), np.sin(a / 2), 0.0, 0.0]
     _, _, term, _, _ = env.step(np.zeros(3, np.float32))
     assert term
+
+
+@pytest.mark.parametrize("options, msg", [({"pose": np.array([1.0, 2.0])}, "three finite numbers"),
+                                          ({"pose": (0.0, 0.0, float("nan"))}, "three finite numbers"),
+                                          ({"pose": "abc"}, "three finite numbers"),
+                                          ({"poze": (0.0, 0.0, 0.0)}, "not understood")])
+def test_reset_rejects_bad_options(terrain, options, msg):
+    env = ScoutLocomotionEnv(terrain=terrain, controller="stance")
+    with pytest.raises(ValueError, match=msg):
+        env.reset(options=options)
+    _, info = env.reset(options={"pose": np.array([1.0, -2.0, 0.5])})  # an array pose is fine
+    np.testing.assert_allclose(info["base_pos"][:2], [1.0, -2.0])
+
+
+@pytest.mark.parametrize("kw, msg", [(dict(fall_tilt_deg=float("nan")), "fall_tilt_deg=nan"),
+                                     (dict(fall_tilt_deg=-5.0), "fall_tilt_deg=-5.0"),
+                                     (dict(control_dt=0.0), "control_dt=0.0"),
+                                     (dict(spawn_clearance=-0.1), "spawn_clearance")])
+def test_locomotion_config_rejects_bad_values(kw, msg):
+    from scout_env.envs.locomotion import LocomotionConfig
+    with pytest.raises(ValueError, match=msg):
+        LocomotionConfig(**kw)
+
+
+def test_depth_rate_must_divide_the_control_rate_and_policy_rate_must_match():
+    from scout_env.envs.locomotion import LocomotionConfig
+    from scout_env.sensors import DepthSensorConfig
+    with pytest.raises(ValueError, match="rate_hz=1000"):
+        LocomotionConfig(depth=DepthSensorConfig(rate_hz=1000.0))
+    with pytest.raises(ValueError, match="rate_hz=7.0"):
+        LocomotionConfig(depth=DepthSensorConfig(rate_hz=7.0))
+    assert LocomotionConfig(depth=DepthSensorConfig(rate_hz=10.0)).depth.rate_hz == 10.0
+    with pytest.raises(ValueError, match="noise_sigma0=nan"):
+        DepthSensorConfig(noise_sigma0=float("nan"))
+    with pytest.raises(ValueError, match="trained at control_dt=0.02"):
+        ScoutLocomotionEnv(terrain=generate_terrain(11, SMALL), config=LocomotionConfig(control_dt=0.04))
+
+
+def test_command_must_have_shape_three():
+    for bad in ([[0.1, 0.0, 0.0]], np.zeros((3, 1))):
+        with pytest.raises(ValueError, match="expected shape \\(3,\\)"):
+            check_command(bad)
+    with pytest.raises(ValueError, match=r"vx in \[-0.6, 0.8\]"):  # limits printed without float32 digits
+        check_command([2.0, 0.0, 0.0])
+
+
+def test_env_reward_yaw_rate_is_the_world_frame_one_as_in_training(terrain):
+    import mujoco
+
+    from scout_env.locomotion import spec
+    env = ScoutLocomotionEnv(terrain=terrain, controller="stance")
+    env.reset(seed=0, options={"pose": (0.0, 0.0, 0.0)})
+    m, d = env.model, env.data
+    pitch = np.deg2rad(25.0)
+    d.qpos[3:7] = [np.cos(pitch / 2), 0.0, np.sin(pitch / 2), 0.0]
+    d.qvel[:] = 0.0
+    d.qvel[3:6] = [0.0, 0.0, 1.0]  # free-joint angular velocity: body frame
+    mujoco.mj_kinematics(m, d)
+    wz_world = float(spec.tracking_velocity(d.qpos[None, :19].astype(np.float64), d.qvel[None, :18])[0, 2])
+    assert wz_world == pytest.approx(np.cos(pitch))
+    env.unwrapped._command = np.array([0.0, 0.0, wz_world])
+    assert env._reward() == pytest.approx(1.5)  # both kernels at their maximum: 1 + 0.5

@@ -162,7 +162,9 @@ def test_rescue_stands_the_scout_up_away_from_the_trap_first(terrain):
 
 def test_rescue_without_a_safe_pose_moves_nothing_and_says_so(terrain):
     env, _ = explored(terrain, 4)
-    env.config = dataclasses.replace(env.config, safe_pose_max_cost=-1.0)  # no cell is cheap enough
+    cfg = dataclasses.replace(env.config)
+    object.__setattr__(cfg, "safe_pose_max_cost", -1)  # below every C_nav (the config's check forbids it): no safe cell
+    env.config = cfg
     before = env.pose()[:2].copy()
     n_black = len(env.explorer.blacklist)
     info = env.recover_from_trap()
@@ -370,3 +372,57 @@ def test_turn_rate_is_capped_where_the_map_is_steep():
     assert res.status == "reached" and wz.max() == pytest.approx(1.0, abs=1e-6)          # off: full rate
     _, res, wz = turn_back(20.0, 10.0)
     assert res.status == "reached" and wz.max() == pytest.approx(1.0, abs=1e-6)          # gentle: full rate
+
+
+@pytest.mark.parametrize("action", [-0.5, 7.9, np.array([0]), True])
+def test_action_must_be_one_integer(terrain, action):
+    env = make(terrain)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="expected one integer"):
+        env.step(action)
+
+
+@pytest.mark.parametrize("kw, msg", [(dict(step_time_limit_s=-1.0), "step_time_limit_s=-1.0"),
+                                     (dict(step_time_limit_s=float("nan")), "step_time_limit_s=nan"),
+                                     (dict(controller_rate_hz=0.0), "controller_rate_hz=0.0"),
+                                     (dict(crop_stride=0), "crop_stride=0"),
+                                     (dict(target_tolerance_m=-1.0), "target_tolerance_m"),
+                                     (dict(safe_pose_max_cost=999), "safe_pose_max_cost=999"),
+                                     (dict(start_offset_m=-50.0), "start_offset_m"),
+                                     (dict(roi_center=(float("nan"), 0.0)), "roi_center"),
+                                     (dict(roi=True), "roi=True")])
+def test_explore_config_rejects_bad_values(kw, msg):
+    with pytest.raises(ValueError, match=msg):
+        ExploreConfig(**kw)
+
+
+def test_registered_explore_env_is_not_cut_short_of_the_budget():
+    import gymnasium as gym
+
+    import scout_env  # noqa: F401
+    assert gym.spec("scout_env/ScoutExplore-v0").max_episode_steps >= 1000  # RoI-C takes ~270 targets
+
+
+@pytest.mark.parametrize("kw, msg", [(dict(roi="D"), "MissionConfig.roi='D'"), (dict(gravity="mars"), "gravity='mars'"),
+                                     (dict(pose_noise_std=float("nan")), "pose_noise_std=nan"),
+                                     (dict(policy_path="nope.pt"), "no such file"),
+                                     (dict(renavigate="no"), "renavigate='no'"),
+                                     (dict(max_rescues=True), "max_rescues=True"),
+                                     (dict(explore=ExploreConfig(roi="C")), "set MissionConfig.roi instead"),
+                                     (dict(explore=ExploreConfig(pose_noise=__import__(
+                                         "scout_env.mapping.wrappers", fromlist=["PoseNoiseConfig"]).PoseNoiseConfig(0.05, 0.0))),
+                                      "set MissionConfig.pose_noise_std")])
+def test_mission_config_rejects_bad_or_overwritten_values(kw, msg):
+    with pytest.raises(ValueError, match=msg):
+        MissionConfig(**kw)
+    assert MissionConfig(roi="C", explore=ExploreConfig(roi="C")).explore_config().roi == "C"  # same value: fine
+
+
+def test_a_skipped_re_navigation_says_so():
+    res = run_mission(MissionConfig(roi="A", seed=2, time_budget_s=0.01, explore=ExploreConfig(roi_center=(0.0, 0.0))),
+                      progress=False, base_env=KinematicScoutTestDouble(generate_terrain(2, TerrainConfig(size=30.0))))
+    s = res.summary
+    if s["explore_status"].get("reached", 0) == 0:
+        assert (s["renav_targets"], s["renav_skipped"]) == (0, "no target was reached in exploration")
+    else:
+        assert s["renav_targets"] == s["explore_status"]["reached"] + 1 and s["renav_skipped"] == ""

@@ -138,3 +138,50 @@ def test_numpy_backend_converts_activations_and_refuses_other_modules():
     assert PolicyController(odd).backend == "torch"  # auto falls back
     with pytest.raises(ValueError, match="not a Linear/activation Sequential"):
         PolicyController(odd, backend="numpy")
+
+
+def test_export_writes_three_files_named_by_the_stem_and_reproduces_the_shipped_actor(tmp_path, capsys):
+    from train.export import main as export_main
+    stem = tmp_path / "go2_moon.run4"  # a dot in the stem must not be eaten as a suffix
+    assert export_main([str(POLICY_DIR / "ckpt" / "go2_moon_run2_it697.pt"), "--out", str(stem)]) == 0
+    for ext in (".pt", ".onnx", ".json"):
+        assert (tmp_path / f"go2_moon.run4{ext}").is_file()
+    assert not (tmp_path / "go2_moon.pt").exists()
+    assert "go2_moon.run4.pt" in capsys.readouterr().out
+    mine, shipped = load_policy(tmp_path / "go2_moon.run4.pt"), load_policy()
+    assert mine.card["iteration"] == shipped.card["iteration"]
+    obs = torch.randn(16, spec.OBS_DIM)
+    with torch.no_grad():
+        torch.testing.assert_close(mine.actor(obs), shipped.actor(obs))
+
+
+@pytest.mark.parametrize("bad", ["exported", "missing", "metrics"])
+def test_export_rejects_bad_inputs(bad, tmp_path, capsys):
+    from train.export import main as export_main
+    ckpt = str(POLICY_DIR / "ckpt" / "go2_moon_run2_it697.pt")
+    argv = {"exported": [str(POLICY_DIR / "go2_moon.pt")], "missing": [str(tmp_path / "none.pt")],
+            "metrics": [ckpt, "--metrics", str(tmp_path / "none.json")]}[bad]
+    with pytest.raises(SystemExit):
+        export_main(argv + ["--out", str(tmp_path / "x")])
+    err = capsys.readouterr().err
+    assert ("an exported policy cannot be exported again" if bad == "exported" else "no such file") in err
+
+
+def test_load_policy_checks_the_trained_gravity_and_the_file_kind():
+    with pytest.raises(ValueError, match="trained for gravity='earth' but gravity='moon'"):
+        load_policy(POLICY_DIR / "go2_earth.pt", gravity="moon")
+    with pytest.raises(ValueError, match="trained for gravity='moon' but gravity='earth'"):
+        load_policy(POLICY_DIR / "ckpt" / "go2_moon_run2_it697.pt", gravity="earth")
+    assert load_policy(POLICY_DIR / "go2_earth.pt", gravity=None).card["gravity"] == "earth"  # on purpose
+    with pytest.raises(ValueError, match="gravity='mars'"):
+        load_policy(POLICY_DIR / "go2_moon.pt", gravity="mars")
+    for other in ("go2_moon.onnx", "go2_moon.json"):
+        with pytest.raises(ValueError, match="neither a TorchScript actor nor a train.locomotion checkpoint"):
+            load_policy(POLICY_DIR / other)
+
+
+def test_shipped_policy_is_picked_by_gravity_magnitude():
+    from scout_env.locomotion.policy import shipped_policy_for
+    assert (shipped_policy_for(1.62), shipped_policy_for(9.81), shipped_policy_for(9.8)) == ("moon", "earth", "earth")
+    with pytest.raises(ValueError, match="5.5 m/s\\^2 matches no shipped policy"):
+        shipped_policy_for(5.5)

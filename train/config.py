@@ -7,7 +7,8 @@ positive-only reward clipping, action scale 0.25).
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+import math
+from dataclasses import asdict, dataclass, field, fields
 
 from train.terrain_tiles import CurriculumTerrainConfig
 
@@ -74,6 +75,18 @@ class RewardConfig:
     stand_still: float = -0.5        # pose deviation under a zero command
     pose: float = -0.05              # weak pull towards the home pose at all times
     termination: float = -1.0        # added after clipping, not dt-scaled: one-off penalty for a fall
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)):
+                raise ValueError(f"RewardConfig.{f.name}={v!r}: must be a finite number")
+        for name in ("tracking_sigma", "base_height_target"):  # exp(-e^2 / sigma): sigma 0 gives NaN rewards
+            if not getattr(self, name) > 0:
+                raise ValueError(f"RewardConfig.{name}={getattr(self, name)!r}: must be > 0")
+        for name in ("air_time_target", "feet_clearance_target"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"RewardConfig.{name}={getattr(self, name)!r}: must be >= 0")
 
 
 @dataclass(frozen=True)

@@ -85,20 +85,35 @@ def model_card(ckpt: dict, extra: dict | None = None) -> dict:
     return card
 
 
+def export_paths(out_stem: Path) -> dict[str, Path]:
+    """The three files of an export: the stem plus .pt / .onnx / .json appended (a dot in the stem stays:
+    policies/go2_moon.run4 -> go2_moon.run4.pt, not go2_moon.pt)."""
+    out_stem = Path(out_stem)
+    return {ext: out_stem.with_name(out_stem.name + ext) for ext in (".pt", ".onnx", ".json")}
+
+
 def export_policy(ckpt_path: Path, out_stem: Path, extra: dict | None = None) -> dict:
     """Write out_stem.pt (TorchScript, card embedded), out_stem.onnx and out_stem.json; return the card."""
-    ckpt = torch.load(str(ckpt_path), map_location="cpu", weights_only=False)
+    try:
+        ckpt = torch.load(str(ckpt_path), map_location="cpu", weights_only=False)
+    except Exception as e:  # a TorchScript archive or a non-torch file: not a training checkpoint
+        raise ValueError(f"{ckpt_path}: not a train.locomotion checkpoint (model.pt with an actor_state_dict); "
+                         f"an exported policy cannot be exported again") from e
+    if not isinstance(ckpt, dict) or "actor_state_dict" not in ckpt:
+        raise ValueError(f"{ckpt_path}: not a train.locomotion checkpoint (no actor_state_dict; "
+                         f"an exported policy cannot be exported again)")
     actor = actor_from_checkpoint(ckpt)
     card = model_card(ckpt, extra)
     out_stem.parent.mkdir(parents=True, exist_ok=True)
     scripted = torch.jit.script(actor)
     text = json.dumps(card, indent=1, default=float)
-    scripted.save(str(out_stem.with_suffix(".pt")), _extra_files={"model_card.json": text})
+    paths = export_paths(out_stem)
+    scripted.save(str(paths[".pt"]), _extra_files={"model_card.json": text})
     dummy = torch.zeros(1, card["obs_dim"])
-    torch.onnx.export(actor, (dummy,), str(out_stem.with_suffix(".onnx")), input_names=["obs"],
+    torch.onnx.export(actor, (dummy,), str(paths[".onnx"]), input_names=["obs"],
                       output_names=["actions"], dynamic_axes={"obs": {0: "batch"}, "actions": {0: "batch"}},
                       opset_version=18, dynamo=False)
-    out_stem.with_suffix(".json").write_text(text)
+    paths[".json"].write_text(text)
     return card
 
 
@@ -109,13 +124,23 @@ def main(argv=None) -> int:
     p.add_argument("--metrics", type=Path, nargs="*", default=[], help="JSON files merged into the card")
     p.add_argument("--command", default=None, help="the training command(s) that reproduce this policy")
     a = p.parse_args(argv)
+    for path in [a.checkpoint, *a.metrics]:
+        if not path.is_file():
+            p.error(f"{path}: no such file")
     extra = {}
     for m in a.metrics:
-        extra[m.stem] = json.loads(m.read_text())
+        try:
+            extra[m.stem] = json.loads(m.read_text())
+        except json.JSONDecodeError as e:
+            p.error(f"--metrics {m}: not JSON ({e})")
     if a.command:
         extra["reproduce"] = a.command
-    card = export_policy(a.checkpoint, a.out, extra)
-    print(f"wrote {a.out}.pt/.onnx/.json (iteration {card['iteration']}, {card['env_steps']} env steps)")
+    try:
+        card = export_policy(a.checkpoint, a.out, extra)
+    except ValueError as e:
+        p.error(str(e))
+    print(f"wrote {', '.join(str(v) for v in export_paths(a.out).values())} "
+          f"(iteration {card['iteration']}, {card['env_steps']} env steps)")
     return 0
 
 

@@ -106,8 +106,20 @@ def parse_args(argv=None) -> argparse.Namespace:
         p.error(f"--learning-rate {args.learning_rate}: must be finite and > 0")
     if args.critic_warmup < 0:
         p.error(f"--critic-warmup {args.critic_warmup}: must be >= 0")
-    if args.max_minutes is not None and args.max_minutes <= 0:
-        p.error(f"--max-minutes {args.max_minutes}: must be > 0")
+    if args.max_minutes is not None and not (math.isfinite(args.max_minutes) and args.max_minutes > 0):
+        p.error(f"--max-minutes {args.max_minutes}: must be finite and > 0")
+    if args.save_every < 1:
+        p.error(f"--save-every {args.save_every}: must be >= 1 (iterations between checkpoints)")
+    if args.steps_per_env is not None and args.steps_per_env < 1:
+        p.error(f"--steps-per-env {args.steps_per_env}: must be >= 1")
+    if args.seed < 0:
+        p.error(f"--seed {args.seed}: must be >= 0")
+    if args.threads is not None and args.backend != "mujoco":
+        p.error(f"--threads {args.threads}: only the mujoco backend has physics threads (got --backend {args.backend})")
+    try:
+        make_config(args)  # RewardConfig's own checks, e.g. --reward tracking_sigma=0
+    except ValueError as e:
+        p.error(str(e))
     return args
 
 

@@ -22,6 +22,7 @@ from scout_env.exploration import ROIS, ExplorationConfig, FrontierExplorer, Reg
 from scout_env.mapping import MappingConfig, cost_from_traversability, quat_wxyz_to_matrix
 from scout_env.mapping.wrappers import PoseNoiseConfig, mapping_stack
 from scout_env.navigation import Navigator, NavigationConfig, world_to_cell
+from scout_env.validation import check_integers, check_numbers
 
 STAGES = {"approach": 0, "explore": 1, "renav": 2}
 FALL_KEEPOUT_COST = 252  # C_nav of T_c = 0 (eq. 12): where the scout fell
@@ -109,17 +110,23 @@ class ExploreConfig:
     pose_noise: PoseNoiseConfig = field(default_factory=PoseNoiseConfig)
 
     def __post_init__(self):
-        r = self.approach_retries
-        if not (isinstance(r, (int, np.integer)) and r >= 0):
-            raise ValueError(f"ExploreConfig.approach_retries={r!r}: must be an integer >= 0")
-        for name, note in (("fall_keepout_radius_m", " (0 = off)"), ("trap_rescue_min_distance_m", ""),
-                           ("hard_going_radius_m", " (0 = off)")):
-            k = getattr(self, name)
-            if not (np.isfinite(k) and k >= 0):
-                raise ValueError(f"ExploreConfig.{name}={k!r}: must be finite and >= 0{note}")
-        c = self.hard_going_cost
-        if not (isinstance(c, (int, np.integer)) and 0 <= c <= 254):
-            raise ValueError(f"ExploreConfig.hard_going_cost={c!r}: must be an integer C_nav in [0, 254]")
+        check_integers(self, {"approach_retries": 0, "crop_cells": 1, "crop_stride": 1, "hard_going_cost": 0,
+                              "safe_pose_max_cost": 0}, {"hard_going_cost": 254, "safe_pose_max_cost": 252})
+        # 0 = off for the keep-out and the hard-going memory
+        check_numbers(self, positive=("start_offset_m", "step_time_limit_s", "target_tolerance_m", "en_route_check_s",
+                                      "controller_rate_hz"),
+                      non_negative=("approach_margin_m", "trap_blacklist_radius_m", "trap_rescue_min_distance_m",
+                                    "fall_keepout_radius_m", "hard_going_radius_m", "reward_cost_per_s"))
+        roi = self.roi
+        if isinstance(roi, str):
+            if roi not in ROIS:
+                raise ValueError(f"ExploreConfig.roi={roi!r}: expected one of {sorted(ROIS)} or a side length in metres")
+        elif not (isinstance(roi, (int, float, np.integer, np.floating)) and not isinstance(roi, bool)
+                  and np.isfinite(roi) and roi > 0):
+            raise ValueError(f"ExploreConfig.roi={roi!r}: expected one of {sorted(ROIS)} or a positive side length in m")
+        c = np.asarray(self.roi_center, dtype=float)
+        if c.shape != (2,) or not np.all(np.isfinite(c)):
+            raise ValueError(f"ExploreConfig.roi_center={self.roi_center!r}: expected two finite numbers (x, y) in m")
 
     @property
     def roi_side(self) -> float:
@@ -415,7 +422,11 @@ class ScoutExploreEnv(gym.Env):
     def step(self, action):
         if self.decision.done:
             raise RuntimeError(f"episode is over ({self.decision.reason}); call reset()")
-        k = int(action)
+        a = np.asarray(action)
+        if a.shape != () or not np.issubdtype(a.dtype, np.integer):
+            raise ValueError(f"action {action!r}: expected one integer in 0..{self.action_space.n - 1} "
+                             f"(the index of a candidate target)")
+        k = int(a)
         if not 0 <= k < self.action_space.n:
             raise ValueError(f"action {action!r} out of range: expected 0..{self.action_space.n - 1}")
         cand = self.decision.candidates

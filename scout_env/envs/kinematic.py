@@ -11,7 +11,8 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from scout_env.envs.locomotion import COMMAND_HIGH, COMMAND_LOW, OBS_DIM, LocomotionConfig, check_command
+from scout_env.envs.locomotion import (COMMAND_HIGH, COMMAND_LOW, OBS_DIM, LocomotionConfig, check_command,
+                                      reset_pose_option)
 from scout_env.scene import asset_path, resolve_gravity
 from scout_env.sensors import DepthSensor
 
@@ -43,7 +44,8 @@ class KinematicScoutTestDouble(gym.Env):
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
-        self.pose = np.array((options or {}).get("pose", (0.0, 0.0, 0.0)), dtype=np.float64)
+        pose = reset_pose_option(options)
+        self.pose = np.array(pose if pose is not None else (0.0, 0.0, 0.0), dtype=np.float64)
         self.time, self._k = 0.0, 0
         return np.zeros(OBS_DIM, np.float32), self._info(np.zeros(3), 0.0, True)
 

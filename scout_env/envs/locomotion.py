@@ -20,7 +20,11 @@ from scout_env.locomotion.spec import COMMAND_HIGH, COMMAND_LOW
 from scout_env.scene import build_model, resolve_gravity
 from scout_env.sensors import DepthSensor, DepthSensorConfig, ProprioSensors
 from scout_env.sensors.proprio import LEGS
+from scout_env.validation import check_numbers
 
+# The env's own observation: raw sensor read-outs (52). The policy's observation is another vector (48:
+# scaled, joint positions relative to the home pose, last action; scout_env.locomotion.spec.OBS_LAYOUT),
+# which the controller builds from the MuJoCo state itself.
 OBS_LAYOUT = {  # name -> (start, stop) in the flat observation vector
     "gyro": (0, 3), "accelerometer": (3, 6), "projected_gravity": (6, 9), "joint_pos": (9, 21),
     "joint_vel": (21, 33), "joint_torque": (33, 45), "foot_contact": (45, 49), "command": (49, 52),
@@ -43,6 +47,19 @@ class LocomotionConfig:
     spawn_max_slope_deg: float = 12.0  # random resets avoid steep ground and rocks
     depth: DepthSensorConfig = field(default_factory=DepthSensorConfig)
 
+    def __post_init__(self):
+        check_numbers(self, positive=("control_dt", "spawn_radius"), non_negative=("spawn_clearance",))
+        for name, hi in (("fall_tilt_deg", 180.0), ("spawn_max_slope_deg", 90.0)):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and 0 < v <= hi):
+                raise ValueError(f"LocomotionConfig.{name}={v!r}: must be in (0, {hi}] deg")
+        ratio = 1.0 / (self.depth.rate_hz * self.control_dt)  # control steps per depth frame
+        if ratio < 1 - 1e-6 or abs(ratio - round(ratio)) > 1e-6:
+            rates = ", ".join(f"{1.0 / (k * self.control_dt):g}" for k in (1, 2, 4, 5, 10))
+            raise ValueError(f"DepthSensorConfig.rate_hz={self.depth.rate_hz!r}: a depth frame comes every k-th "
+                             f"control step of {self.control_dt} s, so the rate must be {1 / self.control_dt:g} Hz / k "
+                             f"(e.g. {rates} Hz)")
+
 
 # check_command's tolerant default limits, as Python floats of numpy's arithmetic on the limit arrays
 _DEFAULT_BOUNDS = ((COMMAND_LOW - 1e-6).tolist(), (COMMAND_HIGH + 1e-6).tolist())
@@ -50,21 +67,22 @@ _DEFAULT_BOUNDS = ((COMMAND_LOW - 1e-6).tolist(), (COMMAND_HIGH + 1e-6).tolist()
 
 def check_command(command, low=COMMAND_LOW, high=COMMAND_HIGH) -> np.ndarray:
     """Validate a (vx, vy, wz) command; raise ValueError naming the bad value and the limits."""
-    c = np.asarray(command, dtype=np.float64).reshape(-1)
+    c = np.asarray(command, dtype=np.float64)
     if c.shape != (3,):
-        raise ValueError(f"command {command!r}: expected 3 values (vx, vy, wz)")
+        raise ValueError(f"command {command!r}: expected shape (3,) = (vx, vy, wz), got shape {c.shape}")
     if low is COMMAND_LOW and high is COMMAND_HIGH:  # every control step: one test in Python floats
         (vx, vy, wz), (lx, ly, lw), (hx, hy, hw) = c.tolist(), *_DEFAULT_BOUNDS
         if lx <= vx <= hx and ly <= vy <= hy and lw <= wz <= hw:  # False for NaN and inf as well
             return c
+    lo, hi = [float(f"{v:.6g}") for v in np.asarray(low)], [float(f"{v:.6g}") for v in np.asarray(high)]  # no float32 digits
     if not np.all(np.isfinite(c)):
-        raise ValueError(f"command {c.tolist()} contains NaN/inf; limits are low={low.tolist()} high={high.tolist()}")
+        raise ValueError(f"command {c.tolist()} contains NaN/inf; limits are low={lo} high={hi}")
     bad = (c < low - 1e-6) | (c > high + 1e-6)
     if bad.any():
         names = np.array(["vx", "vy", "wz"])[bad]
         raise ValueError(f"command {c.tolist()} out of range for {names.tolist()}: "
-                         f"allowed vx in [{low[0]}, {high[0]}] m/s, vy in [{low[1]}, {high[1]}] m/s, "
-                         f"wz in [{low[2]}, {high[2]}] rad/s")
+                         f"allowed vx in [{lo[0]}, {hi[0]}] m/s, vy in [{lo[1]}, {hi[1]}] m/s, "
+                         f"wz in [{lo[2]}, {hi[2]}] rad/s")
     return c
 
 
@@ -76,7 +94,7 @@ def make_controller(controller, gravity: float):
     if controller == "stance":
         return pol.StanceController()
     if controller == "policy":
-        return pol.load_policy(gravity="earth" if gravity > 5.0 else "moon")
+        return pol.load_policy(gravity=pol.shipped_policy_for(gravity))
     raise ValueError(f"controller={controller!r}: expected 'policy', 'stance' or a controller object")
 
 
@@ -106,6 +124,23 @@ def fall_reason(model, data, body_geoms: np.ndarray,
     return None
 
 
+def reset_pose_option(options) -> tuple[float, float, float] | None:
+    """The (x, y, yaw) of reset's `options["pose"]`, or None without one; ValueError names a bad entry."""
+    options = {} if options is None else options
+    unknown = sorted(set(options) - {"pose"})
+    if unknown:
+        raise ValueError(f"reset options {unknown} not understood: the only option is 'pose' = (x, y, yaw)")
+    if options.get("pose") is None:
+        return None
+    try:
+        pose = np.asarray(options["pose"], dtype=np.float64)
+    except (TypeError, ValueError):
+        pose = None
+    if pose is None or pose.shape != (3,) or not np.all(np.isfinite(pose)):
+        raise ValueError(f"reset options['pose']={options['pose']!r}: expected three finite numbers (x [m], y [m], yaw [rad])")
+    return tuple(pose.tolist())
+
+
 def yaw_of(quat_wxyz: np.ndarray) -> float:
     w, x, y, z = np.asarray(quat_wxyz, dtype=np.float64).tolist()  # Python floats: same arithmetic, less overhead
     return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
@@ -129,13 +164,17 @@ class ScoutLocomotionEnv(gym.Env):
             raise ValueError(f"control_dt={config.control_dt} is not a multiple of the physics dt {self.model.opt.timestep}")
         self.n_substeps = int(round(n_sub))
         self.controller = make_controller(controller, self.gravity)
+        trained_dt = (getattr(self.controller, "card", None) or {}).get("control_dt")
+        if trained_dt is not None and abs(float(trained_dt) - config.control_dt) > 1e-9:
+            raise ValueError(f"LocomotionConfig.control_dt={config.control_dt} but the policy was trained at "
+                             f"control_dt={trained_dt} s; a policy runs at the rate it was trained for")
         self.proprio = ProprioSensors(self.model)
         self.depth = DepthSensor(self.terrain, config.depth)
         self.sensor_noise = sensor_noise
         self._cam = self.model.site("depth_camera").id
         self._feet = np.array([self.model.site(f"{leg}_foot").id for leg in LEGS])
         self._fall_geoms = fall_geom_ids(self.model, config.fall_contact_geoms)
-        self._depth_every = max(1, int(round(1.0 / (config.depth.rate_hz * config.control_dt))))
+        self._depth_every = int(round(1.0 / (config.depth.rate_hz * config.control_dt)))  # checked by the config
         self.mass = float(self.model.body_subtreemass[1])
         self.home_qpos = self.model.key("home").qpos.copy()
         self.action_space = gym.spaces.Box(COMMAND_LOW, COMMAND_HIGH, dtype=np.float32)
@@ -162,10 +201,11 @@ class ScoutLocomotionEnv(gym.Env):
         raise RuntimeError("no flat, rock-free spawn pose found near the DEM centre")
 
     def reset(self, *, seed=None, options=None):
+        """options: {"pose": (x, y, yaw)} to start there; without it a random flat, rock-free pose."""
         super().reset(seed=seed)
-        options = options or {}
+        pose = reset_pose_option(options)
         mujoco.mj_resetData(self.model, self.data)
-        self._place(*(options.get("pose") or self._random_pose()))
+        self._place(*(pose if pose is not None else self._random_pose()))
         self._command = np.zeros(3)
         self._step_count = 0
         r = self.proprio.read(self.data)
@@ -176,6 +216,7 @@ class ScoutLocomotionEnv(gym.Env):
 
         Not a reset: the episode (and anything mapped on top of it) goes on; the caller counts the fall.
         """
+        pose = reset_pose_option({"pose": pose})
         t = self.data.time
         mujoco.mj_resetData(self.model, self.data)
         self.data.time = t
@@ -236,7 +277,11 @@ class ScoutLocomotionEnv(gym.Env):
         v_body = self._base_velocity_yaw_frame() if v_body is None else v_body
         (vx, vy), (cx, cy, cw) = v_body[:2].tolist(), self._command.tolist()
         err_v = (vx - cx) * (vx - cx) + (vy - cy) * (vy - cy)
-        ew = float(self.data.qvel[5]) - cw
+        # yaw rate = world z of the angular velocity (free-joint qvel[3:6] is in the body frame), as in
+        # spec.tracking_velocity, which the trainer and eval.tracking use
+        r2 = self.data.xmat[1, 6:9].tolist()
+        wx, wy, wz = self.data.qvel[3:6].tolist()
+        ew = r2[0] * wx + r2[1] * wy + r2[2] * wz - cw
         return float(np.exp(-err_v / 0.25) + 0.5 * np.exp(-ew ** 2 / 0.25))  # ** as before: C pow, not x * x
 
     def _base_velocity_yaw_frame(self, yaw: float | None = None) -> np.ndarray:

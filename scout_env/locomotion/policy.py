@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from scout_env.locomotion import spec
+from scout_env.scene import GRAVITY
 
 POLICY_DIR = Path(__file__).resolve().parent.parent.parent / "policies"
 SHIPPED = {"moon": "go2_moon.pt", "earth": "go2_earth.pt"}
@@ -226,14 +227,41 @@ def _linear_sizes(state_dict) -> tuple[int, int]:
     return int(weights[0].shape[1]), int(weights[-1].shape[0])
 
 
-def load_policy(path: str | Path | None = None, gravity: str = "moon", backend: str = "auto") -> PolicyController:
+def shipped_policy_for(gravity: float, tol: float = 0.05) -> str:
+    """'moon' | 'earth': the shipped policy trained for this gravity magnitude (m/s^2), within `tol`."""
+    for name, g in GRAVITY.items():
+        if abs(gravity - g) <= tol:
+            return name
+    raise ValueError(f"gravity {gravity!r} m/s^2 matches no shipped policy ("
+                     + ", ".join(f"{k} {v}" for k, v in GRAVITY.items())
+                     + "); pass controller=load_policy(PATH) with a policy trained for it")
+
+
+def _check_gravity(card: dict, gravity: str | None, path) -> None:
+    """Raise when the caller's gravity and the one the policy was trained for (its card) disagree."""
+    trained = card.get("gravity")
+    if gravity is None or trained is None:
+        return
+    if gravity not in GRAVITY:
+        raise ValueError(f"gravity={gravity!r}: expected one of {sorted(GRAVITY)}")
+    if trained != gravity:
+        raise ValueError(f"{path} was trained for gravity={trained!r} but gravity={gravity!r} was asked for; "
+                         f"pass gravity={trained!r} (or gravity=None to skip this check on purpose)")
+
+
+def load_policy(path: str | Path | None = None, gravity: str | None = "moon", backend: str = "auto") -> PolicyController:
     """PolicyController from a TorchScript actor (default: the shipped policy for `gravity`).
 
     `backend`: how the MLP runs (see PolicyController); the TorchScript file is the artifact either way.
+    With a `path`, `gravity` is checked against the gravity in the policy's card (ValueError if they differ;
+    None skips the check, e.g. to run a lunar policy under Earth gravity on purpose).
 
     Also accepts a training checkpoint (`train.locomotion`'s model.pt). Raises PolicySizeError when
-    its observation or action size differs from the spec, FileNotFoundError when the file is missing.
+    its observation or action size differs from the spec, FileNotFoundError when the file is missing,
+    ValueError for a file that is neither (e.g. the `.onnx` or `.json` beside a shipped policy).
     """
+    import pickle
+
     import torch
     if path is None:
         if gravity not in SHIPPED:
@@ -242,19 +270,27 @@ def load_policy(path: str | Path | None = None, gravity: str = "moon", backend: 
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"policy file {path} not found (shipped policies live in {POLICY_DIR})")
+    not_a_policy = ValueError(f"{path}: neither a TorchScript actor nor a train.locomotion checkpoint "
+                              f"(the .pt files; .onnx and .json are for other runtimes and the model card)")
     try:
         extra = {"model_card.json": ""}
         actor = torch.jit.load(str(path), map_location="cpu", _extra_files=extra)
         card = json.loads(extra["model_card.json"]) if extra["model_card.json"] else {}
         check_sizes(*_linear_sizes(actor.state_dict()), source=str(path))
+        _check_gravity(card, gravity, path)
         actor.eval()
         return PolicyController(actor, card, backend)
     except RuntimeError as e:
         if "constants.pkl" not in str(e) and "archive" not in str(e).lower() and "PytorchStreamReader" not in str(e):
             raise
-    ckpt = torch.load(str(path), map_location="cpu", weights_only=False)
-    if "actor_state_dict" not in ckpt:
-        raise ValueError(f"{path}: neither a TorchScript actor nor a train.locomotion checkpoint")
+    try:
+        ckpt = torch.load(str(path), map_location="cpu", weights_only=False)
+    except (pickle.UnpicklingError, EOFError) as e:
+        raise not_a_policy from e
+    if not isinstance(ckpt, dict) or "actor_state_dict" not in ckpt:
+        raise not_a_policy
     check_sizes(*_linear_sizes(ckpt["actor_state_dict"]), source=str(path))
+    infos = ckpt.get("infos") or {}
+    _check_gravity(infos, gravity, path)
     from train.export import actor_from_checkpoint  # training-side helper, only needed for raw checkpoints
-    return PolicyController(actor_from_checkpoint(ckpt), ckpt.get("infos") or {}, backend)
+    return PolicyController(actor_from_checkpoint(ckpt), infos, backend)

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from scout_env.validation import check_numbers
+
 from .gait_margin import GaitMarginReference
 
 
@@ -154,10 +156,7 @@ class FusionConfig:
     beta_minus: float = 1.0  # worst case (T_p = 0) lowers T_c by 0.75
 
     def __post_init__(self):
-        if not 0.0 <= self.t_p0 <= 1.0:
-            raise ValueError(f"t_p0 must be in [0, 1], got {self.t_p0}")
-        if not (self.beta_plus >= 0 and self.beta_minus >= 0):
-            raise ValueError(f"beta_plus, beta_minus must be >= 0, got {self.beta_plus}, {self.beta_minus}")
+        check_numbers(self, unit_interval=("t_p0",), non_negative=("beta_plus", "beta_minus"))
 
 
 @dataclass(frozen=True)
@@ -170,3 +169,6 @@ class MappingConfig:
     fusion: FusionConfig = field(default_factory=FusionConfig)
     # Paper III-C: every layer of the global gridmap at 0.1 m.
     global_resolution: float = 0.1
+
+    def __post_init__(self):
+        check_numbers(self, positive=("global_resolution",))

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
+from scout_env.validation import check_numbers
+
 from .config import MappingConfig
 from .elevation import quat_wxyz_to_matrix
 from .global_map import GlobalGridMap
@@ -27,8 +29,7 @@ class PoseNoiseConfig:
     drift_per_m: float = 0.0    # odometry-like drift: m of error per m travelled, in a random fixed direction
 
     def __post_init__(self):
-        if not (self.std_m >= 0 and self.drift_per_m >= 0):
-            raise ValueError(f"PoseNoiseConfig(std_m={self.std_m}, drift_per_m={self.drift_per_m}): both must be >= 0")
+        check_numbers(self, non_negative=("std_m", "drift_per_m"))
 
 
 class PoseEstimateWrapper(gym.Wrapper):

@@ -5,6 +5,8 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from scout_env.validation import check_integers
+
 from .costs import PathCost
 
 # Velocity command box accepted by the locomotion policy (project contract).
@@ -112,6 +114,7 @@ class NavigationConfig:
                 raise ValueError(f"{f.name} must be finite and > 0, got {v!r}")
             if f.name in nonneg and not (np.isfinite(v) and v >= 0):
                 raise ValueError(f"{f.name} must be finite and >= 0, got {v!r}")
+        check_integers(self, {"path_smoothing_window": 1, "max_recoveries": 0})
         if not self.v_max <= VX_LIMITS[1]:
             raise ValueError(f"v_max must be <= {VX_LIMITS[1]} m/s (policy limit), got {self.v_max!r}")
         if not self.wz_max <= WZ_LIMITS[1]:

@@ -11,6 +11,8 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from scout_env.validation import check_numbers
+
 
 @dataclass(frozen=True)
 class DepthSensorConfig:
@@ -53,12 +55,9 @@ class DepthSensorConfig:
             v = getattr(self, name)
             if not lo < v <= hi:
                 raise ValueError(f"DepthSensorConfig.{name}={v!r}: must be in ({lo}, {hi}]")
+        check_numbers(self, positive=("rate_hz", "max_range"), non_negative=("min_range", "noise_sigma0", "noise_k"))
         if not 0.0 <= self.min_range < self.max_range:
             raise ValueError(f"DepthSensorConfig range [{self.min_range}, {self.max_range}]: need 0 <= min_range < max_range")
-        if not self.rate_hz > 0:
-            raise ValueError(f"DepthSensorConfig.rate_hz={self.rate_hz!r}: must be > 0")
-        if self.noise_sigma0 < 0 or self.noise_k < 0:
-            raise ValueError(f"DepthSensorConfig noise ({self.noise_sigma0}, {self.noise_k}): must be >= 0")
         if self.pattern not in ("grid", "ground", "grid+far"):
             raise ValueError(f"DepthSensorConfig.pattern={self.pattern!r}: expected 'grid', 'ground' or 'grid+far'")
         if not (self.ground_spacing_m > 0 and self.mount_height_m > 0 and 0 < self.mount_pitch_deg < 90):
