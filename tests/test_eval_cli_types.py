@@ -36,7 +36,8 @@ def test_rejects_and_names_the_value(parse, text, message):
 
 @pytest.mark.parametrize("parse_args, argv, message", [
     (tracking.parse_args, ["--seed", "0", "--duration", "nan", "--json", "x"], "'nan' is not finite"),
-    (tracking.parse_args, ["--seed", "0", "--duration", "10", "--json", "x", "--hold", "0"], "'0' must be > 0.0"),
+    (tracking.parse_args, ["--seed", "0", "--duration", "10", "--json", "x", "--hold", "0"], "'0' must be >= 0.02"),
+    (tracking.parse_args, ["--seed", "0", "--duration", "0.01", "--json", "x"], "'0.01' must be >= 0.02"),
     (tracking.parse_args, ["--seed", "-3", "--duration", "10", "--json", "x"], "'-3' must be >= 0 (terrain seed)"),
     (slope_envelope.parse_args, ["--json", "x", "--slopes", "60"], "'60' must be < 60.0 (plane slope, deg)"),
     (slope_envelope.parse_args, ["--json", "x", "--commands", "0,0,2"], "outside the policy's range"),
