@@ -23,7 +23,6 @@ import mujoco
 import numpy as np
 
 from eval.cli import existing_file, number
-from eval.outputs import json_clean
 from scout_env.envs.locomotion import fall_geom_ids, fall_reason
 from scout_env.locomotion import spec
 from scout_env.scene import build_model, resolve_gravity
@@ -312,6 +311,7 @@ def main(argv=None) -> int:
         out["obstacles"] = run_obstacles(ctrl, g)
     out["wall_s"] = time.time() - t0
     a.json.parent.mkdir(parents=True, exist_ok=True)
+    from eval.outputs import json_clean  # matplotlib / scipy.stats behind it: only when writing
     a.json.write_text(json.dumps(json_clean(out), indent=1, allow_nan=False))
     print(json.dumps({k: out[k] for k in ("mean_abs_err_v", "mean_abs_err_wz", "falls", "cot", "wall_s")}))
     return 0

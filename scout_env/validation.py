@@ -8,6 +8,8 @@ from __future__ import annotations
 import math
 import numbers
 
+import numpy as np
+
 
 def _is_real(v) -> bool:
     return isinstance(v, numbers.Real) and not isinstance(v, bool)
@@ -49,5 +51,5 @@ def check_bools(config, *names: str) -> None:
     """Raise ValueError unless each named field is a bool (a string 'no' would read as True)."""
     for name in names:
         v = getattr(config, name)
-        if not isinstance(v, bool):
+        if not isinstance(v, (bool, np.bool_)):
             raise ValueError(f"{type(config).__name__}.{name}={v!r}: must be True or False")

@@ -172,3 +172,11 @@ def test_env_reward_yaw_rate_is_the_world_frame_one_as_in_training(terrain):
     assert wz_world == pytest.approx(np.cos(pitch))
     env.unwrapped._command = np.array([0.0, 0.0, wz_world])
     assert env._reward() == pytest.approx(1.5)  # both kernels at their maximum: 1 + 0.5
+
+
+def test_locomotion_config_names_the_field_for_non_numbers():
+    from scout_env.envs.locomotion import LocomotionConfig
+    with pytest.raises(ValueError, match="fall_tilt_deg='60'"):
+        LocomotionConfig(fall_tilt_deg="60")
+    with pytest.raises(ValueError, match="control_dt=0.03"):
+        LocomotionConfig(control_dt=0.03)  # 5 Hz depth is not every k-th step of 0.03 s

@@ -426,3 +426,9 @@ def test_a_skipped_re_navigation_says_so():
         assert (s["renav_targets"], s["renav_skipped"]) == (0, "no target was reached in exploration")
     else:
         assert s["renav_targets"] == s["explore_status"]["reached"] + 1 and s["renav_skipped"] == ""
+
+
+def test_explore_reset_rejects_unknown_options(terrain):
+    env = make(terrain)
+    with pytest.raises(ValueError, match="not understood"):
+        env.reset(seed=0, options={"poze": (0.0, 0.0, 0.0)})

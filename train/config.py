@@ -8,6 +8,7 @@ positive-only reward clipping, action scale 0.25).
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import asdict, dataclass, field, fields
 
 from train.terrain_tiles import CurriculumTerrainConfig
@@ -79,7 +80,7 @@ class RewardConfig:
     def __post_init__(self):
         for f in fields(self):
             v = getattr(self, f.name)
-            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)):
+            if not (isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)):
                 raise ValueError(f"RewardConfig.{f.name}={v!r}: must be a finite number")
         for name in ("tracking_sigma", "base_height_target"):  # exp(-e^2 / sigma): sigma 0 gives NaN rewards
             if not getattr(self, name) > 0:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import pickle
 import subprocess
 from pathlib import Path
 
@@ -96,7 +97,7 @@ def export_policy(ckpt_path: Path, out_stem: Path, extra: dict | None = None) ->
     """Write out_stem.pt (TorchScript, card embedded), out_stem.onnx and out_stem.json; return the card."""
     try:
         ckpt = torch.load(str(ckpt_path), map_location="cpu", weights_only=False)
-    except Exception as e:  # a TorchScript archive or a non-torch file: not a training checkpoint
+    except (RuntimeError, pickle.UnpicklingError, EOFError) as e:  # not a torch file / a TorchScript archive
         raise ValueError(f"{ckpt_path}: not a train.locomotion checkpoint (model.pt with an actor_state_dict); "
                          f"an exported policy cannot be exported again") from e
     if not isinstance(ckpt, dict) or "actor_state_dict" not in ckpt:

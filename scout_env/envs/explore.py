@@ -21,6 +21,7 @@ import numpy as np
 from scout_env.exploration import ROIS, ExplorationConfig, FrontierExplorer, RegionOfInterest
 from scout_env.mapping import MappingConfig, cost_from_traversability, quat_wxyz_to_matrix
 from scout_env.mapping.wrappers import PoseNoiseConfig, mapping_stack
+from scout_env.envs.locomotion import reset_pose_option
 from scout_env.navigation import Navigator, NavigationConfig, world_to_cell
 from scout_env.validation import check_integers, check_numbers
 
@@ -376,8 +377,8 @@ class ScoutExploreEnv(gym.Env):
     # --- gym API -----------------------------------------------------------------------------
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
-        options = options or {}
-        self._obs_low, self._info = self.stack.reset(seed=seed, options={"pose": options.get("pose", self.start_pose)})
+        pose = reset_pose_option(options)  # ValueError for anything but {"pose": (x, y, yaw)}
+        self._obs_low, self._info = self.stack.reset(seed=seed, options={"pose": pose if pose is not None else self.start_pose})
         if self.recorder is not None:
             self.recorder(self._info, STAGES["approach"])
         self.n_clipped_commands = 0

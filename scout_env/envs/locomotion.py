@@ -48,17 +48,18 @@ class LocomotionConfig:
     depth: DepthSensorConfig = field(default_factory=DepthSensorConfig)
 
     def __post_init__(self):
-        check_numbers(self, positive=("control_dt", "spawn_radius"), non_negative=("spawn_clearance",))
+        check_numbers(self, positive=("control_dt", "spawn_radius", "fall_tilt_deg", "spawn_max_slope_deg"),
+                      non_negative=("spawn_clearance",))
         for name, hi in (("fall_tilt_deg", 180.0), ("spawn_max_slope_deg", 90.0)):
             v = getattr(self, name)
-            if not (np.isfinite(v) and 0 < v <= hi):
+            if not v <= hi:
                 raise ValueError(f"LocomotionConfig.{name}={v!r}: must be in (0, {hi}] deg")
         ratio = 1.0 / (self.depth.rate_hz * self.control_dt)  # control steps per depth frame
         if ratio < 1 - 1e-6 or abs(ratio - round(ratio)) > 1e-6:
             rates = ", ".join(f"{1.0 / (k * self.control_dt):g}" for k in (1, 2, 4, 5, 10))
-            raise ValueError(f"DepthSensorConfig.rate_hz={self.depth.rate_hz!r}: a depth frame comes every k-th "
-                             f"control step of {self.control_dt} s, so the rate must be {1 / self.control_dt:g} Hz / k "
-                             f"(e.g. {rates} Hz)")
+            raise ValueError(f"LocomotionConfig.depth.rate_hz={self.depth.rate_hz!r} with control_dt={self.control_dt!r}: "
+                             f"a depth frame comes every k-th control step, so the rate must be "
+                             f"{1 / self.control_dt:g} Hz / k (e.g. {rates} Hz)")
 
 
 # check_command's tolerant default limits, as Python floats of numpy's arithmetic on the limit arrays
