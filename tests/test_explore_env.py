@@ -432,3 +432,13 @@ def test_explore_reset_rejects_unknown_options(terrain):
     env = make(terrain)
     with pytest.raises(ValueError, match="not understood"):
         env.reset(seed=0, options={"poze": (0.0, 0.0, 0.0)})
+
+
+def test_exploration_stops_at_its_time_budget_not_a_step_later():
+    budget = 30.0
+    res = run_mission(MissionConfig(roi="A", seed=2, time_budget_s=budget, renavigate=False,
+                                    explore=ExploreConfig(roi_center=(0.0, 0.0))),
+                      progress=False, base_env=KinematicScoutTestDouble(generate_terrain(2, TerrainConfig(size=30.0))))
+    s = res.summary
+    assert s["stop_reason"] == "time_budget"
+    assert budget - 1.0 <= s["time_s"] <= budget + 0.2  # the last step is cut at the budget (one control period)

@@ -437,7 +437,10 @@ class ScoutExploreEnv(gym.Env):
             result = DriveResult("failed", f"invalid action {k}: valid candidates are {valid}", 0.0, 0.0, 0.0, 0.0)
         else:
             target = cand.xy[k].copy()
-            result = self.drive(target, "explore", time_limit_s=self.config.step_time_limit_s,
+            # a step never runs past the exploration budget (paper III-C: 1200 s); before session 13 the last
+            # step could overrun it by up to step_time_limit_s
+            left = self.config.exploration.time_budget_s - (self._info["sim_time"] - self.explorer.t_start)
+            result = self.drive(target, "explore", time_limit_s=min(self.config.step_time_limit_s, max(left, 0.0)),
                                 goal_tolerance=self.config.target_tolerance_m, until=lambda info: self._unknown_near(target) < self.config.exploration.min_info_gain_m2)
             self.targets.append(target)
             self.target_times.append(self._info["sim_time"])
