@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from scout_env.envs.explore import STAGES, ExploreConfig, ScoutExploreEnv
+from scout_env.envs.explore import STAGES, ExploreConfig, ScoutExploreEnv, check_roi
+from scout_env.scene import GRAVITY
 from scout_env.validation import check_bools, check_choice, check_integers, check_numbers
 
 RENAV_COSTS = ("combined", "geometric")
@@ -48,19 +49,15 @@ class MissionConfig:
     explore: ExploreConfig = field(default_factory=ExploreConfig)  # everything else (RoI centre, mapping, ...)
 
     def __post_init__(self):
-        try:  # the roi rule is ExploreConfig's (a paper RoI name or a side length in m)
-            dataclasses.replace(self.explore, roi=self.roi)
-        except ValueError as e:
-            raise ValueError(str(e).replace("ExploreConfig.roi", "MissionConfig.roi")) from None
-        check_choice(self, "gravity", ("moon", "earth"))
+        check_roi("MissionConfig", self.roi)
+        check_choice(self, "gravity", tuple(GRAVITY))
         check_integers(self, {"seed": 0, "max_rescues": 0})
         check_numbers(self, non_negative=("pose_noise_std", "pose_drift_per_m"))
         check_bools(self, "renavigate")
         if self.policy_path is not None and not Path(self.policy_path).is_file():
             raise ValueError(f"MissionConfig.policy_path={self.policy_path!r}: no such file")
         self._check_explore_overrides()
-        if self.renav_cost not in RENAV_COSTS:
-            raise ValueError(f"renav_cost={self.renav_cost!r}: expected one of {RENAV_COSTS}")
+        check_choice(self, "renav_cost", RENAV_COSTS)
         if not 0 < self.v_max <= 0.8:
             raise ValueError(f"v_max={self.v_max!r}: must be in (0, 0.8] m/s (the policy's vx limit)")
         if not self.time_budget_s > 0:
@@ -68,8 +65,7 @@ class MissionConfig:
         w = self.renav_wz_max
         if w is not None and not (np.isfinite(w) and 0 < w <= 1.0):
             raise ValueError(f"renav_wz_max={w!r}: must be None or in (0, 1.0] rad/s (the policy's wz limit)")
-        if self.stability_reference not in STABILITY_REFERENCES:
-            raise ValueError(f"stability_reference={self.stability_reference!r}: expected one of {STABILITY_REFERENCES}")
+        check_choice(self, "stability_reference", STABILITY_REFERENCES)
 
     def _check_explore_overrides(self) -> None:
         """explore_config() sets these ExploreConfig fields from the mission's own; a different value set on

@@ -7,10 +7,9 @@ positive-only reward clipping, action scale 0.25).
 """
 from __future__ import annotations
 
-import math
-import numbers
 from dataclasses import asdict, dataclass, field, fields
 
+from scout_env.validation import check_numbers
 from train.terrain_tiles import CurriculumTerrainConfig
 
 GRAVITY = {"moon": 1.62, "earth": 9.81}  # m/s^2 (paper III-A: lunar gravity)
@@ -78,16 +77,10 @@ class RewardConfig:
     termination: float = -1.0        # added after clipping, not dt-scaled: one-off penalty for a fall
 
     def __post_init__(self):
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if not (isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)):
-                raise ValueError(f"RewardConfig.{f.name}={v!r}: must be a finite number")
-        for name in ("tracking_sigma", "base_height_target"):  # exp(-e^2 / sigma): sigma 0 gives NaN rewards
-            if not getattr(self, name) > 0:
-                raise ValueError(f"RewardConfig.{name}={getattr(self, name)!r}: must be > 0")
-        for name in ("air_time_target", "feet_clearance_target"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"RewardConfig.{name}={getattr(self, name)!r}: must be >= 0")
+        positive = ("tracking_sigma", "base_height_target")  # exp(-e^2 / sigma): sigma 0 gives NaN rewards
+        non_negative = ("air_time_target", "feet_clearance_target")
+        check_numbers(self, positive=positive, non_negative=non_negative,
+                      finite=[f.name for f in fields(self) if f.name not in positive + non_negative])
 
 
 @dataclass(frozen=True)

@@ -95,14 +95,14 @@ def export_paths(out_stem: Path) -> dict[str, Path]:
 
 def export_policy(ckpt_path: Path, out_stem: Path, extra: dict | None = None) -> dict:
     """Write out_stem.pt (TorchScript, card embedded), out_stem.onnx and out_stem.json; return the card."""
+    not_a_checkpoint = ValueError(f"{ckpt_path}: not a train.locomotion checkpoint (model.pt with an "
+                                  f"actor_state_dict); an exported policy cannot be exported again")
     try:
         ckpt = torch.load(str(ckpt_path), map_location="cpu", weights_only=False)
     except (RuntimeError, pickle.UnpicklingError, EOFError) as e:  # not a torch file / a TorchScript archive
-        raise ValueError(f"{ckpt_path}: not a train.locomotion checkpoint (model.pt with an actor_state_dict); "
-                         f"an exported policy cannot be exported again") from e
+        raise not_a_checkpoint from e
     if not isinstance(ckpt, dict) or "actor_state_dict" not in ckpt:
-        raise ValueError(f"{ckpt_path}: not a train.locomotion checkpoint (no actor_state_dict; "
-                         f"an exported policy cannot be exported again)")
+        raise not_a_checkpoint
     actor = actor_from_checkpoint(ckpt)
     card = model_card(ckpt, extra)
     out_stem.parent.mkdir(parents=True, exist_ok=True)

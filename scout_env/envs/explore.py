@@ -13,6 +13,7 @@ is reached (and on a fall), and is truncated at the exploration time budget (120
 from __future__ import annotations
 
 import collections
+import numbers
 from dataclasses import dataclass, field
 
 import gymnasium as gym
@@ -56,6 +57,15 @@ def fall_record(t: float, stage: str, pose, commands, terrain=None) -> dict:
             rec["slope_deg"] = round(float(slope[0]), 1)
             rec["slope_body_max_deg"] = round(float(slope.max()), 1)
     return rec
+
+
+def check_roi(owner: str, roi) -> None:
+    """A paper RoI name (A, B, C) or a positive side length in m; ValueError naming `owner`.roi otherwise."""
+    if isinstance(roi, str):
+        if roi not in ROIS:
+            raise ValueError(f"{owner}.roi={roi!r}: expected one of {sorted(ROIS)} or a side length in metres")
+    elif not (isinstance(roi, numbers.Real) and not isinstance(roi, bool) and np.isfinite(roi) and roi > 0):
+        raise ValueError(f"{owner}.roi={roi!r}: expected one of {sorted(ROIS)} or a positive side length in m")
 
 
 @dataclass(frozen=True)
@@ -118,24 +128,14 @@ class ExploreConfig:
                                       "controller_rate_hz"),
                       non_negative=("approach_margin_m", "trap_blacklist_radius_m", "trap_rescue_min_distance_m",
                                     "fall_keepout_radius_m", "hard_going_radius_m", "reward_cost_per_s"))
-        roi = self.roi
-        if isinstance(roi, str):
-            if roi not in ROIS:
-                raise ValueError(f"ExploreConfig.roi={roi!r}: expected one of {sorted(ROIS)} or a side length in metres")
-        elif not (isinstance(roi, (int, float, np.integer, np.floating)) and not isinstance(roi, bool)
-                  and np.isfinite(roi) and roi > 0):
-            raise ValueError(f"ExploreConfig.roi={roi!r}: expected one of {sorted(ROIS)} or a positive side length in m")
+        check_roi("ExploreConfig", self.roi)
         c = np.asarray(self.roi_center, dtype=float)
         if c.shape != (2,) or not np.all(np.isfinite(c)):
             raise ValueError(f"ExploreConfig.roi_center={self.roi_center!r}: expected two finite numbers (x, y) in m")
 
     @property
     def roi_side(self) -> float:
-        if isinstance(self.roi, str):
-            if self.roi not in ROIS:
-                raise ValueError(f"roi={self.roi!r}: expected one of {sorted(ROIS)} or a side length in metres")
-            return ROIS[self.roi]
-        return float(self.roi)
+        return ROIS[self.roi] if isinstance(self.roi, str) else float(self.roi)  # checked in __post_init__
 
 
 @dataclass

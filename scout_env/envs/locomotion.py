@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 
 # Command limits of the learned policy (issue #3): one source of truth with the trainer.
-from scout_env.locomotion.spec import COMMAND_HIGH, COMMAND_LOW
+from scout_env.locomotion.spec import COMMAND_HIGH, COMMAND_LOW, as_written
 from scout_env.scene import build_model, resolve_gravity
 from scout_env.sensors import DepthSensor, DepthSensorConfig, ProprioSensors
 from scout_env.sensors.proprio import LEGS
@@ -75,7 +75,7 @@ def check_command(command, low=COMMAND_LOW, high=COMMAND_HIGH) -> np.ndarray:
         (vx, vy, wz), (lx, ly, lw), (hx, hy, hw) = c.tolist(), *_DEFAULT_BOUNDS
         if lx <= vx <= hx and ly <= vy <= hy and lw <= wz <= hw:  # False for NaN and inf as well
             return c
-    lo, hi = [float(f"{v:.6g}") for v in np.asarray(low)], [float(f"{v:.6g}") for v in np.asarray(high)]  # no float32 digits
+    lo, hi = as_written(low), as_written(high)  # no float32 digits in the message
     if not np.all(np.isfinite(c)):
         raise ValueError(f"command {c.tolist()} contains NaN/inf; limits are low={lo} high={hi}")
     bad = (c < low - 1e-6) | (c > high + 1e-6)

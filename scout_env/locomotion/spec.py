@@ -26,6 +26,12 @@ ACTION_CLIP = 10.0   # |action| bound before scaling (2.5 rad): only guards agai
 COMMAND_LOW = np.array([-0.6, -0.4, -1.0], dtype=np.float32)
 COMMAND_HIGH = np.array([0.8, 0.4, 1.0], dtype=np.float32)
 
+
+def as_written(values) -> list[float]:
+    """float32 values as the decimals they were written as (-0.6, not -0.6000000238): for messages and for
+    float64 limits that must clip to the same numbers as the literals did."""
+    return [float(f"{v:.6g}") for v in np.asarray(values)]
+
 # Observation scales: bring each term to O(1) before the learned normaliser (legged_gym scales).
 SCALE_LIN_VEL = 2.0
 SCALE_ANG_VEL = 0.25

@@ -5,14 +5,14 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from scout_env.locomotion.spec import COMMAND_HIGH, COMMAND_LOW
+from scout_env.locomotion.spec import COMMAND_HIGH, COMMAND_LOW, as_written
 from scout_env.validation import check_integers
 
 from .costs import PathCost
 
 # Velocity command box accepted by the locomotion policy: the spec's float32 limits as the decimal values
 # they were written as (-0.6, not -0.6000000238), so that clipping to them gives the same numbers as before
-VX_LIMITS, VY_LIMITS, WZ_LIMITS = ((float(f"{lo:.6g}"), float(f"{hi:.6g}")) for lo, hi in zip(COMMAND_LOW, COMMAND_HIGH))
+VX_LIMITS, VY_LIMITS, WZ_LIMITS = zip(as_written(COMMAND_LOW), as_written(COMMAND_HIGH))
 
 
 @dataclass(frozen=True)
