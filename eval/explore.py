@@ -32,6 +32,8 @@ def add_mission_arguments(ap: argparse.ArgumentParser, single: bool = True) -> N
         ap.add_argument("--pose-drift", type=number(float, 0.0, True, "m per m travelled"), default=0.0,
                         help="registration drift [m per m travelled]")
         ap.add_argument("--no-renav", action="store_true", help="skip the re-navigation stage")
+        ap.add_argument("--regolith", action="store_true",
+                        help="add loose-regolith patches (low friction, invisible to geometry) to the terrain")
     ap.add_argument("--gravity", default="moon", choices=GRAVITIES)
     ap.add_argument("--policy", type=existing_file, default=None, help="policy file (default: shipped one)")
     ap.add_argument("--v-max", type=number(float, 0.0, False, "m/s"), default=0.6,
@@ -54,10 +56,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 def mission_kwargs(args: argparse.Namespace) -> dict:
     """MissionConfig keyword arguments from parsed options."""
-    return dict(roi=args.roi, seed=args.seed, gravity=args.gravity, policy_path=args.policy, v_max=args.v_max,
-                time_budget_s=args.budget, renav_cost=args.renav_cost, pose_noise_std=args.pose_noise,
-                pose_drift_per_m=args.pose_drift, renavigate=not args.no_renav, renav_wz_max=args.renav_wz_max,
-                stability_reference=args.stability_ref)
+    kw = dict(roi=args.roi, seed=args.seed, gravity=args.gravity, policy_path=args.policy, v_max=args.v_max,
+              time_budget_s=args.budget, renav_cost=args.renav_cost, pose_noise_std=args.pose_noise,
+              pose_drift_per_m=args.pose_drift, renavigate=not args.no_renav, renav_wz_max=args.renav_wz_max,
+              stability_reference=args.stability_ref)
+    if args.regolith:  # only when asked: the contract's MissionConfig (DESIGN 2) has no such field
+        from scout_env.terrain.regolith import RegolithConfig  # numpy: this module loads no simulator at import
+
+        kw["regolith"] = RegolithConfig()
+    return kw
 
 
 def load_runner(spec: str):

@@ -129,10 +129,20 @@ def _cmap(name: str, cfg: FigureConfig):
     return colormaps[name].with_extremes(bad=cfg.unknown_grey)
 
 
+def _outline_patches(ax, regolith, label: bool = True) -> None:
+    from matplotlib.patches import Circle
+
+    for k, (x, y, r, *_rest) in enumerate(regolith):
+        ax.add_patch(Circle((x, y), r, fill=False, ec="tab:orange", lw=1.0, ls=":",
+                            label="regolith patches" if label and k == 0 else None))
+
+
 def layers_figure(layers: dict, roi_mask: np.ndarray, resolution: float, origin: tuple[float, float],
                   hillshade: np.ndarray, trace: dict | None = None, targets: np.ndarray | None = None,
-                  title: str = "", cfg: FigureConfig = FigureConfig()) -> Figure:
+                  title: str = "", cfg: FigureConfig = FigureConfig(), regolith=()) -> Figure:
     """Paper Fig. 3: (a) hillshade + trajectory + targets, (b) elevation, (c) T_g, (d) T_p, (e) T_c, (f) C_nav.
+
+    `regolith`: (x, y, radius, ...) of loose-regolith patches, outlined in (a), (d) and (e).
 
     Unknown cells (observed == 0, NaN, or C_nav == 255) are drawn in a neutral grey.
     """
@@ -159,6 +169,7 @@ def layers_figure(layers: dict, roi_mask: np.ndarray, resolution: float, origin:
                 label="targets")
         for k, (x, y) in enumerate(tg if len(tg) <= cfg.max_target_labels else [], start=1):
             ax.annotate(str(k), (x, y), xytext=(4, 4), textcoords="offset points", color="tab:red", fontsize=7)
+    _outline_patches(ax, regolith)
     ax.set_title("(a) terrain (hillshade), path and targets")
     if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="upper right", fontsize=7)
@@ -175,6 +186,8 @@ def layers_figure(layers: dict, roi_mask: np.ndarray, resolution: float, origin:
                         vmin=vmin, vmax=vmax, **kw)
         fig.colorbar(im, ax=ax_, shrink=0.85, label=unit)
         ax_.set_title(name)
+        if key in ("traversability_proprio", "traversability_combined"):
+            _outline_patches(ax_, regolith, label=False)
 
     ax = axes[1, 2]
     cost = np.asarray(layers["cost_nav"], dtype=float)

@@ -144,7 +144,8 @@ def write_outputs(result, out_dir) -> dict[str, Path]:
         target_ref=(ISSUE_TARGETS.max_time_ratio * paper.time_s, ISSUE_TARGETS.min_coverage_pct) if paper else None)
     fig.savefig(paths["coverage"])
     fig = figures.layers_figure(result.layers, np.asarray(result.roi_mask), result.resolution, tuple(result.origin),
-                                np.asarray(result.hillshade), result.trace, np.asarray(result.targets), title=label)
+                                np.asarray(result.hillshade), result.trace, np.asarray(result.targets), title=label,
+                                regolith=summary.get("regolith_patches") or ())
     fig.savefig(paths["layers"])
     cot_e, cot_r = (summary.get(k) for k in ("cot_explore", "cot_renav"))
     fig = figures.cot_figure(result.trace, math.nan if cot_e is None else cot_e,

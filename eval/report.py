@@ -49,13 +49,14 @@ class IssueTargets:
 ISSUE_TARGETS = IssueTargets()
 
 METRICS = ("coverage_pct", "time_s", "distance_m", "targets", "cot_explore", "cot_renav", "falls", "rescues",
-           "renav_time_s", "renav_distance_m", "approach_time_s", "wall_s", "sim_s", "realtime_factor")
+           "renav_time_s", "renav_distance_m", "approach_time_s", "wall_s", "sim_s", "realtime_factor",
+           "renav_regolith_distance_m", "explore_regolith_distance_m")
 TABLE_METRICS = ("coverage_pct", "time_s", "distance_m", "targets", "cot_explore", "cot_renav", "falls",
                  "rescues", "realtime_factor")
 HEADERS = {"coverage_pct": "Coverage (%)", "time_s": "Time (s)", "distance_m": "Distance (m)",
            "targets": "Targets", "cot_explore": "CoT explore", "cot_renav": "CoT renav", "falls": "Falls",
            "rescues": "Rescues", "realtime_factor": "RT factor"}
-VARIANT_ORDER = ("paper", "geometric", "earth", "posenoise")
+VARIANT_ORDER = ("paper", "geometric", "earth", "posenoise", "regolith", "regolith_geometric")
 
 
 @dataclass(frozen=True)
@@ -377,6 +378,10 @@ def stats_md(rows, alpha: float = StatsConfig.alpha) -> str:
         ("(d) Pose noise / drift in the map registration vs ground-truth poses", "posenoise", "paper",
          ("coverage_pct", "time_s", "distance_m", "cot_explore", "cot_renav"),
          "A = `posenoise`, B = `paper` (ground-truth poses); paired by RoI and seed, two-sided; A - B is the degradation."),
+        ("(e) Loose-regolith patches: re-navigation on the combined vs the geometry-only costmap", "regolith",
+         "regolith_geometric", ("cot_renav", "renav_regolith_distance_m", "renav_time_s", "renav_distance_m", "falls"),
+         "Terrain with low-friction discs that depth and T_g cannot see (scout_env.terrain.regolith); A = `regolith` "
+         "(combined costmap), B = `regolith_geometric` (T_g only); same seeds and exploration, two-sided."),
     ]
     present = set(variants_in(rows))
     for title, va, vb, metrics, blurb in sections:
@@ -394,7 +399,23 @@ def stats_md(rows, alpha: float = StatsConfig.alpha) -> str:
         out += [_test_table(tests, alpha), ""]
         if unmatched:
             out += [f"{unmatched} episode(s) had no partner with the same (RoI, seed) and were left out.", ""]
+        if va == "regolith":
+            out += _regolith_sensing_md(rows, alpha)
     return "\n".join(out)
+
+
+def _regolith_sensing_md(rows, alpha: float) -> list[str]:
+    """Did proprioception see the patches? Map layers on walked cells inside vs outside them, per episode."""
+    from eval.stats import paired_test
+
+    sel = [r for r in rows if r["variant"] == "regolith"]
+    tests = []
+    for name, label in (("slip", "slip ratio"), ("t_p", "T_p (eq. 8)"), ("t_c", "T_c (eq. 11)")):
+        a = np.array([_num(r, f"regolith_{name}_on") for r in sel])
+        b = np.array([_num(r, f"regolith_{name}_off") for r in sel])
+        tests.append((f"{label}: walked cells on vs off patches", paired_test(a, b), ""))
+    return ["What the map learnt of the patches (`regolith` episodes; A = mean over walked cells inside the "
+            "patches, B = outside; two-sided):", "", _test_table(tests, alpha), ""]
 
 
 def checks_md(rows) -> str:

@@ -35,7 +35,7 @@ class SweepConfig:
     pose_drift_per_m: float = 0.01  # 1 % of distance travelled, a common drift figure of legged-robot odometry
 
 
-VARIANTS = ("paper", "geometric", "earth", "posenoise")
+VARIANTS = ("paper", "geometric", "earth", "posenoise", "regolith", "regolith_geometric")
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
               "NUMBA_NUM_THREADS": "1",
               "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"}
@@ -66,6 +66,10 @@ def variant_kwargs(variant: str, base: dict, cfg: SweepConfig = SweepConfig(),
         kw.update(gravity="earth", policy_path=earth_policy)
     elif variant == "posenoise":
         kw.update(pose_noise_std=cfg.pose_noise_std, pose_drift_per_m=cfg.pose_drift_per_m)
+    elif variant in ("regolith", "regolith_geometric"):  # loose-regolith patches; renav combined / T_g only
+        from scout_env.terrain.regolith import RegolithConfig  # numpy: not at module level (THREAD_ENV)
+
+        kw.update(regolith=RegolithConfig(), renav_cost="combined" if variant == "regolith" else "geometric")
     else:
         raise ValueError(f"variant {variant!r}; allowed: {VARIANTS}")
     return kw
@@ -87,8 +91,11 @@ def finished(ep: Episode) -> bool:
     path = ep.out_dir / "summary.json"
     if not path.exists():
         return False
+    from eval.outputs import json_clean
+
     stored = json.loads(path.read_text()).get("config") or {}
-    diff = {k: (stored.get(k), v) for k, v in ep.kwargs.items() if k in stored and stored.get(k) != v}
+    diff = {k: (stored.get(k), v) for k, v in ep.kwargs.items()
+            if k in stored and stored.get(k) != json_clean(v, strict=False)}
     if diff:
         raise ValueError(f"{path} was run with other settings {diff} (stored, requested); "
                          f"use another --out or delete that directory")
@@ -202,7 +209,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", required=True, type=Path)
     ap.add_argument("--workers", type=number(int, 1, True, "worker processes"), default=os.cpu_count() or 1)
     ap.add_argument("--variants", nargs="+", default=["paper"], choices=VARIANTS,
-                    help="paper; geometric (renav on T_g only); earth (Earth gravity + policy); posenoise")
+                    help="paper; geometric (renav on T_g only); earth (Earth gravity + policy); posenoise; "
+                         "regolith / regolith_geometric (low-friction patches; renav on T_c / T_g)")
     ap.add_argument("--gravity", default="moon", choices=GRAVITIES, help="gravity of the non-earth variants")
     ap.add_argument("--policy", type=existing_file, default=None, help="policy of the non-earth variants")
     ap.add_argument("--earth-policy", type=existing_file, default=None, help="policy of the earth variant")

@@ -16,6 +16,7 @@ import numpy as np
 
 from scout_env.envs.explore import STAGES, ExploreConfig, ScoutExploreEnv, check_roi
 from scout_env.scene import GRAVITY
+from scout_env.terrain.regolith import RegolithConfig, on_regolith, regolith_patches
 from scout_env.validation import check_bools, check_choice, check_integers, check_numbers
 
 RENAV_COSTS = ("combined", "geometric")
@@ -46,6 +47,9 @@ class MissionConfig:
     # eq. 7's normaliser: "fixed" = ProprioConfig.margin_ref; "gait" = the policy's flat-ground margin for the
     # commanded motion (the table beside the policy, `python -m eval.gait_margin`; scout_env.mapping.gait_margin)
     stability_reference: str = "fixed"
+    # loose-regolith patches (low friction, invisible to geometry; scout_env.terrain.regolith) on the terrain,
+    # seeded by `seed`; None = the paper's terrain
+    regolith: RegolithConfig | None = None
     explore: ExploreConfig = field(default_factory=ExploreConfig)  # everything else (RoI centre, mapping, ...)
 
     def __post_init__(self):
@@ -66,6 +70,8 @@ class MissionConfig:
         if w is not None and not (np.isfinite(w) and 0 < w <= 1.0):
             raise ValueError(f"renav_wz_max={w!r}: must be None or in (0, 1.0] rad/s (the policy's wz limit)")
         check_choice(self, "stability_reference", STABILITY_REFERENCES)
+        if self.regolith is not None and not isinstance(self.regolith, RegolithConfig):
+            raise ValueError(f"MissionConfig.regolith={self.regolith!r}: must be None or a RegolithConfig")
 
     def _check_explore_overrides(self) -> None:
         """explore_config() sets these ExploreConfig fields from the mission's own; a different value set on
@@ -121,8 +127,10 @@ class MissionResult:
 class _Recorder:
     """Per-stage energy / distance / time and a ~1 Hz trace, fed every control step."""
 
-    def __init__(self, control_dt: float, period_s: float = 1.0):
+    def __init__(self, control_dt: float, period_s: float = 1.0, regolith=()):
         self.control_dt = control_dt
+        self.regolith = tuple(regolith)
+        self.regolith_distance = [0.0] * 3  # m of each stage's path on regolith patches
         self.period = period_s
         self.rows = []
         # per stage; Python numbers: the per-step += on numpy elements cost more than the sums
@@ -144,6 +152,10 @@ class _Recorder:
             self.energy[stage] += e
             self.distance[stage] += d
             self.time[stage] += self.control_dt
+            if self.regolith and d:
+                x, y = info["base_pos"][:2].tolist()
+                if any((x - p.x) ** 2 + (y - p.y) ** 2 <= p.radius ** 2 for p in self.regolith):
+                    self.regolith_distance[stage] += d
         self._fed = True
         self.steps[stage] += 1
         if "command" in info:
@@ -171,6 +183,23 @@ class _Recorder:
         return float(self.energy[stage] / (self.cot_mg * d)) if d > 1.0 else float("nan")
 
 
+def regolith_summary(patches, layers: dict, xc, yc, rec: _Recorder) -> dict:
+    """What the patches did and what the map learnt of them: path on them per stage, and the proprioceptive
+    layers on the cells the scout walked (T_p known) inside vs outside the patches."""
+    on = on_regolith(patches, np.asarray(xc)[None, :], np.asarray(yc)[:, None])  # (rows, cols)
+    walked = np.isfinite(layers["traversability_proprio"])
+    out = {"regolith_patches": [[round(p.x, 3), round(p.y, 3), round(p.radius, 3), p.friction] for p in patches],
+           "regolith_area_m2": float(sum(np.pi * p.radius ** 2 for p in patches)),
+           "explore_regolith_distance_m": rec.regolith_distance[STAGES["explore"]],
+           "renav_regolith_distance_m": rec.regolith_distance[STAGES["renav"]]}
+    for name, layer in (("slip", "slip"), ("t_p", "traversability_proprio"), ("t_c", "traversability_combined")):
+        for where, mask in (("on", on & walked), ("off", ~on & walked)):
+            v = layers[layer][mask] if layer in layers else np.array([])
+            out[f"regolith_{name}_{where}"] = float(np.nanmean(v)) if np.isfinite(v).any() else float("nan")
+    out["regolith_walked_cells_on"] = int((on & walked).sum())
+    return out
+
+
 def _policy_label(base, config) -> str:
     """Which controller drove the mission: model-card name and iteration (or the file) of a learned policy."""
     ctrl = getattr(base, "controller", None)
@@ -194,10 +223,14 @@ def run_mission(config: MissionConfig = MissionConfig(), progress: bool = True, 
     if base_env is None:
         terrain = generate_terrain(config.seed)
         controller = load_policy(config.policy_path, gravity=config.gravity) if config.policy_path else "policy"
-        base = ScoutLocomotionEnv(terrain=terrain, gravity=config.gravity, controller=controller)
+        patches = regolith_patches(terrain, config.regolith, seed=config.seed) if config.regolith else ()
+        base = ScoutLocomotionEnv(terrain=terrain, gravity=config.gravity, controller=controller, regolith=patches)
     else:
+        if config.regolith is not None:
+            raise ValueError("MissionConfig.regolith with a base_env: build the base env with its patches instead")
         base, terrain = base_env, base_env.terrain
-    rec = _Recorder(control_dt=base.config.control_dt)
+    patches = tuple(getattr(base, "regolith", ()))
+    rec = _Recorder(control_dt=base.config.control_dt, regolith=patches)
     rec.cot_mg = base.mass * base.gravity
     env = ScoutExploreEnv(config.explore_config(), base_env=base, recorder=rec)
     rec.coverage_fn = lambda: env.coverage_pct() if hasattr(env, "explorer") else 0.0
@@ -293,6 +326,8 @@ def run_mission(config: MissionConfig = MissionConfig(), progress: bool = True, 
         "hard_going_sites": [[round(x, 3), round(y, 3)] for x, y in env.hard_going_sites],
     }
     layers = {k: v.copy() for k, v in gm.layers.items()}
+    if patches:
+        summary.update(regolith_summary(patches, layers, *gm.cell_centers(), rec))
     layers["cost_nav"] = gm.cost_nav_uint8().astype(np.float32)
     layers["observed"] = gm.observed.astype(np.float32)
     # ground-truth hillshade (Fig. 3a) sampled at the map cell centres

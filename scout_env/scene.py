@@ -17,6 +17,13 @@ if TYPE_CHECKING:  # terrain imports numpy only; keep scene import light
 
 GRAVITY = {"moon": 1.62, "earth": 9.81}  # m/s^2; the paper's g_moon ~ 1.62 (III-A)
 HFIELD_BASE_THICKNESS = 0.5  # m of solid below the lowest sample; keeps deep contacts inside the box
+# A regolith patch is a copy of the DEM crop this much above it: the feet touch the patch, not the
+# terrain under it (a foot's lunar stance penetration is < 1 mm); 5 mm is far below the depth noise.
+PATCH_LIFT = 0.005
+PATCH_SINK = 0.05  # m: crop samples outside the disc go this far below the terrain, out of reach
+# Patch geoms outrank the feet (priority 1 in assets/go2.xml), so a foot-patch contact takes the patch's
+# friction; MuJoCo's default (the larger of the two) would keep the foot's 0.8.
+PATCH_PRIORITY = 2
 
 
 def asset_path(name: str = "go2.xml") -> Path:
@@ -40,8 +47,13 @@ def resolve_gravity(gravity: str | float) -> float:
 
 
 def build_spec(terrain: "Terrain | None" = None, gravity: str | float = "moon",
-               friction: float = 0.8, robot_xml: Path | None = None) -> mujoco.MjSpec:
-    """Go2 + terrain hfield (or a flat plane if `terrain` is None) + gravity, as an editable MjSpec."""
+               friction: float = 0.8, robot_xml: Path | None = None, regolith=()) -> mujoco.MjSpec:
+    """Go2 + terrain hfield (or a flat plane if `terrain` is None) + gravity, as an editable MjSpec.
+
+    `regolith`: `scout_env.terrain.RegolithPatch` discs of low friction on the hfield (one geom each).
+    """
+    if terrain is None and len(regolith):
+        raise ValueError(f"{len(regolith)} regolith patches need a terrain hfield (terrain=None is the flat plane)")
     spec = mujoco.MjSpec.from_file(str(robot_xml or asset_path("go2.xml")))
     spec.option.gravity = [0.0, 0.0, -resolve_gravity(gravity)]
     world = spec.worldbody
@@ -60,8 +72,32 @@ def build_spec(terrain: "Terrain | None" = None, gravity: str | float = "moon",
                         userdata=((h - hmin) / span).ravel().tolist())
         world.add_geom(name="terrain", type=mujoco.mjtGeom.mjGEOM_HFIELD, hfieldname="terrain",
                        pos=[(xmin + xmax) / 2, (ymin + ymax) / 2, hmin], **ground)
+        for k, patch in enumerate(regolith):
+            _add_patch(spec, terrain, patch, f"regolith_{k}", ground)
     world.add_light(name="sun", pos=[0, 0, 30], dir=[0.3, 0.2, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
     return spec
+
+
+def _add_patch(spec, terrain, patch, name: str, ground: dict) -> None:
+    """One disc as an hfield geom over the DEM crop that holds it (samples outside the disc sunk)."""
+    res, (x0, y0) = terrain.resolution, terrain.origin
+    n_rows, n_cols = terrain.heights.shape
+    c0, c1 = int(np.floor((patch.x - patch.radius - x0) / res)), int(np.ceil((patch.x + patch.radius - x0) / res))
+    r0, r1 = int(np.floor((patch.y - patch.radius - y0) / res)), int(np.ceil((patch.y + patch.radius - y0) / res))
+    if c0 < 0 or r0 < 0 or c1 >= n_cols or r1 >= n_rows:
+        raise ValueError(f"regolith patch {patch} reaches outside the terrain extent {terrain.extent}")
+    h = np.asarray(terrain.heights[r0:r1 + 1, c0:c1 + 1], dtype=np.float64)
+    xs, ys = x0 + res * np.arange(c0, c1 + 1), y0 + res * np.arange(r0, r1 + 1)
+    inside = (xs[None, :] - patch.x) ** 2 + (ys[:, None] - patch.y) ** 2 <= patch.radius ** 2
+    h = np.where(inside, h + PATCH_LIFT, h - PATCH_SINK)
+    lo, span = float(h.min()), max(float(h.max() - h.min()), 1e-6)
+    spec.add_hfield(name=name, nrow=h.shape[0], ncol=h.shape[1],
+                    size=[(c1 - c0) * res / 2, (r1 - r0) * res / 2, span, HFIELD_BASE_THICKNESS],
+                    userdata=((h - lo) / span).ravel().tolist())
+    spec.worldbody.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_HFIELD, hfieldname=name,
+                            pos=[(xs[0] + xs[-1]) / 2, (ys[0] + ys[-1]) / 2, lo],
+                            **{**ground, "friction": [patch.friction, 0.02, 0.01], "rgba": [0.62, 0.58, 0.50, 1.0]},
+                            priority=PATCH_PRIORITY)
 
 
 def build_model(terrain: "Terrain | None" = None, gravity: str | float = "moon", **kw) -> mujoco.MjModel:
