@@ -33,6 +33,9 @@ class SweepConfig:
     # Pose-noise ablation (paper section V: ground-truth poses were assumed). Values the paper leaves open:
     pose_noise_std: float = 0.05    # m; half a 0.1 m map cell, the order of legged visual-inertial odometry jitter
     pose_drift_per_m: float = 0.01  # 1 % of distance travelled, a common drift figure of legged-robot odometry
+    # Regolith variants; None = RegolithConfig's defaults (scout_env.terrain.regolith, not imported here)
+    regolith_friction: float | None = None
+    regolith_area_fraction: float | None = None
 
 
 VARIANTS = ("paper", "geometric", "earth", "posenoise", "regolith", "regolith_geometric")
@@ -69,7 +72,9 @@ def variant_kwargs(variant: str, base: dict, cfg: SweepConfig = SweepConfig(),
     elif variant in ("regolith", "regolith_geometric"):  # loose-regolith patches; renav combined / T_g only
         from scout_env.terrain.regolith import RegolithConfig  # numpy: not at module level (THREAD_ENV)
 
-        kw.update(regolith=RegolithConfig(), renav_cost="combined" if variant == "regolith" else "geometric")
+        over = {k: v for k, v in (("friction", cfg.regolith_friction), ("area_fraction", cfg.regolith_area_fraction))
+                if v is not None}
+        kw.update(regolith=RegolithConfig(**over), renav_cost="combined" if variant == "regolith" else "geometric")
     else:
         raise ValueError(f"variant {variant!r}; allowed: {VARIANTS}")
     return kw
@@ -224,6 +229,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="posenoise variant: pose noise std [m]")
     ap.add_argument("--pose-drift", type=number(float, 0.0, True, "m per m"), default=SweepConfig.pose_drift_per_m,
                     help="posenoise variant: registration drift [m per m travelled]")
+    ap.add_argument("--regolith-friction", type=number(float, 0.0, False, "Coulomb mu"), default=None,
+                    help="regolith variants: patch friction (default RegolithConfig.friction, 0.2)")
+    ap.add_argument("--regolith-fraction", type=number(float, 0.0, False, "share of the area", high=1.0), default=None,
+                    help="regolith variants: share of the placement square under patches (default 0.15)")
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--list", action="store_true", help="print the planned episodes (done / to run) and exit")
     ap.add_argument("--runner", default=DEFAULT_RUNNER, help=argparse.SUPPRESS)  # tests inject a fake mission
@@ -232,7 +241,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> dict:
     args = build_parser().parse_args(argv)
-    cfg = SweepConfig(pose_noise_std=args.pose_noise, pose_drift_per_m=args.pose_drift)
+    cfg = SweepConfig(pose_noise_std=args.pose_noise, pose_drift_per_m=args.pose_drift,
+                      regolith_friction=args.regolith_friction, regolith_area_fraction=args.regolith_fraction)
     base = dict(gravity=args.gravity, policy_path=args.policy, v_max=args.v_max, time_budget_s=args.budget,
                 renav_cost="combined", pose_noise_std=0.0, pose_drift_per_m=0.0, renavigate=True,
                 renav_wz_max=args.renav_wz_max, stability_reference=args.stability_ref)
@@ -265,6 +275,11 @@ def main(argv=None) -> dict:
                            if res.get("interrupted") else ""),
             "sweep wall time": f"{wall:.1f} s with {args.workers} worker(s) on {os.cpu_count()} CPU core(s)",
             "pose-noise variant": f"{cfg.pose_noise_std} m std, {cfg.pose_drift_per_m} m/m drift"}
+    if any(v.startswith("regolith") for v in variants):
+        rc = next(ep.kwargs["regolith"] for ep in episodes if "regolith" in ep.kwargs)
+        meta["regolith variants"] = (f"{rc.count} patches of radius {rc.radius_range[0]:g}-{rc.radius_range[1]:g} m, "
+                                     f"friction {rc.friction:g}, {rc.area_fraction:g} of the central "
+                                     f"{2 * rc.half_extent:g} m square")
     paths = write_report(args.out, meta=meta)
     print(f"{res['ran']} episode(s) run, {res['skipped']} skipped, {len(res['failures'])} failed, "
           f"wall {wall:.1f} s; report: {paths['md']}")

@@ -210,3 +210,15 @@ def test_report_section_e_pairs_the_regolith_variants_and_a_resumed_sweep_matche
     ep = Episode("regolith", "A", 0, kw, tmp_path / "resumed")
     write_outputs(make_result(MissionConfig(**kw)), ep.out_dir)
     assert finished(ep)
+
+
+def test_sweep_regolith_options_reach_the_config_and_bad_ones_are_named(capsys):
+    from eval import sweep
+
+    cfg = sweep.SweepConfig(regolith_friction=0.1, regolith_area_fraction=0.3)
+    rc = sweep.variant_kwargs("regolith", {}, cfg)["regolith"]
+    assert (rc.friction, rc.area_fraction) == (0.1, 0.3)
+    for argv, msg in ((["--regolith-friction", "0"], "'0' must be > 0.0"), (["--regolith-fraction", "2"], "'2' must be <= 1.0")):
+        with pytest.raises(SystemExit):
+            sweep.build_parser().parse_args(["--out", "x", *argv])
+        assert msg in capsys.readouterr().err

@@ -117,7 +117,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     if args.threads is not None and args.backend != "mujoco":
         p.error(f"--threads {args.threads}: only the mujoco backend has physics threads (got --backend {args.backend})")
     try:
-        make_config(args)  # RewardConfig's own checks, e.g. --reward tracking_sigma=0
+        args.config = make_config(args)  # the configs' own checks, e.g. --reward tracking_sigma=0; main uses it
     except ValueError as e:
         p.error(str(e))
     return args
@@ -193,7 +193,7 @@ def main(argv=None) -> int:
     rank_offset = tdist.rank_seed(0, rank) if ctx else 0  # own env and sampling noise per rank
     torch.manual_seed(args.seed + rank_offset)  # initial weights: rank 0's, broadcast by rsl-rl's learn()
 
-    cfg = make_config(args)
+    cfg = args.config
     prev = {}
     if args.resume is not None:
         if not args.resume.is_file():
