@@ -222,3 +222,15 @@ def test_sweep_regolith_options_reach_the_config_and_bad_ones_are_named(capsys):
         with pytest.raises(SystemExit):
             sweep.build_parser().parse_args(["--out", "x", *argv])
         assert msg in capsys.readouterr().err
+
+
+def test_sweep_fusion_options_set_eq8_weights_and_t_p0():
+    from eval import sweep
+
+    e = sweep._fusion_explore_config((1.0, 0.0), 0.95)
+    assert (e.mapping.proprio.w_s, e.mapping.proprio.w_g, e.mapping.fusion.t_p0) == (1.0, 0.0, 0.95)
+    d = sweep._fusion_explore_config(None, None)
+    from scout_env.envs.explore import ExploreConfig
+    assert d == ExploreConfig()
+    with pytest.raises(ValueError, match="w_s \\+ w_g = 1"):
+        sweep._fusion_explore_config((0.7, 0.7), None)
