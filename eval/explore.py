@@ -34,6 +34,8 @@ def add_mission_arguments(ap: argparse.ArgumentParser, single: bool = True) -> N
         ap.add_argument("--no-renav", action="store_true", help="skip the re-navigation stage")
         ap.add_argument("--regolith", action="store_true",
                         help="add loose-regolith patches (low friction, invisible to geometry) to the terrain")
+        ap.add_argument("--regolith-friction", type=number(float, 0.0, False, "Coulomb mu"), default=None,
+                        help="with --regolith: patch friction (default RegolithConfig.friction, 0.2)")
     ap.add_argument("--gravity", default="moon", choices=GRAVITIES)
     ap.add_argument("--policy", type=existing_file, default=None, help="policy file (default: shipped one)")
     ap.add_argument("--v-max", type=number(float, 0.0, False, "m/s"), default=0.6,
@@ -63,7 +65,9 @@ def mission_kwargs(args: argparse.Namespace) -> dict:
     if args.regolith:  # only when asked: the contract's MissionConfig (DESIGN 2) has no such field
         from scout_env.terrain.regolith import RegolithConfig  # numpy: this module loads no simulator at import
 
-        kw["regolith"] = RegolithConfig()
+        kw["regolith"] = RegolithConfig(**({} if args.regolith_friction is None else {"friction": args.regolith_friction}))
+    elif args.regolith_friction is not None:
+        raise ValueError(f"--regolith-friction {args.regolith_friction} needs --regolith")
     return kw
 
 

@@ -139,10 +139,10 @@ def _outline_patches(ax, regolith, label: bool = True) -> None:
 
 def layers_figure(layers: dict, roi_mask: np.ndarray, resolution: float, origin: tuple[float, float],
                   hillshade: np.ndarray, trace: dict | None = None, targets: np.ndarray | None = None,
-                  title: str = "", cfg: FigureConfig = FigureConfig(), regolith=()) -> Figure:
+                  title: str = "", cfg: FigureConfig = FigureConfig(), regolith_patches=()) -> Figure:
     """Paper Fig. 3: (a) hillshade + trajectory + targets, (b) elevation, (c) T_g, (d) T_p, (e) T_c, (f) C_nav.
 
-    `regolith`: (x, y, radius, ...) of loose-regolith patches, outlined in (a), (d) and (e).
+    `regolith_patches`: (x, y, radius, ...) of loose-regolith patches, outlined in (a), (d) and (e).
 
     Unknown cells (observed == 0, NaN, or C_nav == 255) are drawn in a neutral grey.
     """
@@ -169,7 +169,7 @@ def layers_figure(layers: dict, roi_mask: np.ndarray, resolution: float, origin:
                 label="targets")
         for k, (x, y) in enumerate(tg if len(tg) <= cfg.max_target_labels else [], start=1):
             ax.annotate(str(k), (x, y), xytext=(4, 4), textcoords="offset points", color="tab:red", fontsize=7)
-    _outline_patches(ax, regolith)
+    _outline_patches(ax, regolith_patches)
     ax.set_title("(a) terrain (hillshade), path and targets")
     if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="upper right", fontsize=7)
@@ -187,7 +187,7 @@ def layers_figure(layers: dict, roi_mask: np.ndarray, resolution: float, origin:
         fig.colorbar(im, ax=ax_, shrink=0.85, label=unit)
         ax_.set_title(name)
         if key in ("traversability_proprio", "traversability_combined"):
-            _outline_patches(ax_, regolith, label=False)
+            _outline_patches(ax_, regolith_patches, label=False)
 
     ax = axes[1, 2]
     cost = np.asarray(layers["cost_nav"], dtype=float)

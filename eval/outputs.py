@@ -145,7 +145,7 @@ def write_outputs(result, out_dir) -> dict[str, Path]:
     fig.savefig(paths["coverage"])
     fig = figures.layers_figure(result.layers, np.asarray(result.roi_mask), result.resolution, tuple(result.origin),
                                 np.asarray(result.hillshade), result.trace, np.asarray(result.targets), title=label,
-                                regolith=summary.get("regolith_patches") or ())
+                                regolith_patches=summary.get("regolith_patches") or ())
     fig.savefig(paths["layers"])
     cot_e, cot_r = (summary.get(k) for k in ("cot_explore", "cot_renav"))
     fig = figures.cot_figure(result.trace, math.nan if cot_e is None else cot_e,

@@ -104,16 +104,34 @@ def plan_episodes(rois, seeds, variants, base: dict, root, cfg: SweepConfig = Sw
             for v in variants for roi in rois for s in seeds]
 
 
-def finished(ep: Episode) -> bool:
-    """True if the episode's summary.json exists; raises if it was run with other settings."""
+def _differences(stored, wanted, prefix: str = "") -> dict:
+    """Leaf settings where two JSON configs differ: {'explore.mapping.fusion.t_p0': (stored, wanted)}."""
+    if isinstance(stored, dict) and isinstance(wanted, dict):
+        out = {}
+        for k in wanted:
+            if k in stored:
+                out.update(_differences(stored[k], wanted[k], f"{prefix}{k}."))
+        return out
+    return {} if stored == wanted else {prefix.rstrip("."): (stored, wanted)}
+
+
+def finished(ep: Episode, runner: str = DEFAULT_RUNNER) -> bool:
+    """True if the episode's summary.json exists; raises if it was run with other settings.
+
+    The whole mission config is compared (also the fields the episode leaves at their defaults), so a resumed
+    sweep never reuses an episode that ran with, say, other fusion settings. A field the stored config lacks
+    (written by older code) counts as its default."""
     path = ep.out_dir / "summary.json"
     if not path.exists():
         return False
     from eval.outputs import json_clean
 
+    _, mission_config = load_runner(runner)
+    wanted = json_clean(mission_config(**ep.kwargs), strict=False)
+    default = json_clean(mission_config(), strict=False)
     stored = json.loads(path.read_text()).get("config") or {}
-    diff = {k: (stored.get(k), v) for k, v in ep.kwargs.items()
-            if k in stored and stored.get(k) != json_clean(v, strict=False)}
+    stored = {**default, **stored} if isinstance(stored, dict) else stored
+    diff = _differences(stored, wanted)
     if diff:
         raise ValueError(f"{path} was run with other settings {diff} (stored, requested); "
                          f"use another --out or delete that directory")
@@ -161,7 +179,7 @@ def run_sweep(episodes, workers: int, runner: str = DEFAULT_RUNNER, progress: bo
 
     if workers < 1:
         raise ValueError(f"workers={workers!r} must be >= 1")
-    todo = [ep for ep in episodes if not finished(ep)]
+    todo = [ep for ep in episodes if not finished(ep, runner)]
     out = {"planned": len(episodes), "skipped": len(episodes) - len(todo), "ran": 0, "failures": [], "wall_s": {}}
     if not todo:
         return out
@@ -271,6 +289,12 @@ def main(argv=None) -> dict:
             build_parser().error(str(e))
     seeds = range(args.seed_start, args.seed_start + args.seeds)
     variants = list(dict.fromkeys(args.variants))
+    given = [f for f, v in (("--regolith-friction", args.regolith_friction), ("--regolith-fraction", args.regolith_fraction))
+             if v is not None]
+    if given and not any(v.startswith("regolith") for v in variants):
+        build_parser().error(f"{' and '.join(given)} {'applies' if len(given) == 1 else 'apply'} only to the regolith "
+                             f"variants; add --variants regolith "
+                             f"regolith_geometric (got {' '.join(variants)})")
     episodes = plan_episodes(args.rois, seeds, variants, base, args.out, cfg, args.earth_policy)
     _, MissionConfig = load_runner(args.runner)
     for ep in episodes:  # fail now, in the parent, rather than once per worker
@@ -280,9 +304,13 @@ def main(argv=None) -> dict:
                 mc.gait_margin_table()  # the policy's table must exist before workers start
         except (ValueError, FileNotFoundError) as e:
             build_parser().error(f"{ep.name}: {e}")
+    try:
+        done = {ep.name: finished(ep, args.runner) for ep in episodes}  # an episode run with other settings: say so now
+    except ValueError as e:
+        build_parser().error(str(e))
     if args.list:
         for ep in episodes:
-            print(f"{'done' if finished(ep) else 'todo'}  {ep.name}")
+            print(f"{'done' if done[ep.name] else 'todo'}  {ep.name}")
         return {"planned": len(episodes), "skipped": 0, "ran": 0, "failures": [], "wall_s": {}}
     t0 = time.perf_counter()
     signal.signal(signal.SIGTERM, _interrupt)  # a killed sweep still writes its partial report

@@ -127,9 +127,9 @@ class MissionResult:
 class _Recorder:
     """Per-stage energy / distance / time and a ~1 Hz trace, fed every control step."""
 
-    def __init__(self, control_dt: float, period_s: float = 1.0, regolith=()):
+    def __init__(self, control_dt: float, period_s: float = 1.0, regolith_patches=()):
         self.control_dt = control_dt
-        self.regolith = tuple(regolith)
+        self.regolith = tuple(regolith_patches)
         self.regolith_distance = [0.0] * 3  # m of each stage's path on regolith patches
         self.period = period_s
         self.rows = []
@@ -224,13 +224,14 @@ def run_mission(config: MissionConfig = MissionConfig(), progress: bool = True, 
         terrain = generate_terrain(config.seed)
         controller = load_policy(config.policy_path, gravity=config.gravity) if config.policy_path else "policy"
         patches = regolith_patches(terrain, config.regolith, seed=config.seed) if config.regolith else ()
-        base = ScoutLocomotionEnv(terrain=terrain, gravity=config.gravity, controller=controller, regolith=patches)
+        base = ScoutLocomotionEnv(terrain=terrain, gravity=config.gravity, controller=controller,
+                                  regolith_patches=patches)
     else:
         if config.regolith is not None:
             raise ValueError("MissionConfig.regolith with a base_env: build the base env with its patches instead")
         base, terrain = base_env, base_env.terrain
-    patches = tuple(getattr(base, "regolith", ()))
-    rec = _Recorder(control_dt=base.config.control_dt, regolith=patches)
+    patches = tuple(getattr(base, "regolith_patches", ()))
+    rec = _Recorder(control_dt=base.config.control_dt, regolith_patches=patches)
     rec.cot_mg = base.mass * base.gravity
     env = ScoutExploreEnv(config.explore_config(), base_env=base, recorder=rec)
     rec.coverage_fn = lambda: env.coverage_pct() if hasattr(env, "explorer") else 0.0

@@ -47,13 +47,21 @@ def resolve_gravity(gravity: str | float) -> float:
 
 
 def build_spec(terrain: "Terrain | None" = None, gravity: str | float = "moon",
-               friction: float = 0.8, robot_xml: Path | None = None, regolith=()) -> mujoco.MjSpec:
+               friction: float = 0.8, robot_xml: Path | None = None, regolith_patches=()) -> mujoco.MjSpec:
     """Go2 + terrain hfield (or a flat plane if `terrain` is None) + gravity, as an editable MjSpec.
 
-    `regolith`: `scout_env.terrain.RegolithPatch` discs of low friction on the hfield (one geom each).
+    `regolith_patches`: `scout_env.terrain.RegolithPatch` discs of low friction on the hfield (one geom each),
+    e.g. `scout_env.terrain.regolith_patches(terrain, RegolithConfig())`.
     """
-    if terrain is None and len(regolith):
-        raise ValueError(f"{len(regolith)} regolith patches need a terrain hfield (terrain=None is the flat plane)")
+    from scout_env.terrain.regolith import RegolithPatch
+
+    regolith_patches = tuple(regolith_patches) if isinstance(regolith_patches, (tuple, list)) else (regolith_patches,)
+    for patch in regolith_patches:
+        if not isinstance(patch, RegolithPatch):
+            raise TypeError(f"regolith_patches holds {patch!r}: expected RegolithPatch discs, e.g. from "
+                            "scout_env.terrain.regolith_patches(terrain, RegolithConfig())")
+    if terrain is None and regolith_patches:
+        raise ValueError(f"{len(regolith_patches)} regolith patches need a terrain hfield (terrain=None is the flat plane)")
     spec = mujoco.MjSpec.from_file(str(robot_xml or asset_path("go2.xml")))
     spec.option.gravity = [0.0, 0.0, -resolve_gravity(gravity)]
     world = spec.worldbody
@@ -72,7 +80,7 @@ def build_spec(terrain: "Terrain | None" = None, gravity: str | float = "moon",
                         userdata=((h - hmin) / span).ravel().tolist())
         world.add_geom(name="terrain", type=mujoco.mjtGeom.mjGEOM_HFIELD, hfieldname="terrain",
                        pos=[(xmin + xmax) / 2, (ymin + ymax) / 2, hmin], **ground)
-        for k, patch in enumerate(regolith):
+        for k, patch in enumerate(regolith_patches):
             _add_patch(spec, terrain, patch, f"regolith_{k}", ground)
     world.add_light(name="sun", pos=[0, 0, 30], dir=[0.3, 0.2, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
     return spec
@@ -89,6 +97,8 @@ def _add_patch(spec, terrain, patch, name: str, ground: dict) -> None:
     h = np.asarray(terrain.heights[r0:r1 + 1, c0:c1 + 1], dtype=np.float64)
     xs, ys = x0 + res * np.arange(c0, c1 + 1), y0 + res * np.arange(r0, r1 + 1)
     inside = (xs[None, :] - patch.x) ** 2 + (ys[:, None] - patch.y) ** 2 <= patch.radius ** 2
+    if not inside.any():
+        raise ValueError(f"regolith patch {patch}: no DEM sample inside it (radius below the {res:g} m grid)")
     h = np.where(inside, h + PATCH_LIFT, h - PATCH_SINK)
     lo, span = float(h.min()), max(float(h.max() - h.min()), 1e-6)
     spec.add_hfield(name=name, nrow=h.shape[0], ncol=h.shape[1],

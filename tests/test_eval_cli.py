@@ -92,8 +92,10 @@ def test_sweep_parallel_failures_and_resume(tmp_path, capsys):
     assert "1 episode(s) failed" in md and f"| paper | A | {FAIL_SEED} |" in md
 
     # resuming with other settings is refused instead of mixing configurations
-    with pytest.raises(ValueError, match="other settings"):
+    capsys.readouterr()
+    with pytest.raises(SystemExit):  # a usage error naming the setting, before any episode runs
         sweep.main(argv + ["--v-max", "0.4"])
+    assert "was run with other settings {'v_max': (0.6, 0.4)}" in capsys.readouterr().err
     res3 = sweep.main(argv)
     assert res3["skipped"] == 12 and res3["ran"] == 0
     capsys.readouterr()

@@ -14,7 +14,7 @@ def _slide_distance(patches, v0=1.0, xy=(5.0, 5.0), seconds=6.0) -> float:
     """A foot-like sphere (friction 0.8, priority 1 like the Go2's feet) on x/y/z slide joints, so that it
     slides instead of rolling, pushed at v0 over a flat DEM: horizontal distance to rest."""
     r = 0.03
-    spec = build_spec(flat_terrain(size=16.0, resolution=0.05), gravity=G_MOON, regolith=patches)
+    spec = build_spec(flat_terrain(size=16.0, resolution=0.05), gravity=G_MOON, regolith_patches=patches)
     body = spec.worldbody.add_body(name="puck", pos=[xy[0], xy[1], r + PATCH_LIFT + 0.001])
     for axis in ([1, 0, 0], [0, 1, 0], [0, 0, 1]):
         body.add_joint(type=mujoco.mjtJoint.mjJNT_SLIDE, axis=axis)
@@ -64,20 +64,24 @@ def test_patches_are_seeded_inside_the_terrain_and_leave_the_dem_alone():
 def test_patch_geoms_lie_on_the_dem_and_outrank_the_feet():
     t = generate_terrain(0)
     patches = regolith_patches(t, RegolithConfig(area_fraction=0.02))
-    m = build_spec(t, regolith=patches).compile()
+    m = build_spec(t, regolith_patches=patches).compile()
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)  # geom poses for mj_ray
     foot_priority = max(m.geom_priority[m.geom(f"{leg}_foot").id] for leg in ("FL", "FR", "RL", "RR"))
     for k, p in enumerate(patches):
         g = m.geom(f"regolith_{k}")
         assert m.geom_priority[g.id] > foot_priority and m.geom_friction[g.id, 0] == p.friction
-        # a ray straight down at the disc centre hits the patch PATCH_LIFT above the DEM
-        geomid = np.zeros(1, np.int32)
-        top = 50.0
-        dist = mujoco.mj_ray(m, d, np.array([p.x, p.y, top]), np.array([0.0, 0.0, -1.0]),
-                             None, 1, -1, geomid)
-        assert geomid[0] == g.id
-        assert top - dist == pytest.approx(float(t.height_at(np.array([p.x]), np.array([p.y]))[0]) + PATCH_LIFT, abs=0.01)
+        # rays straight down: inside the disc (centre and 0.7 r in 8 directions) they hit the patch PATCH_LIFT
+        # above the DEM; just outside it they hit the terrain itself
+        for rr, expect in ((0.0, g.id), (0.7, g.id), (1.05, m.geom("terrain").id)):
+            for a in np.linspace(0, 2 * np.pi, 8, endpoint=False) if rr else [0.0]:
+                x, y = p.x + rr * p.radius * np.cos(a), p.y + rr * p.radius * np.sin(a)
+                geomid = np.zeros(1, np.int32)
+                top = 50.0
+                dist = mujoco.mj_ray(m, d, np.array([x, y, top]), np.array([0.0, 0.0, -1.0]), None, 1, -1, geomid)
+                assert geomid[0] == expect, (k, rr, a)
+                ground = float(t.height_at(np.array([x]), np.array([y]))[0])
+                assert top - dist == pytest.approx(ground + (PATCH_LIFT if expect == g.id else 0.0), abs=0.003)
 
 
 def test_on_regolith_is_the_union_of_discs():
@@ -97,12 +101,30 @@ def test_regolith_config_names_the_bad_field(kw, match):
         RegolithConfig(**kw)
 
 
+@pytest.mark.parametrize("kw, match", [({"radius": -1.0}, "radius"), ({"friction": 0.0}, "friction"),
+                                       ({"friction": float("nan")}, "friction"), ({"x": float("inf")}, "x")])
+def test_regolith_patch_names_the_bad_field(kw, match):
+    with pytest.raises(ValueError, match=match):
+        RegolithPatch(**{"x": 0.0, "y": 0.0, "radius": 1.0, "friction": 0.2, **kw})
+
+
+def test_radius_range_is_a_pair_kept_as_a_tuple():
+    assert RegolithConfig(radius_range=[1.0, 2.0]).radius_range == (1.0, 2.0)
+    hash(RegolithConfig(radius_range=[1.0, 2.0]))
+    with pytest.raises(ValueError, match="radius_range"):
+        RegolithConfig(radius_range=(1.0, 2.0, 3.0))
+
+
 def test_scene_rejects_patches_it_cannot_hold():
+    with pytest.raises(TypeError, match="regolith_patches\\(terrain, RegolithConfig"):
+        build_spec(flat_terrain(size=8.0), regolith_patches=RegolithConfig())
+    with pytest.raises(ValueError, match="no DEM sample inside"):
+        build_spec(flat_terrain(size=8.0, resolution=0.1), regolith_patches=[RegolithPatch(0.05, 0.05, 0.03, 0.2)])
     with pytest.raises(ValueError, match="terrain hfield"):
-        build_spec(None, regolith=[RegolithPatch(0.0, 0.0, 1.0, 0.2)])
+        build_spec(None, regolith_patches=[RegolithPatch(0.0, 0.0, 1.0, 0.2)])
     t = flat_terrain(size=8.0, resolution=0.05)
     with pytest.raises(ValueError, match="outside the terrain extent"):
-        build_spec(t, regolith=[RegolithPatch(3.5, 0.0, 1.0, 0.2)])
+        build_spec(t, regolith_patches=[RegolithPatch(3.5, 0.0, 1.0, 0.2)])
     with pytest.raises(ValueError, match="does not fit"):
         regolith_patches(t, RegolithConfig(radius_range=(5.0, 6.0)))
 
@@ -114,11 +136,11 @@ def test_mission_reports_the_path_on_patches_and_the_layers_inside_them():
     from scout_env.terrain import TerrainConfig
 
     base = KinematicScoutTestDouble(generate_terrain(2, TerrainConfig(size=30.0)))
-    base.regolith = (RegolithPatch(0.0, 0.0, 4.0, 0.2),)  # the double ignores friction; the bookkeeping is tested
+    base.regolith_patches = (RegolithPatch(2.0, -1.5, 4.0, 0.2),)  # off-centre: an x/y swap would show  # the double ignores friction; the bookkeeping is tested
     res = run_mission(MissionConfig(roi="A", seed=2, explore=ExploreConfig(roi_center=(0.0, 0.0))),
                       progress=False, base_env=base)
     s = res.summary
-    assert s["regolith_patches"] == [[0.0, 0.0, 4.0, 0.2]]
+    assert s["regolith_patches"] == [[2.0, -1.5, 4.0, 0.2]]
     assert s["regolith_area_m2"] == pytest.approx(np.pi * 16.0)
     assert 0 < s["explore_regolith_distance_m"] < s["distance_m"]
     assert 0 <= s["renav_regolith_distance_m"] <= s["renav_distance_m"]
@@ -147,8 +169,8 @@ def test_locomotion_env_builds_its_patches():
 
     t = generate_terrain(0)
     patches = regolith_patches(t, RegolithConfig(area_fraction=0.01))
-    env = ScoutLocomotionEnv(terrain=t, regolith=patches, controller="stance")
-    assert env.regolith == patches
+    env = ScoutLocomotionEnv(terrain=t, regolith_patches=patches, controller="stance")
+    assert env.regolith_patches == patches
     assert [env.model.geom(f"regolith_{k}").friction[0] for k in range(len(patches))] == [p.friction for p in patches]
 
 
@@ -163,7 +185,7 @@ def test_regolith_summary_means_the_layers_over_walked_cells_inside_and_outside(
     slip = np.where(np.isfinite(t_p), 0.0, np.nan)
     slip[5, 1:4] = 0.3
     layers = {"traversability_proprio": t_p, "slip": slip, "traversability_combined": np.where(np.isfinite(t_p), 0.9, 0.95)}
-    rec = _Recorder(control_dt=0.02, regolith=(patch,))
+    rec = _Recorder(control_dt=0.02, regolith_patches=(patch,))
     out = regolith_summary((patch,), layers, xc, yc, rec)
     assert out["regolith_walked_cells_on"] == 3
     assert out["regolith_t_p_on"] == pytest.approx(0.5) and out["regolith_t_p_off"] == pytest.approx(0.8)
@@ -180,6 +202,12 @@ def test_explore_cli_and_sweep_variants_ask_for_patches(tmp_path):
     assert kw["regolith"] == RegolithConfig() and MissionConfig(**kw).regolith == RegolithConfig()
     plain = explore.mission_kwargs(explore.build_parser().parse_args(["--roi", "A", "--seed", "1", "--out", "x"]))
     assert "regolith" not in plain
+    low = explore.mission_kwargs(explore.build_parser().parse_args(
+        ["--roi", "A", "--seed", "1", "--out", "x", "--regolith", "--regolith-friction", "0.1"]))
+    assert low["regolith"].friction == 0.1
+    with pytest.raises(ValueError, match="needs --regolith"):
+        explore.mission_kwargs(explore.build_parser().parse_args(
+            ["--roi", "A", "--seed", "1", "--out", "x", "--regolith-friction", "0.1"]))
     a = sweep.variant_kwargs("regolith", {"renav_cost": "combined"})
     b = sweep.variant_kwargs("regolith_geometric", {"renav_cost": "combined"})
     assert a["regolith"] == b["regolith"] == RegolithConfig()
@@ -210,6 +238,12 @@ def test_report_section_e_pairs_the_regolith_variants_and_a_resumed_sweep_matche
     ep = Episode("regolith", "A", 0, kw, tmp_path / "resumed")
     write_outputs(make_result(MissionConfig(**kw)), ep.out_dir)
     assert finished(ep)
+    # ... and refuses one that ran with other fusion settings, though the request leaves them at their defaults
+    from eval.sweep import _fusion_explore_config
+    other = Episode("regolith", "A", 0, {**kw, "explore": _fusion_explore_config((1.0, 0.0), 0.95)}, tmp_path / "other")
+    write_outputs(make_result(MissionConfig(**other.kwargs)), other.out_dir)
+    with pytest.raises(ValueError, match="explore.mapping.proprio.w_s"):
+        finished(Episode("regolith", "A", 0, kw, other.out_dir))
 
 
 def test_sweep_regolith_options_reach_the_config_and_bad_ones_are_named(capsys):
@@ -222,6 +256,9 @@ def test_sweep_regolith_options_reach_the_config_and_bad_ones_are_named(capsys):
         with pytest.raises(SystemExit):
             sweep.build_parser().parse_args(["--out", "x", *argv])
         assert msg in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        sweep.main(["--out", "x", "--rois", "A", "--seeds", "1", "--regolith-friction", "0.1", "--list"])
+    assert "--regolith-friction applies only to the regolith variants" in capsys.readouterr().err
 
 
 def test_sweep_fusion_options_set_eq8_weights_and_t_p0():

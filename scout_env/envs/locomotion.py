@@ -154,14 +154,14 @@ class ScoutLocomotionEnv(gym.Env):
 
     def __init__(self, terrain=None, terrain_seed: int = 0, terrain_config=None, gravity="moon",
                  controller="policy", config: LocomotionConfig = LocomotionConfig(), sensor_noise: bool = True,
-                 regolith=()):
-        """`regolith`: low-friction `scout_env.terrain.RegolithPatch` discs on the terrain (none by default)."""
+                 regolith_patches=()):
+        """`regolith_patches`: low-friction `scout_env.terrain.RegolithPatch` discs on the terrain (none by default)."""
         from scout_env.terrain import TerrainConfig, generate_terrain
         self.config = config
         self.gravity = resolve_gravity(gravity)
         self.terrain = terrain if terrain is not None else generate_terrain(terrain_seed, terrain_config or TerrainConfig())
-        self.regolith = tuple(regolith)
-        self.model = build_model(self.terrain, self.gravity, regolith=self.regolith)
+        self.model = build_model(self.terrain, self.gravity, regolith_patches=regolith_patches)  # checks them
+        self.regolith_patches = tuple(regolith_patches)
         self.data = mujoco.MjData(self.model)
         n_sub = config.control_dt / self.model.opt.timestep
         if abs(n_sub - round(n_sub)) > 1e-6:

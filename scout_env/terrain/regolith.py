@@ -22,6 +22,9 @@ class RegolithPatch:
     radius: float  # m
     friction: float  # Coulomb mu between a foot and the patch
 
+    def __post_init__(self):
+        check_numbers(self, positive=("radius", "friction"), finite=("x", "y"))
+
 
 @dataclass(frozen=True)
 class RegolithConfig:
@@ -42,6 +45,10 @@ class RegolithConfig:
     def __post_init__(self):
         check_numbers(self, positive=("area_fraction", "friction", "half_extent"))
         check_integers(self, {"seed_offset": 0})
+        r = self.radius_range
+        if not (isinstance(r, (tuple, list)) and len(r) == 2):
+            raise ValueError(f"RegolithConfig.radius_range={r!r}: must be a (lo, hi) pair of radii in m")
+        object.__setattr__(self, "radius_range", (float(r[0]), float(r[1])))  # frozen and hashable
         lo, hi = self.radius_range
         if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo <= hi):
             raise ValueError(f"RegolithConfig.radius_range={self.radius_range!r}: must satisfy 0 < lo <= hi (m)")
