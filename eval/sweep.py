@@ -80,8 +80,8 @@ def variant_kwargs(variant: str, base: dict, cfg: SweepConfig = SweepConfig(),
     return kw
 
 
-def _fusion_explore_config(weights, t_p0):
-    """ExploreConfig with eq. 8's weights and / or eqs. 9-10's T_p0 replaced (the rest the defaults)."""
+def _fusion_explore_config(weights, t_p0, spread_radius_m=None):
+    """ExploreConfig with eq. 8's weights, eqs. 9-10's T_p0 and / or the proprioceptive spread radius replaced."""
     from scout_env.envs.explore import ExploreConfig  # simulator imports: parent process only, after parsing
 
     e = ExploreConfig()
@@ -90,6 +90,8 @@ def _fusion_explore_config(weights, t_p0):
         m = dataclasses.replace(m, proprio=dataclasses.replace(m.proprio, w_s=weights[0], w_g=weights[1]))
     if t_p0 is not None:
         m = dataclasses.replace(m, fusion=dataclasses.replace(m.fusion, t_p0=t_p0))
+    if spread_radius_m is not None:
+        m = dataclasses.replace(m, proprio=dataclasses.replace(m.proprio, spread_radius_m=spread_radius_m))
     return dataclasses.replace(e, mapping=m)
 
 
@@ -269,6 +271,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="eq. 8's slip and stability weights (sum 1) for every variant; default the paper's 0.5 0.5")
     ap.add_argument("--t-p0", type=number(float, 0.0, True, "eq. 9-10 threshold", high=1.0), default=None,
                     help="eqs. 9-10's neutral T_p0 for every variant; default FusionConfig.t_p0 (0.75)")
+    ap.add_argument("--proprio-spread", type=number(float, 0.0, True, "m"), default=None,
+                    help="credit proprioceptive values to all cells within this radius of the base (beyond the paper; "
+                         "default 0: the footprint cells)")
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--list", action="store_true", help="print the planned episodes (done / to run) and exit")
     ap.add_argument("--runner", default=DEFAULT_RUNNER, help=argparse.SUPPRESS)  # tests inject a fake mission
@@ -282,9 +287,9 @@ def main(argv=None) -> dict:
     base = dict(gravity=args.gravity, policy_path=args.policy, v_max=args.v_max, time_budget_s=args.budget,
                 renav_cost="combined", pose_noise_std=0.0, pose_drift_per_m=0.0, renavigate=True,
                 renav_wz_max=args.renav_wz_max, stability_reference=args.stability_ref)
-    if args.proprio_weights is not None or args.t_p0 is not None:
+    if args.proprio_weights is not None or args.t_p0 is not None or args.proprio_spread is not None:
         try:
-            base["explore"] = _fusion_explore_config(args.proprio_weights, args.t_p0)
+            base["explore"] = _fusion_explore_config(args.proprio_weights, args.t_p0, args.proprio_spread)
         except ValueError as e:
             build_parser().error(str(e))
     seeds = range(args.seed_start, args.seed_start + args.seeds)
@@ -328,7 +333,8 @@ def main(argv=None) -> dict:
             "pose-noise variant": f"{cfg.pose_noise_std} m std, {cfg.pose_drift_per_m} m/m drift"}
     if "explore" in base:
         m = base["explore"].mapping
-        meta["proprioceptive fusion"] = f"eq. 8 weights w_s {m.proprio.w_s:g}, w_g {m.proprio.w_g:g}; T_p0 {m.fusion.t_p0:g}"
+        meta["proprioceptive fusion"] = (f"eq. 8 weights w_s {m.proprio.w_s:g}, w_g {m.proprio.w_g:g}; T_p0 {m.fusion.t_p0:g}; "
+                                         f"spread radius {m.proprio.spread_radius_m:g} m")
     if any(v.startswith("regolith") for v in variants):
         rc = next(ep.kwargs["regolith"] for ep in episodes if "regolith" in ep.kwargs)
         meta["regolith variants"] = (f"{rc.count} patches of radius {rc.radius_range[0]:g}-{rc.radius_range[1]:g} m, "

@@ -355,3 +355,22 @@ def test_step_kernel_equals_the_reference_functions():
         np.testing.assert_array_equal(touchdown, td)
         np.testing.assert_array_equal(last_pos, lp)
         np.testing.assert_array_equal(prev, contact)
+
+
+def test_spread_radius_credits_every_cell_within_it_and_none_beyond():
+    from scout_env.mapping.proprio import spread_offsets
+
+    assert spread_offsets(0.0).shape == (0, 2)
+    m, d, feet = _home_state()
+    base = d.qpos[:2].copy()
+    plain = ProprioceptiveEstimator().update(_sample(d, feet, [True] * 4))
+    step = ProprioceptiveEstimator(ProprioConfig(spread_radius_m=1.0)).update(_sample(d, feet, [True] * 4))
+    np.testing.assert_array_equal(step.footprint_xy[: len(plain.footprint_xy)], plain.footprint_xy)  # the paper's first
+    gm = GlobalGridMap(extent=(-3.0, 3.0, -3.0, 3.0), resolution=0.1)
+    attribute_step(gm, step)
+    known = np.isfinite(gm["traversability_proprio"])
+    xc, yc = gm.cell_centers()
+    dist = np.hypot(xc[None, :] - base[0], yc[:, None] - base[1])
+    assert known[dist <= 1.0 - 0.05].all() and not known[dist > 1.0 + 0.08].any()
+    with pytest.raises(ValueError, match="spread_radius_m"):
+        ProprioConfig(spread_radius_m=-0.5)

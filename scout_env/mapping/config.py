@@ -128,6 +128,10 @@ class ProprioConfig:
     cot_min_distance: float = 0.05  # m: half a cell; standing still makes CoT blow up
     # "absolute": eq. 6 as written (|tau*qdot|); "positive": max(tau*qdot, 0).
     cot_power: str = "absolute"
+    # Beyond the paper: also credit each step's values to every map cell within this radius of the base, so what
+    # one trail learns (a slip) covers the ground around it, not only the ~0.4 m band under the feet. 0 = the
+    # paper's footprint cells only (eq. 15 over the base and stance-foot cells).
+    spread_radius_m: float = 0.0
 
     def __post_init__(self):
         if abs(self.w_s + self.w_g - 1.0) > 1e-9 or self.w_s < 0 or self.w_g < 0:
@@ -135,7 +139,7 @@ class ProprioConfig:
         for name in ("slip_v_ref", "margin_ref", "support_window_s", "cot_window_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        for name in ("eps_v", "eps_p", "cot_min_distance", "com_acc_filter_s"):
+        for name in ("eps_v", "eps_p", "cot_min_distance", "com_acc_filter_s", "spread_radius_m"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.cot_power not in ("absolute", "positive"):

@@ -474,6 +474,19 @@ class ProprioStep:
     footprint_xy: np.ndarray  # (K, 2) base xy then stance-feet xy
 
 
+SPREAD_SPACING_M = 0.05  # half the 0.1 m global cell: every cell inside the disc gets a point
+
+
+def spread_offsets(radius: float, spacing: float = SPREAD_SPACING_M) -> np.ndarray:
+    """(K, 2) xy offsets on a square lattice inside a disc of `radius` (none for radius 0)."""
+    if radius <= 0:
+        return np.zeros((0, 2))
+    g = np.arange(-radius, radius + 1e-9, spacing)
+    xx, yy = np.meshgrid(g, g)
+    inside = xx ** 2 + yy ** 2 <= radius ** 2
+    return np.column_stack([xx[inside], yy[inside]])
+
+
 class ProprioceptiveEstimator:
     """Slip, GIA stability, T_p and windowed CoT from a stream of ProprioSample."""
 
@@ -486,6 +499,7 @@ class ProprioceptiveEstimator:
             raise ValueError(f"expected a free-flyer 12-joint model, got nq={self.model.nq}, nv={self.model.nv}")
         self.data = self.model.createData()
         self.model_mass = float(pin.computeTotalMass(self.model))
+        self._spread_xy = spread_offsets(config.spread_radius_m)
         # the per-step kernel trusts these; the reference functions raise on bad values
         slip_deviation(np.zeros(3), np.zeros(3), np.zeros(3), config.slip_v_ref)
         normalized_stability(0.0, config.margin_ref)
@@ -560,6 +574,8 @@ class ProprioceptiveEstimator:
         self.distance_total += dist
         self._mg_total = mass * g
         footprint = np.concatenate([base_xy[None], s.foot_pos_world[contact, :2]], axis=0)
+        if len(self._spread_xy):
+            footprint = np.concatenate([footprint, base_xy[None] + self._spread_xy], axis=0)
         return ProprioStep(time=self.time, slip=slip, delta_v=dv, delta_p=dp, slip_ratio=float(rho), com=com,
                            com_acc=com_acc, gia=a_gia, n_support=int(n_support), margin=float(margin),
                            gamma_bar=float(gamma), t_p=float(t_p), power=power, cot=float(cot), footprint_xy=footprint)
