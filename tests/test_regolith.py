@@ -271,3 +271,17 @@ def test_sweep_fusion_options_set_eq8_weights_and_t_p0():
     assert d == ExploreConfig()
     with pytest.raises(ValueError, match="w_s \\+ w_g = 1"):
         sweep._fusion_explore_config((0.7, 0.7), None)
+
+
+def test_explore_env_builds_its_base_with_patches():
+    import gymnasium as gym
+    import scout_env  # noqa: F401  (registers the envs)
+    from scout_env.envs.kinematic import KinematicScoutTestDouble
+    from scout_env.envs.explore import ScoutExploreEnv
+
+    t = generate_terrain(0)
+    patches = regolith_patches(t, RegolithConfig(area_fraction=0.01))
+    env = gym.make("scout_env/ScoutExplore-v0", terrain=t, regolith_patches=patches, controller="stance")
+    assert env.unwrapped.base.regolith_patches == patches
+    with pytest.raises(ValueError, match="base env with its patches"):
+        ScoutExploreEnv(base_env=KinematicScoutTestDouble(t), regolith_patches=patches)

@@ -153,14 +153,18 @@ class ScoutExploreEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, config: ExploreConfig = ExploreConfig(), terrain_seed: int = 0, terrain=None,
-                 terrain_config=None, gravity="moon", controller="policy", base_env=None, recorder=None):
+                 terrain_config=None, gravity="moon", controller="policy", base_env=None, recorder=None,
+                 regolith_patches=()):
         """`base_env`: a ScoutLocomotion-v0 instance (default: built here) or, in fast tests only,
-        the kinematic test double. `recorder(info, stage)` is called every control step."""
+        the kinematic test double. `recorder(info, stage)` is called every control step.
+        `regolith_patches`: low-friction discs for the built base env (`scout_env.terrain.regolith_patches`)."""
         from scout_env.envs.locomotion import ScoutLocomotionEnv
         self.config = config
         if base_env is None:
             base_env = ScoutLocomotionEnv(terrain=terrain, terrain_seed=terrain_seed, terrain_config=terrain_config,
-                                          gravity=gravity, controller=controller)
+                                          gravity=gravity, controller=controller, regolith_patches=regolith_patches)
+        elif len(regolith_patches):
+            raise ValueError("regolith_patches with a base_env: build the base env with its patches instead")
         self.base = base_env
         self.stack = mapping_stack(base_env, config.mapping, config.pose_noise)
         terrain = base_env.terrain
