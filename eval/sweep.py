@@ -85,13 +85,12 @@ def _fusion_explore_config(weights, t_p0, spread_radius_m=None):
     from scout_env.envs.explore import ExploreConfig  # simulator imports: parent process only, after parsing
 
     e = ExploreConfig()
-    m = e.mapping
-    if weights is not None:
-        m = dataclasses.replace(m, proprio=dataclasses.replace(m.proprio, w_s=weights[0], w_g=weights[1]))
-    if t_p0 is not None:
-        m = dataclasses.replace(m, fusion=dataclasses.replace(m.fusion, t_p0=t_p0))
+    proprio = {} if weights is None else {"w_s": weights[0], "w_g": weights[1]}
     if spread_radius_m is not None:
-        m = dataclasses.replace(m, proprio=dataclasses.replace(m.proprio, spread_radius_m=spread_radius_m))
+        proprio["spread_radius_m"] = spread_radius_m
+    fusion = {} if t_p0 is None else {"t_p0": t_p0}
+    m = dataclasses.replace(e.mapping, proprio=dataclasses.replace(e.mapping.proprio, **proprio),
+                            fusion=dataclasses.replace(e.mapping.fusion, **fusion))
     return dataclasses.replace(e, mapping=m)
 
 

@@ -152,7 +152,7 @@ class _Recorder:
             self.energy[stage] += e
             self.distance[stage] += d
             self.time[stage] += self.control_dt
-            if self.regolith and d:
+            if self.regolith and d:  # on_regolith's disc test on one point, in Python floats (every control step)
                 x, y = info["base_pos"][:2].tolist()
                 if any((x - p.x) ** 2 + (y - p.y) ** 2 <= p.radius ** 2 for p in self.regolith):
                     self.regolith_distance[stage] += d

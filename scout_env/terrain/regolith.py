@@ -28,8 +28,8 @@ class RegolithPatch:
 
 @dataclass(frozen=True)
 class RegolithConfig:
-    # Share of the placement square the discs cover (overlaps counted twice): 0.15 puts ~3-4 patches in
-    # RoI-A, so most re-navigation routes have one to go round or across.
+    # Share of the placement square the discs cover (overlaps counted twice): 0.15 puts 3-8 disc centres
+    # (17 % of the area) in RoI-A on seeds 1-10, so most re-navigation routes have one to go round or across.
     area_fraction: float = 0.15
     # Disc radii (m), uniform: from two Go2 body lengths (a patch the planner can route round) to the
     # 3 m sensor footprint scale.
