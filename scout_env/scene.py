@@ -27,11 +27,13 @@ PATCH_PRIORITY = 2
 
 
 def asset_path(name: str = "go2.xml") -> Path:
-    """Path of a file in the repository's `assets/` folder (installed editable, see Makefile)."""
+    """Path of a file in the repository's `assets/` folder (a checkout or an editable install), else in the
+    wheel's copy of it, scout_env/assets (pyproject.toml maps one onto the other)."""
     for root in (Path(__file__).resolve().parent.parent / "assets", Path(__file__).resolve().parent / "assets"):
         if (root / name).is_file():
             return root / name
-    raise FileNotFoundError(f"asset {name!r} not found next to the scout_env package")
+    raise FileNotFoundError(f"asset {name!r} not found in {Path(__file__).resolve().parent.parent / 'assets'} "
+                            f"or {Path(__file__).resolve().parent / 'assets'}")
 
 
 def resolve_gravity(gravity: str | float) -> float:

@@ -14,7 +14,15 @@ import numpy as np
 from scout_env.locomotion import spec
 from scout_env.scene import GRAVITY
 
-POLICY_DIR = Path(__file__).resolve().parent.parent.parent / "policies"
+
+def _policy_dir() -> Path:
+    """The repository's policies/ (editable install, a checkout), else the wheel's copy in scout_env/policies."""
+    package = Path(__file__).resolve().parent.parent
+    repo = package.parent / "policies"
+    return repo if (repo / "go2_moon.pt").is_file() else package / "policies"
+
+
+POLICY_DIR = _policy_dir()
 SHIPPED = {"moon": "go2_moon.pt", "earth": "go2_earth.pt"}
 
 

@@ -1,0 +1,51 @@
+"""A non-editable install carries the MJCF and the shipped policies (pyproject maps assets/ and policies/)."""
+from __future__ import annotations
+
+import subprocess
+import sys
+import tomllib
+import zipfile
+from pathlib import Path
+
+import pytest
+from setuptools import find_packages
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _setuptools_table() -> dict:
+    return tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+
+
+def test_listed_packages_are_the_packages_on_disk():
+    table = _setuptools_table()
+    on_disk = set(find_packages(str(ROOT), include=["scout_env*", "train*", "eval*"]))
+    mapped = set(table["package-dir"])
+    assert set(table["packages"]) == on_disk | mapped, "a package was added or removed: update pyproject.toml"
+    assert mapped == {"scout_env.assets", "scout_env.policies"}
+
+
+@pytest.mark.slow
+def test_wheel_runs_outside_the_checkout(tmp_path):
+    out = tmp_path / "wheel"
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "-w", str(out),
+                    str(ROOT)], check=True, cwd=ROOT)
+    (wheel,) = out.glob("scout_env-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    for need in ("scout_env/assets/go2.xml", "scout_env/policies/go2_moon.pt", "scout_env/policies/go2_moon.json",
+                 "scout_env/policies/go2_earth.pt", "scout_env/policies/go2_moon_gait_margin.json"):
+        assert need in names
+    assert not [n for n in names if "/ckpt/" in n], "training checkpoints do not belong in the wheel"
+    site = tmp_path / "site"
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(site), str(wheel)],
+                   check=True)
+    probe = ("import scout_env, scout_env.scene as s, scout_env.locomotion.policy as p;"
+             "assert scout_env.__file__.startswith(%r), scout_env.__file__;"
+             "print(s.asset_path('go2.xml')); print(p.POLICY_DIR); p.load_policy(gravity='moon')") % str(site)
+    # from an empty folder with only the target on the path: the checkout's folders cannot be found
+    res = subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, capture_output=True, text=True,
+                         env={"PYTHONPATH": str(site), "PATH": "/usr/bin:/bin"})
+    assert res.returncode == 0, res.stderr
+    asset, policies = res.stdout.split()
+    assert asset == str(site / "scout_env" / "assets" / "go2.xml")
+    assert policies == str(site / "scout_env" / "policies")
