@@ -62,7 +62,7 @@ def mission_kwargs(args: argparse.Namespace) -> dict:
               time_budget_s=args.budget, renav_cost=args.renav_cost, pose_noise_std=args.pose_noise,
               pose_drift_per_m=args.pose_drift, renavigate=not args.no_renav, renav_wz_max=args.renav_wz_max,
               stability_reference=args.stability_ref)
-    if args.regolith:  # only when asked: the contract's MissionConfig (DESIGN 2) has no such field
+    if args.regolith:  # only when asked: the paper protocol has no regolith
         from scout_env.terrain.regolith import RegolithConfig  # numpy: this module loads no simulator at import
 
         kw["regolith"] = RegolithConfig(**({} if args.regolith_friction is None else {"friction": args.regolith_friction}))

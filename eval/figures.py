@@ -23,7 +23,7 @@ STAGE_COLORS = ("tab:blue", "black", "tab:green")
 class FigureConfig:
     dpi: int = 120                 # readable on screen and in the README without MB-sized PNGs
     unknown_grey: str = "0.75"     # neutral grey for never-observed cells (paper Fig. 3 leaves them blank)
-    cost_unknown: int = 255        # C_nav code of unknown cells (DESIGN 2; 0..252 valid)
+    cost_unknown: int = 255        # C_nav code of unknown cells (eq. 12 gives 0..252; 255 = unknown)
     view_margin_m: float = 2.0     # layers.png is cropped to RoI + observed cells + path, plus this margin
     max_target_labels: int = 30    # beyond this many targets their numbers only clutter panel (a)
     cost_max_shown: int = 254      # C_nav 0..252 valid (eq. 12), 253/254 inscribed/lethal drawn darkest

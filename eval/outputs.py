@@ -1,4 +1,4 @@
-"""Write one mission's outputs (DESIGN 2): summary.json, map.npz, coverage/layers/cot PNGs, CSVs.
+"""Write one mission's outputs (the `eval.explore` contract of the README): summary.json, map.npz, coverage/layers/cot PNGs, CSVs.
 
 summary.json is written last (atomically), so its presence marks a complete episode directory;
 the sweep relies on that to resume.

@@ -313,8 +313,26 @@ def main(argv=None) -> int:
     a.json.parent.mkdir(parents=True, exist_ok=True)
     from eval.outputs import json_clean  # matplotlib / scipy.stats behind it: only when writing
     a.json.write_text(json.dumps(json_clean(out), indent=1, allow_nan=False))
-    print(json.dumps({k: out[k] for k in ("mean_abs_err_v", "mean_abs_err_wz", "falls", "cot", "wall_s")}))
+    print(summary_lines(out, a.json))
     return 0
+
+
+def _fmt(x, spec: str) -> str:
+    return "n/a" if x is None else format(x, spec)
+
+
+def summary_lines(out: dict, path) -> str:
+    """What a person reads after a run: the random-command errors and CoT, and the straight-walk CoT apart."""
+    lines = [f"random commands, {out['sim_s']:g} s: err_v {_fmt(out['mean_abs_err_v'], '.3f')} m/s "
+             f"(steady {_fmt(out['steady_err_v'], '.3f')}), err_wz {_fmt(out['mean_abs_err_wz'], '.3f')} rad/s "
+             f"(steady {_fmt(out['steady_err_wz'], '.3f')}), falls {out['falls']}, "
+             f"CoT over the run {_fmt(out['cot'], '.2f')} (json 'cot')"]
+    if "straight_walk" in out:
+        w = out["straight_walk"]
+        lines.append(f"straight walk on flat ground at {w['speed_cmd']:g} m/s: {w['speed_mean']:.2f} m/s, "
+                     f"CoT {_fmt(w['cot'], '.2f')} (m g normalised; json 'straight_walk.cot'), falls {w['falls']}")
+    lines.append(f"{out['wall_s']:.1f} s wall -> {path}")
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

@@ -88,7 +88,7 @@ def test_depth_points_on_sensor_frames_lie_on_the_terrain(terrain):
     assert np.abs(pts_w[:, 2] - terrain.height_at(pts_w[:, 0], pts_w[:, 1])).max() < 2e-3
 
 
-def test_fall_is_trunk_on_the_ground_or_tilt_not_low_clearance():
+def test_fall_is_trunk_on_the_ground_or_tilt_not_low_clearance_and_info_says_which():
     from scout_env.terrain import flat_terrain
     env = ScoutLocomotionEnv(terrain=flat_terrain(size=8.0), controller="stance")
     env.reset(seed=0, options={"pose": (0.0, 0.0, 0.0)})
@@ -102,14 +102,21 @@ def test_fall_is_trunk_on_the_ground_or_tilt_not_low_clearance():
     env.reset(seed=0, options={"pose": (0.0, 0.0, 0.0)})
     env.data.qpos[2] = 0.05
     _, _, term, _, info = env.step(np.zeros(3, np.float32))
-    assert term and info["fallen"]
+    assert term and info["fallen"] and info["fall_reason"] == "body contact"
     # tipped over by 70 deg about x, high above the ground: the tilt test fires
     env.reset(seed=0, options={"pose": (0.0, 0.0, 0.0)})
     a = np.deg2rad(70.0)
     env.data.qpos[2] = 1.0
     env.data.qpos[3:7] = [np.cos(a / 2), np.sin(a / 2), 0.0, 0.0]
-    _, _, term, _, _ = env.step(np.zeros(3, np.float32))
-    assert term
+    _, _, term, _, info = env.step(np.zeros(3, np.float32))
+    assert term and info["fall_reason"] == "tilt"
+    # beyond the DEM's edge (8 m square centred on 0): terminated, said why
+    env.reset(seed=0, options={"pose": (0.0, 0.0, 0.0)})
+    env.data.qpos[0] = 4.5
+    _, _, term, _, info = env.step(np.zeros(3, np.float32))
+    assert term and info["fall_reason"] == "off terrain"
+    _, info = env.reset(seed=0, options={"pose": (0.0, 0.0, 0.0)})
+    assert not info["fallen"] and info["fall_reason"] is None
 
 
 @pytest.mark.parametrize("options, msg", [({"pose": np.array([1.0, 2.0])}, "three finite numbers"),

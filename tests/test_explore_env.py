@@ -77,6 +77,16 @@ def test_bad_roi_names_the_value(terrain, kw, msg):
         ScoutExploreEnv(ExploreConfig(**kw), base_env=KinematicScoutTestDouble(terrain))
 
 
+def test_roi_keyword_through_gym_make(terrain):
+    import gymnasium as gym
+
+    import scout_env  # noqa: F401
+    env = gym.make("scout_env/ScoutExplore-v0", roi=6.0, base_env=KinematicScoutTestDouble(terrain))
+    assert env.unwrapped.config.roi == 6.0 and env.unwrapped.roi.side == 6.0
+    with pytest.raises(ValueError, match=r"roi='D'.*square"):
+        ScoutExploreEnv(roi="D", base_env=KinematicScoutTestDouble(terrain))
+
+
 def test_mission_plumbing_writes_all_stages(terrain):
     res = run_mission(MissionConfig(roi="A", seed=2, explore=ExploreConfig(roi_center=(0.0, 0.0))),
                       progress=False, base_env=KinematicScoutTestDouble(generate_terrain(2, TerrainConfig(size=30.0))))

@@ -26,3 +26,14 @@ def test_slope_and_rock_terrains():
 def test_stance_controller_stands_still():
     out = run_stand(StanceController(), 1.62, TrackingConfig(stand_duration_s=2.0))
     assert not out["fallen"] and out["drift_m"] < 0.02
+
+
+def test_tracking_summary_names_both_cots_and_survives_missing_values():
+    from eval.tracking import summary_lines
+    out = {"sim_s": 300, "mean_abs_err_v": 0.113, "steady_err_v": 0.071, "mean_abs_err_wz": 0.1,
+           "steady_err_wz": None, "falls": 2, "cot": 2.897, "wall_s": 9.8,
+           "straight_walk": {"speed_cmd": 0.5, "speed_mean": 0.52, "cot": 1.68, "falls": 0}}
+    text = summary_lines(out, "t.json")
+    assert "CoT over the run 2.90" in text and "CoT 1.68" in text and "steady n/a" in text
+    del out["straight_walk"]  # --skip-cot
+    assert "straight" not in summary_lines(out, "t.json")

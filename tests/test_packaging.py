@@ -1,6 +1,7 @@
 """A non-editable install carries the MJCF and the shipped policies (pyproject maps assets/ and policies/)."""
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 import tomllib
@@ -27,9 +28,15 @@ def test_listed_packages_are_the_packages_on_disk():
 
 @pytest.mark.slow
 def test_wheel_runs_outside_the_checkout(tmp_path):
-    out = tmp_path / "wheel"
+    # built from a copy of what the sdist needs: an in-tree build would leave build/ in the checkout
+    src, out = tmp_path / "src", tmp_path / "wheel"
+    src.mkdir()
+    for name in ("pyproject.toml", "README.md", "scout_env", "train", "eval", "assets", "policies"):
+        copy = shutil.copytree if (ROOT / name).is_dir() else shutil.copy2
+        copy(ROOT / name, src / name, **({"ignore": shutil.ignore_patterns("__pycache__", "ckpt")}
+                                         if (ROOT / name).is_dir() else {}))
     subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "-w", str(out),
-                    str(ROOT)], check=True, cwd=ROOT)
+                    str(src)], check=True, cwd=src)
     (wheel,) = out.glob("scout_env-*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())
     for need in ("scout_env/assets/go2.xml", "scout_env/policies/go2_moon.pt", "scout_env/policies/go2_moon.json",

@@ -6,7 +6,7 @@ import pytest
 from scout_env.scene import asset_path, build_model, resolve_gravity
 from scout_env.terrain import TerrainConfig, generate_terrain
 
-REF_MASS = 15.2064                          # kg, DESIGN.md section 3
+REF_MASS = 15.2064                          # kg, the reference Go2 (menagerie-derived figures, assets/go2.xml)
 REF_COM_HOME = np.array([-0.00217, 0.0, 0.2486])
 
 

@@ -1,6 +1,6 @@
 """`scout_env/ScoutExplore-v0`: frontier exploration of a square RoI as a high-level decision process.
 
-The stack of DESIGN 1: ScoutLocomotion-v0 (learned policy, full physics) -> mapping wrappers
+The wrapper stack: ScoutLocomotion-v0 (learned policy, full physics) -> mapping wrappers
 (elevation, proprioception, costmap) -> this env. `reset` places the scout outside the RoI and
 runs the approach phase (paper III-B). One `step(k)` sends candidate target k (of the current
 frontier candidates, `info["action_mask"]` marks valid ones) to the navigator, which drives
@@ -13,6 +13,7 @@ is reached (and on a fall), and is truncated at the exploration time budget (120
 from __future__ import annotations
 
 import collections
+import dataclasses
 import numbers
 from dataclasses import dataclass, field
 
@@ -63,9 +64,11 @@ def check_roi(owner: str, roi) -> None:
     """A paper RoI name (A, B, C) or a positive side length in m; ValueError naming `owner`.roi otherwise."""
     if isinstance(roi, str):
         if roi not in ROIS:
-            raise ValueError(f"{owner}.roi={roi!r}: expected one of {sorted(ROIS)} or a side length in metres")
+            raise ValueError(f"{owner}.roi={roi!r}: expected one of {sorted(ROIS)} or the side length in m of a "
+                             f"square RoI")
     elif not (isinstance(roi, numbers.Real) and not isinstance(roi, bool) and np.isfinite(roi) and roi > 0):
-        raise ValueError(f"{owner}.roi={roi!r}: expected one of {sorted(ROIS)} or a positive side length in m")
+        raise ValueError(f"{owner}.roi={roi!r}: expected one of {sorted(ROIS)} or a positive side length in m "
+                         f"(RoIs are square, paper III-C)")
 
 
 @dataclass(frozen=True)
@@ -150,15 +153,31 @@ class DriveResult:
 
 
 class ScoutExploreEnv(gym.Env):
+    """Frontier exploration of a square RoI as a high-level Gymnasium env (paper II-E, III-B).
+
+    reset() places the scout `start_offset_m` west of the RoI and runs the approach to its centre.
+    action: index of one of the current frontier candidates (`info["action_mask"]` marks the valid
+    ones; the paper's choice, eq. 17, is `scout_env.agents.FrontierAgent`); one step navigates there
+    in full physics (planner + regulated pure pursuit + the locomotion policy) while every map layer
+    keeps updating. observation: "map" (3, n, n) crop around the robot (observed, C_nav / 252,
+    relative elevation), "robot" (6,), "candidates" (K, 4). reward: new RoI coverage (percentage
+    points) minus `reward_cost_per_s` per simulated second; a masked action drives nothing, earns 0 and
+    its info names the valid candidates.
+    Terminates when no valid frontier is left, the coverage goal is met or a fall ends the episode;
+    truncates at the exploration time budget.
+    """
     metadata = {"render_modes": []}
 
     def __init__(self, config: ExploreConfig = ExploreConfig(), terrain_seed: int = 0, terrain=None,
                  terrain_config=None, gravity="moon", controller="policy", base_env=None, recorder=None,
-                 regolith_patches=()):
+                 regolith_patches=(), roi: str | float | None = None):
         """`base_env`: a ScoutLocomotion-v0 instance (default: built here) or, in fast tests only,
         the kinematic test double. `recorder(info, stage)` is called every control step.
-        `regolith_patches`: low-friction discs for the built base env (`scout_env.terrain.regolith_patches`)."""
+        `regolith_patches`: low-friction discs for the built base env (`scout_env.terrain.regolith_patches`).
+        `roi`: shorthand for `config.roi` ("A" | "B" | "C" or a side length in m), e.g. gym.make(..., roi="B")."""
         from scout_env.envs.locomotion import ScoutLocomotionEnv
+        if roi is not None:
+            config = dataclasses.replace(config, roi=roi)
         self.config = config
         if base_env is None:
             base_env = ScoutLocomotionEnv(terrain=terrain, terrain_seed=terrain_seed, terrain_config=terrain_config,

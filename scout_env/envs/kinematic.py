@@ -77,7 +77,7 @@ class KinematicScoutTestDouble(gym.Env):
         p, R = self.base_frame()
         yaw = self.pose[2]
         info = {"sim_time": self.time, "base_pos": p, "base_quat": np.array([np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]),
-                "base_yaw": float(yaw), "command": cmd, "base_vel_yaw_frame": np.array([cmd[0], cmd[1], 0.0]), "distance_m": distance, "fallen": False,
+                "base_yaw": float(yaw), "command": cmd, "base_vel_yaw_frame": np.array([cmd[0], cmd[1], 0.0]), "distance_m": distance, "fallen": False, "fall_reason": None,
                 "controller": "kinematic-test-double", "proprio_valid": False, "sensor_frame": sensor_frame,
                 "mass": self.mass, "gravity": self.gravity, "energy_abs_J": 0.0}
         if sensor_frame:

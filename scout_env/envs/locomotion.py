@@ -213,7 +213,7 @@ class ScoutLocomotionEnv(gym.Env):
         self._command = np.zeros(3)
         self._step_count = 0
         r = self.proprio.read(self.data)
-        return self._obs(r), self._info(r, energy=0.0, distance=0.0, sensor_frame=True, fallen=self._fallen())
+        return self._obs(r), self._info(r, energy=0.0, distance=0.0, sensor_frame=True, fall=self._fall_reason())
 
     def respawn(self, pose) -> dict:
         """Stand the robot up at `pose` (x, y, yaw) after a fall, keeping the sim clock running.
@@ -226,7 +226,7 @@ class ScoutLocomotionEnv(gym.Env):
         self.data.time = t
         self._place(*pose)
         return self._info(self.proprio.read(self.data), energy=0.0, distance=0.0, sensor_frame=False,
-                          fallen=self._fallen())
+                          fall=self._fall_reason())
 
     def _place(self, x, y, yaw):
         if not bool(self.terrain.contains(np.array([x]), np.array([y]))[0]):
@@ -262,19 +262,20 @@ class ScoutLocomotionEnv(gym.Env):
         self._step_count += 1
         x1, y1 = d.qpos[:2].tolist()
         distance = float(np.hypot(x1 - x0, y1 - y0))
-        fallen = self._fallen()
+        fall = self._fall_reason()
         r = self.proprio.read(d)  # once per step: the contact-force loop is on the hot path
         yaw = yaw_of(d.qpos[3:7])
         v_yaw = self._base_velocity_yaw_frame(yaw)  # shared by the reward and the info
-        info = self._info(r, energy, distance, sensor_frame=self._step_count % self._depth_every == 0, fallen=fallen,
+        info = self._info(r, energy, distance, sensor_frame=self._step_count % self._depth_every == 0, fall=fall,
                           v_yaw=v_yaw, yaw=yaw)
-        return self._obs(r), self._reward(v_yaw), fallen, False, info
+        return self._obs(r), self._reward(v_yaw), fall is not None, False, info
 
-    def _fallen(self) -> bool:
+    def _fall_reason(self) -> str | None:
+        """Why the episode terminates: 'off terrain' (walked off the DEM) or `fall_reason`'s; None if it goes on."""
         x, y = self.data.qpos[:2].tolist()
         if not self.terrain.contains_point(x, y):
-            return True  # walked off the DEM
-        return fall_reason(self.model, self.data, self._fall_geoms, self.config.fall_tilt_deg) is not None
+            return "off terrain"
+        return fall_reason(self.model, self.data, self._fall_geoms, self.config.fall_tilt_deg)
 
     def _reward(self, v_body=None) -> float:
         """Velocity-tracking reward (the env is mostly a sensor/physics platform; PPO trains in MJX)."""
@@ -300,7 +301,7 @@ class ScoutLocomotionEnv(gym.Env):
                               r.joint_torque, r.foot_contact.astype(np.float64), self._command])
         return obs.astype(np.float32)
 
-    def _info(self, r, energy: float, distance: float, sensor_frame: bool, fallen: bool, v_yaw=None,
+    def _info(self, r, energy: float, distance: float, sensor_frame: bool, fall: str | None, v_yaw=None,
               yaw: float | None = None) -> dict:
         m, d = self.model, self.data
         vel = self._foot_vel6  # (4, 6) rows (angular, linear), written in place by MuJoCo
@@ -320,7 +321,8 @@ class ScoutLocomotionEnv(gym.Env):
             "foot_pos": d.site_xpos[self._feet], "foot_vel": foot_vel,  # fancy indexing copies
             "foot_force": r.foot_force, "foot_contact": r.foot_contact,
             "command": self._command.copy(), "energy_abs_J": energy, "distance_m": distance,
-            "mass": self.mass, "gravity": self.gravity, "fallen": fallen,
+            "mass": self.mass, "gravity": self.gravity,
+            "fallen": fall is not None, "fall_reason": fall,
             "controller": getattr(self.controller, "name", type(self.controller).__name__),
             "sensor_frame": bool(sensor_frame),
         }

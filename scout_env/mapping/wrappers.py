@@ -1,4 +1,4 @@
-"""Gymnasium wrappers that add the paper's map layers to `ScoutLocomotion-v0` (DESIGN 1).
+"""Gymnasium wrappers that add the paper's map layers to `ScoutLocomotion-v0`.
 
 Stack: ScoutLocomotion-v0 -> PoseEstimateWrapper -> ElevationMappingWrapper ->
 ProprioceptiveMappingWrapper. Each adds its layers to the shared global map (through the
