@@ -9,6 +9,19 @@ import math
 from pathlib import Path
 
 
+class DefaultsFormatter(argparse.HelpFormatter):
+    """--help shows each option's default where it has one (not None / False) and its help does not already."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        default = action.default
+        if ("%(default)" in text or "default" in text.lower() or default is None or default is False
+                or default == argparse.SUPPRESS
+                or action.option_strings == [] or isinstance(action, argparse._HelpAction)):
+            return text
+        return f"{text} (default: %(default)s)" if text else "default: %(default)s"
+
+
 def number(kind, low: float | None = None, inclusive: bool = True, what: str = "",
            high: float | None = None, high_inclusive: bool = True):
     """argparse type: `kind(text)` (int or float), finite, within [low, high] (open ends where not inclusive).

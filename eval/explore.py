@@ -10,7 +10,7 @@ import json
 import time
 from pathlib import Path
 
-from eval.cli import existing_file, number, turn_rate_cap
+from eval.cli import DefaultsFormatter, existing_file, number, turn_rate_cap
 
 DEFAULT_RUNNER = "scout_env.mission:run_mission"
 ROIS = ("A", "B", "C")
@@ -24,7 +24,8 @@ def add_mission_arguments(ap: argparse.ArgumentParser, single: bool = True) -> N
     """The MissionConfig options shared by eval.explore and eval.sweep."""
     if single:
         ap.add_argument("--roi", required=True, choices=ROIS, help="A 20x20 m, B 30x30 m, C 40x40 m")
-        ap.add_argument("--seed", required=True, type=number(int, 0, True, "terrain seed"))
+        ap.add_argument("--seed", required=True, type=number(int, 0, True, "terrain seed"),
+                        help="terrain seed (the DEM, its craters and rocks; 0 was used to tune the defaults)")
         ap.add_argument("--renav-cost", default="combined", choices=RENAV_COSTS,
                         help="costmap for re-navigation: combined (paper) or geometric (ablation)")
         ap.add_argument("--pose-noise", type=number(float, 0.0, True, "m, pose noise std"), default=0.0,
@@ -36,7 +37,8 @@ def add_mission_arguments(ap: argparse.ArgumentParser, single: bool = True) -> N
                         help="add loose-regolith patches (low friction, invisible to geometry) to the terrain")
         ap.add_argument("--regolith-friction", type=number(float, 0.0, False, "Coulomb mu"), default=None,
                         help="with --regolith: patch friction (default RegolithConfig.friction, 0.2)")
-    ap.add_argument("--gravity", default="moon", choices=GRAVITIES)
+    ap.add_argument("--gravity", default="moon", choices=GRAVITIES,
+                    help="scene gravity; the shipped policy of that gravity drives unless --policy")
     ap.add_argument("--policy", type=existing_file, default=None, help="policy file (default: shipped one)")
     ap.add_argument("--v-max", type=number(float, 0.0, False, "m/s"), default=0.6,
                     help="cap of the navigation commands [m/s]")
@@ -49,7 +51,8 @@ def add_mission_arguments(ap: argparse.ArgumentParser, single: bool = True) -> N
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m eval.explore", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m eval.explore", description=__doc__.splitlines()[0],
+                                 formatter_class=DefaultsFormatter)
     add_mission_arguments(ap, single=True)
     ap.add_argument("--out", required=True, type=Path, help="output directory")
     ap.add_argument("--runner", default=DEFAULT_RUNNER, help=argparse.SUPPRESS)  # tests inject a fake mission

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 
-from eval.cli import existing_file, number, turn_rate_cap
+from eval.cli import DefaultsFormatter, existing_file, number, turn_rate_cap
 from eval.explore import DEFAULT_RUNNER, GRAVITIES, RENAV_WZ_MAX, ROIS, STABILITY_REFERENCES, load_runner
 
 
@@ -239,20 +239,27 @@ def _git_state() -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m eval.sweep", description=__doc__.splitlines()[0])
-    ap.add_argument("--rois", nargs="+", default=list(ROIS), choices=ROIS)
-    ap.add_argument("--seeds", type=number(int, 1, True, "number of terrain seeds"), default=5)
-    ap.add_argument("--seed-start", type=number(int, 0, True, "first terrain seed"), default=0)
-    ap.add_argument("--out", required=True, type=Path)
-    ap.add_argument("--workers", type=number(int, 1, True, "worker processes"), default=os.cpu_count() or 1)
+    ap = argparse.ArgumentParser(prog="python -m eval.sweep", description=__doc__.splitlines()[0],
+                                 formatter_class=DefaultsFormatter)
+    ap.add_argument("--rois", nargs="+", default=list(ROIS), choices=ROIS, help="RoIs to run (A 20 m, B 30 m, C 40 m)")
+    ap.add_argument("--seeds", type=number(int, 1, True, "number of terrain seeds"), default=5,
+                    help="number of terrain seeds per RoI and variant (a count): --seed-start .. --seed-start + N - 1")
+    ap.add_argument("--seed-start", type=number(int, 0, True, "first terrain seed"), default=0,
+                    help="first terrain seed")
+    ap.add_argument("--out", required=True, type=Path,
+                    help="sweep folder: one subfolder per episode (resumed when present), the report beside them")
+    ap.add_argument("--workers", type=number(int, 1, True, "worker processes"), default=os.cpu_count() or 1,
+                    help="episodes run at once, one process each (default: the machine's cores)")
     ap.add_argument("--variants", nargs="+", default=["paper"], choices=VARIANTS,
                     help="paper; geometric (renav on T_g only); earth (Earth gravity + policy); posenoise; "
                          "regolith / regolith_geometric (low-friction patches; renav on T_c / T_g)")
     ap.add_argument("--gravity", default="moon", choices=GRAVITIES, help="gravity of the non-earth variants")
     ap.add_argument("--policy", type=existing_file, default=None, help="policy of the non-earth variants")
     ap.add_argument("--earth-policy", type=existing_file, default=None, help="policy of the earth variant")
-    ap.add_argument("--v-max", type=number(float, 0.0, False, "m/s"), default=0.6)
-    ap.add_argument("--budget", type=number(float, 0.0, False, "s"), default=1200.0)
+    ap.add_argument("--v-max", type=number(float, 0.0, False, "m/s"), default=0.6,
+                    help="cap of the navigation commands [m/s]")
+    ap.add_argument("--budget", type=number(float, 0.0, False, "s"), default=1200.0,
+                    help="exploration time budget [s] (paper III-C: 1200)")
     ap.add_argument("--renav-wz-max", type=turn_rate_cap, default=RENAV_WZ_MAX,
                     help=f"turn-rate cap of re-navigation [rad/s] or 'off' (default {RENAV_WZ_MAX})")
     ap.add_argument("--stability-ref", choices=STABILITY_REFERENCES, default="fixed",
@@ -273,7 +280,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--proprio-spread", type=number(float, 0.0, True, "m"), default=None,
                     help="credit proprioceptive values to all cells within this radius of the base (beyond the paper; "
                          "default 0: the footprint cells)")
-    ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar (e.g. for logs)")
     ap.add_argument("--list", action="store_true", help="print the planned episodes (done / to run) and exit")
     ap.add_argument("--runner", default=DEFAULT_RUNNER, help=argparse.SUPPRESS)  # tests inject a fake mission
     return ap
@@ -299,6 +306,8 @@ def main(argv=None) -> dict:
         build_parser().error(f"{' and '.join(given)} {'applies' if len(given) == 1 else 'apply'} only to the regolith "
                              f"variants; add --variants regolith "
                              f"regolith_geometric (got {' '.join(variants)})")
+    if args.policy is not None and all(v == "earth" for v in variants):
+        build_parser().error("--policy drives the lunar variants; the earth variant takes --earth-policy")
     episodes = plan_episodes(args.rois, seeds, variants, base, args.out, cfg, args.earth_policy)
     _, MissionConfig = load_runner(args.runner)
     for ep in episodes:  # fail now, in the parent, rather than once per worker

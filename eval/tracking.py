@@ -22,7 +22,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from eval.cli import existing_file, number
+from eval.cli import DefaultsFormatter, existing_file, number
 from scout_env.envs.locomotion import fall_geom_ids, fall_reason
 from scout_env.locomotion import spec
 from scout_env.scene import build_model, resolve_gravity
@@ -278,20 +278,29 @@ def run_obstacles(controller, gravity: float) -> dict:
 
 
 def parse_args(argv=None):
-    p = argparse.ArgumentParser(prog="python -m eval.tracking", description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(prog="python -m eval.tracking", description=__doc__.split("\n")[0],
+                                formatter_class=DefaultsFormatter)
     p.add_argument("--seed", type=number(int, 0, True, "terrain seed"), required=True,
                    help="terrain seed of the random-command run (101-112 are the reported unseen seeds)")
     p.add_argument("--duration", type=number(float, 0.02, True, "s of random commands"), required=True,
                    help="s of random commands (>= one 0.02 s control step)")
     p.add_argument("--json", type=Path, required=True, help="output file (the metrics, fall sites, settings)")
-    p.add_argument("--gravity", choices=("moon", "earth"), default="moon")
+    p.add_argument("--gravity", choices=("moon", "earth"), default="moon",
+                   help="scene gravity; the shipped policy of that gravity drives unless --policy")
     p.add_argument("--policy", type=existing_file, default=None,
                    help="TorchScript policy or train.locomotion checkpoint (default: the shipped one for --gravity)")
     p.add_argument("--hold", type=number(float, 0.02, True, "s each random command is held"),
                    default=TrackingConfig.hold_s, help="s each random command is held (default %(default)s)")
     p.add_argument("--skip-cot", action="store_true",
                    help="only the random-command run: skip the flat-ground CoT, stand, slope and rock tests")
-    return p.parse_args(argv)
+    a = p.parse_args(argv)
+    if a.policy is not None:
+        from scout_env.locomotion.policy import trained_gravity
+        trained = trained_gravity(a.policy)
+        if trained is not None and trained != a.gravity:
+            p.error(f"--policy {a.policy} was trained for gravity {trained!r}: pass --gravity {trained} "
+                    f"or a policy trained for {a.gravity!r}")
+    return a
 
 
 def main(argv=None) -> int:

@@ -25,7 +25,7 @@ STABILITY_REFERENCES = ("fixed", "gait")
 
 @dataclass(frozen=True)
 class MissionConfig:
-    roi: str = "A"                  # "A" 20x20 m, "B" 30x30 m, "C" 40x40 m
+    roi: str | float = "A"          # "A" 20x20 m, "B" 30x30 m, "C" 40x40 m, or the side in m of a square RoI
     seed: int = 0                   # terrain seed (and episode rng)
     gravity: str = "moon"           # "moon" | "earth"
     policy_path: str | None = None  # None = shipped policy for that gravity
@@ -60,6 +60,13 @@ class MissionConfig:
         check_bools(self, "renavigate")
         if self.policy_path is not None and not Path(self.policy_path).is_file():
             raise ValueError(f"MissionConfig.policy_path={self.policy_path!r}: no such file")
+        if self.policy_path is not None:
+            from scout_env.locomotion.policy import trained_gravity  # zip read only: no torch
+            trained = trained_gravity(self.policy_path)
+            if trained is not None and trained != self.gravity:
+                raise ValueError(f"MissionConfig.policy_path={self.policy_path!r} was trained for gravity "
+                                 f"{trained!r}, but gravity={self.gravity!r}: pass gravity={trained!r} "
+                                 f"(--gravity {trained}) or a policy trained for {self.gravity!r}")
         self._check_explore_overrides()
         check_choice(self, "renav_cost", RENAV_COSTS)
         if not 0 < self.v_max <= 0.8:

@@ -163,3 +163,24 @@ def test_sweep_gait_reference_needs_the_policy_table(tmp_path, capsys):
                     "--stability-ref", "gait", "--runner", FAKE])
     err = capsys.readouterr().err
     assert "mine_gait_margin.json not found" in err and "python -m eval.gait_margin" in err
+
+
+def test_a_policy_of_the_other_gravity_is_a_usage_error_naming_the_fix(tmp_path, capsys):
+    from eval import tracking
+    from scout_env.locomotion.policy import POLICY_DIR, trained_gravity
+    moon, earth = str(POLICY_DIR / "go2_moon.pt"), str(POLICY_DIR / "go2_earth.pt")
+    assert (trained_gravity(moon), trained_gravity(earth)) == ("moon", "earth")
+    assert trained_gravity(POLICY_DIR / "go2_moon.json") is None  # not a zip: left to load_policy
+    cases = [(explore.main, ["--roi", "A", "--seed", "0", "--out", str(tmp_path / "e"), "--gravity", "earth",
+                             "--policy", moon], "--gravity moon"),
+             (tracking.main, ["--seed", "1", "--duration", "1", "--json", str(tmp_path / "t.json"), "--policy", earth],
+              "--gravity earth"),
+             (sweep.main, ["--out", str(tmp_path / "s"), "--gravity", "earth", "--policy", moon, "--list"],
+              "--gravity moon"),
+             (sweep.main, ["--out", str(tmp_path / "s"), "--variants", "earth", "--policy", moon, "--list"],
+              "--earth-policy")]
+    for main, argv, hint in cases:
+        with pytest.raises(SystemExit) as e:
+            main(argv)
+        assert e.value.code == 2 and hint in capsys.readouterr().err, argv
+    assert not (tmp_path / "e").exists() and not (tmp_path / "t.json").exists()

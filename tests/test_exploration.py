@@ -264,3 +264,12 @@ def test_roi_validation_names_the_value():
         RegionOfInterest.paper("D", (0, 0))
     m = RegionOfInterest((0.0, 0.0), 20.0).mask((400, 400), (-20.0, -20.0), R)
     assert m.sum() == 200 * 200
+
+
+@pytest.mark.parametrize("kw, allowed", [(dict(time_budget_s=-1.0), "time_budget_s = -1.0 is out of range: must be "
+                                                                    "finite and > 0"),
+                                         (dict(coverage_goal=1.5), "coverage_goal = 1.5 .* in \\(0, 1\\]"),
+                                         (dict(frontier_cost_max=300), "in \\[0, 252\\] \\(C_nav\\)")])
+def test_exploration_config_errors_state_the_allowed_range(kw, allowed):
+    with pytest.raises(ValueError, match=allowed):
+        ExplorationConfig(**kw)

@@ -53,21 +53,26 @@ def _reward_override(text: str) -> tuple[str, float]:
 
 
 def parse_args(argv=None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="python -m train.locomotion", description=__doc__.split("\n")[0])
-    p.add_argument("--gravity", choices=("moon", "earth"), default="moon")
-    p.add_argument("--num-envs", type=int, default=4096)
-    p.add_argument("--iterations", type=int, default=1500, help="total PPO iterations (resume continues up to it)")
-    p.add_argument("--out", type=Path, required=True)
-    p.add_argument("--resume", type=Path, default=None)
+    from eval.cli import DefaultsFormatter  # argparse only
+    p = argparse.ArgumentParser(prog="python -m train.locomotion", description=__doc__.split("\n")[0],
+                                formatter_class=DefaultsFormatter)
+    p.add_argument("--gravity", choices=("moon", "earth"), default="moon", help="gravity of the training scene")
+    p.add_argument("--num-envs", type=int, default=4096, help="parallel robots (per rank with --distributed)")
+    p.add_argument("--iterations", type=int, default=1500,
+                   help="total PPO iterations; a --resume continues up to this total")
+    p.add_argument("--out", type=Path, required=True,
+                   help="run folder: checkpoints model_<it>.pt, TensorBoard events, the log")
+    p.add_argument("--resume", type=Path, default=None, help="checkpoint to continue from (its iteration, "
+                   "curriculum levels, env steps and wall time carry on)")
     p.add_argument("--backend", choices=("mjx", "mujoco"), default="mjx",
                    help="physics: mjx (JAX, GPU) or mujoco (C MuJoCo threads on the CPU; implies --device cpu)")
     p.add_argument("--threads", type=int, default=None, help="--backend mujoco: physics threads (default: all cores)")
     p.add_argument("--device", choices=("cuda", "cpu"), default=None, help="default: cuda for mjx, cpu for mujoco")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the initial weights, commands and terrain levels")
     p.add_argument("--max-minutes", type=float, default=None, help="wall budget of this command, then save and exit")
-    p.add_argument("--save-every", type=int, default=50)
+    p.add_argument("--save-every", type=int, default=50, help="iterations between checkpoints")
     p.add_argument("--steps-per-env", type=int, default=None, help="override PPO rollout length")
-    p.add_argument("--entropy-coef", type=float, default=None, help="override PPO's entropy bonus (default 0.01)")
+    p.add_argument("--entropy-coef", type=float, default=None, help="override PPO's entropy bonus (train/config.py: 0.01)")
     p.add_argument("--learning-rate", type=float, default=None,
                    help="override PPO's learning rate (also after --resume, which otherwise keeps the checkpoint's)")
     p.add_argument("--fixed-lr", action="store_true",
@@ -114,6 +119,8 @@ def parse_args(argv=None) -> argparse.Namespace:
         p.error(f"--steps-per-env {args.steps_per_env}: must be >= 1")
     if args.seed < 0:
         p.error(f"--seed {args.seed}: must be >= 0")
+    if args.resume is not None and not args.resume.is_file():
+        p.error(f"--resume {args.resume}: no such checkpoint")
     if args.threads is not None and args.backend != "mujoco":
         p.error(f"--threads {args.threads}: only the mujoco backend has physics threads (got --backend {args.backend})")
     try:
@@ -168,7 +175,6 @@ def make_config(args):
 
 def main(argv=None) -> int:
     args = parse_args(argv)
-    args.out.mkdir(parents=True, exist_ok=True)
     if args.backend == "mjx":
         _setup_jax_env(args.device, args.out)
     t_start = time.time()
@@ -181,7 +187,10 @@ def main(argv=None) -> int:
     from train.config import rsl_rl_train_cfg
 
     if args.device == "cuda" and not torch.cuda.is_available():
-        raise SystemExit("--device cuda but torch sees no CUDA device; use --device cpu")
+        raise SystemExit("--device cuda but torch sees no CUDA device: on a CPU-only machine train with "
+                         "--backend mujoco (C MuJoCo threads, the CPU trainer); --backend mjx --device cpu runs "
+                         "MJX on the CPU (~10x slower, for tests)")
+    args.out.mkdir(parents=True, exist_ok=True)  # every check passed
     torch_device = "cuda:0" if args.device == "cuda" else "cpu"
     ctx = None  # distributed context; rank 0 alone writes checkpoints, events and progress
     if args.distributed:
@@ -196,8 +205,6 @@ def main(argv=None) -> int:
     cfg = args.config
     prev = {}
     if args.resume is not None:
-        if not args.resume.is_file():
-            raise SystemExit(f"--resume {args.resume}: no such checkpoint")
         prev = torch.load(args.resume, weights_only=False, map_location="cpu").get("infos") or {}
         if prev.get("config") and prev["config"] != cfg.to_dict():
             print("warning: checkpoint recipe differs from this command's; continuing with this command's",

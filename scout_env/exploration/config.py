@@ -70,20 +70,24 @@ class ExplorationConfig:
     trapped_reachable_fraction: float = 0.5
 
     def __post_init__(self):
+        # field -> (holds, the allowed range as the error states it)
         checks = {
-            "lambda_p": self.lambda_p >= 0, "lambda_i": self.lambda_i >= 0,
-            "sensor_range_m": self.sensor_range_m > 0, "min_info_gain_m2": self.min_info_gain_m2 >= 0, "frontier_cost_max": 0 <= self.frontier_cost_max <= 252,
-            "frontier_cost_window_m": self.frontier_cost_window_m >= 0,
-            "min_target_distance_m": self.min_target_distance_m >= 0,
-            "blacklist_radius_m": self.blacklist_radius_m >= 0,
-            "reached_blacklist_radius_m": self.reached_blacklist_radius_m >= 0,
-            "coverage_goal": 0 < self.coverage_goal <= 1, "time_budget_s": self.time_budget_s > 0,
-            "trapped_reachable_fraction": 0 <= self.trapped_reachable_fraction <= 1,
+            "lambda_p": (self.lambda_p >= 0, ">= 0"), "lambda_i": (self.lambda_i >= 0, ">= 0"),
+            "sensor_range_m": (self.sensor_range_m > 0, "> 0"),
+            "min_info_gain_m2": (self.min_info_gain_m2 >= 0, ">= 0"),
+            "frontier_cost_max": (0 <= self.frontier_cost_max <= 252, "in [0, 252] (C_nav)"),
+            "frontier_cost_window_m": (self.frontier_cost_window_m >= 0, ">= 0"),
+            "min_target_distance_m": (self.min_target_distance_m >= 0, ">= 0"),
+            "blacklist_radius_m": (self.blacklist_radius_m >= 0, ">= 0"),
+            "reached_blacklist_radius_m": (self.reached_blacklist_radius_m >= 0, ">= 0"),
+            "coverage_goal": (0 < self.coverage_goal <= 1, "in (0, 1]"),
+            "time_budget_s": (self.time_budget_s > 0, "> 0"),
+            "trapped_reachable_fraction": (0 <= self.trapped_reachable_fraction <= 1, "in [0, 1]"),
         }
-        for name, ok in checks.items():
+        for name, (ok, allowed) in checks.items():
             v = getattr(self, name)
             if not (np.isfinite(v) and ok):
-                raise ValueError(f"ExplorationConfig.{name} = {v!r} is out of range")
+                raise ValueError(f"ExplorationConfig.{name} = {v!r} is out of range: must be finite and {allowed}")
         if self.lambda_p == 0 and self.lambda_i == 0:
             raise ValueError("lambda_p and lambda_i cannot both be 0")
         if self.cluster_split_m is not None and not (np.isfinite(self.cluster_split_m) and self.cluster_split_m > 0):

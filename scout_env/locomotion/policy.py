@@ -257,6 +257,18 @@ def _check_gravity(card: dict, gravity: str | None, path) -> None:
                          f"pass gravity={trained!r} (or gravity=None to skip this check on purpose)")
 
 
+def trained_gravity(path: str | Path) -> str | None:
+    """The gravity ('moon' | 'earth') in a TorchScript policy's embedded model card, read from the zip
+    without torch; None where there is none to read (a training checkpoint, a card without it)."""
+    import zipfile
+    try:
+        with zipfile.ZipFile(path) as z:
+            name = next((n for n in z.namelist() if n.endswith("/extra/model_card.json")), None)
+            return None if name is None else json.loads(z.read(name) or b"{}").get("gravity")
+    except (zipfile.BadZipFile, OSError, ValueError):
+        return None
+
+
 def load_policy(path: str | Path | None = None, gravity: str | None = "moon", backend: str = "auto") -> PolicyController:
     """PolicyController from a TorchScript actor (default: the shipped policy for `gravity`).
 

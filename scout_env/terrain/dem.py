@@ -160,7 +160,8 @@ def _origin(n: int, resolution: float) -> tuple[float, float]:
 def generate_terrain(seed: int, config: TerrainConfig = TerrainConfig()) -> Terrain:
     """Seeded lunar DEM: undulation + craters + rocks. Same seed and config give identical arrays."""
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed={seed!r} must be a non-negative int")
+        raise ValueError(f"terrain seed={seed!r} must be a non-negative int (generate_terrain's seed, the envs' "
+                         f"terrain_seed)")
     cfg = config
     n = cfg.n
     res = cfg.resolution
