@@ -44,7 +44,8 @@ def test_write_outputs_writes_every_file(tmp_path):
     for k in ("t", "x", "y", "stage", "coverage_pct", "cot_window", "speed"):
         np.testing.assert_allclose(tr[k], r.trace[k], rtol=1e-5, atol=1e-5)
     tg = np.loadtxt(tmp_path / "ep" / "targets.csv", delimiter=",", skiprows=1, ndmin=2)
-    np.testing.assert_allclose(tg[:, 1:3], r.targets) and np.testing.assert_allclose(tg[:, 3], r.target_times)
+    np.testing.assert_allclose(tg[:, 1:3], r.targets)
+    np.testing.assert_allclose(tg[:, 3], r.target_times)
 
 
 def test_write_outputs_rejects_bad_results(tmp_path):

@@ -7,6 +7,7 @@ from scipy.ndimage import convolve
 
 from scout_env.exploration import (ROIS, ExplorationConfig, FrontierExplorer, RegionOfInterest, cluster_frontiers,
                                    disc_cell_count, find_candidates, frontier_mask, info_gain)
+from scout_env.exploration.frontiers import subregion_mean_cost
 from scout_env.navigation import PathCost
 
 R = 0.1
@@ -196,7 +197,9 @@ def test_candidates_padded_to_k_with_mask():
     c = find_candidates(cost, obs, origin, R, ROBOT, RegionOfInterest((0, 0), 20.0), ExplorationConfig())
     K = ExplorationConfig().max_candidates
     assert c.xy.shape == (K, 2) and c.mask.shape == (K,) and c.ij.shape == (K, 2)
-    assert 3 <= c.n_valid < K  # E's 24 m ring is cut into 6 m pieces, W is one
+    # W is one cluster; E's frontier is cut where the RoI's east edge (x = 10 m) crosses the pocket, and the
+    # default 6 m cluster split cuts what is left into two
+    assert c.n_valid == 3 and sorted(c.cluster_size[c.mask].tolist()) == [44, 61, 101]
     assert np.isnan(c.score[~c.mask]).all() and (c.ij[~c.mask] == -1).all()
     assert np.isfinite(c.j_nav[c.mask]).all() and (c.cluster_size[c.mask] > 0).all()
 
@@ -273,3 +276,77 @@ def test_roi_validation_names_the_value():
 def test_exploration_config_errors_state_the_allowed_range(kw, allowed):
     with pytest.raises(ValueError, match=allowed):
         ExplorationConfig(**kw)
+
+
+def test_subregion_mean_cost_analytic_window():
+    cost = np.zeros((11, 11), np.uint8)
+    obs = np.ones((11, 11), bool)
+    cost[5, 5] = 200
+    m = subregion_mean_cost(cost, obs, 5)
+    cheb = np.maximum(*np.abs(np.mgrid[0:11, 0:11] - 5))
+    np.testing.assert_allclose(m[cheb <= 2], 200 / 25)  # one 200 among 25 known cells
+    np.testing.assert_allclose(m[cheb > 2], 0.0)
+    # a window cut by the map border averages only the cells inside it: 90 over the corner's 3 x 3
+    cost[5, 5], cost[10, 10] = 0, 90
+    assert subregion_mean_cost(cost, obs, 5)[10, 10] == pytest.approx(90 / 9)
+    # unknown cells (unobserved, or C_nav 255) are left out, not counted as 0 or 255
+    cost[10, 10], cost[4, 4] = 0, 255
+    obs2 = obs.copy()
+    obs2[6, 6] = False
+    cost[5, 5] = 46
+    assert subregion_mean_cost(cost, obs2, 5)[5, 5] == pytest.approx(46 / 23)
+    # no known cell in the window: NaN; an even window is widened to the next odd size
+    obs3 = np.zeros((11, 11), bool)
+    obs3[0, 0] = True
+    m3 = subregion_mean_cost(cost, obs3, 4)
+    assert np.isnan(m3[5, 5]) and m3[2, 2] == 0.0 and np.isnan(m3[3, 3])
+
+
+def test_frontier_cells_nearer_than_min_target_distance_are_dropped_and_counted():
+    cost, obs, origin = designed_map()
+    roi = RegionOfInterest((0.0, 0.0), 20.0)
+    cfg = ExplorationConfig(cluster_split_m=None)
+    robot = (-2.6, 0.05)  # 0.35 m east of W's east frontier column (x = -2.95)
+    f = np.argwhere(frontier_mask(obs, roi.mask(obs.shape, origin, R)))
+    fxy = np.stack([origin[0] + (f[:, 1] + 0.5) * R, origin[1] + (f[:, 0] + 0.5) * R], axis=1)
+    near = np.linalg.norm(fxy - robot, axis=1) < cfg.min_target_distance_m
+    c = find_candidates(cost, obs, origin, R, robot, roi, cfg)
+    assert near.sum() > 0 and c.counts["dropped_too_close"] == near.sum()
+    assert np.all(np.linalg.norm(c.xy[c.mask] - robot, axis=1) >= cfg.min_target_distance_m)
+    assert not c.frontier[tuple(f[near].T)].any() and c.frontier[tuple(f[~near].T)].all()
+    c0 = find_candidates(cost, obs, origin, R, robot, roi, dataclasses.replace(cfg, min_target_distance_m=0.0))
+    assert c0.counts["dropped_too_close"] == 0
+
+
+def test_a_frontier_with_too_little_unknown_around_it_is_no_candidate():
+    cost, obs, origin = designed_map()
+    roi = RegionOfInterest((0.0, 0.0), 20.0)
+    cfg = ExplorationConfig(cluster_split_m=None)
+    base = find_candidates(cost, obs, origin, R, ROBOT, roi, cfg)
+    obs[100, 100:130] = False  # a 1-cell wide, 3 m long unknown strip at y = -9.95 m: 0.3 m2 < min_info_gain_m2
+    cost[100, 100:130] = 255
+    strip = np.zeros_like(obs)
+    strip[99:102, 99:131] = True
+    strip &= frontier_mask(obs, roi.mask(obs.shape, origin, R))  # its RoI part (y = -10 m is the RoI's edge)
+    assert info_gain(~obs, np.argwhere(strip), cfg.sensor_range_m, R).max() <= 0.3 + 1e-9 < cfg.min_info_gain_m2
+    c = find_candidates(cost, obs, origin, R, ROBOT, roi, cfg)
+    assert base.counts["dropped_low_info"] == 0 and c.counts["dropped_low_info"] == strip.sum() > 0
+    assert c.counts["frontier_cells"] == base.counts["frontier_cells"] + strip.sum()
+    assert c.n_valid == base.n_valid and np.allclose(c.xy[c.mask], base.xy[base.mask])
+    assert not np.any(np.abs(c.xy[c.mask, 1] + 9.95) < 0.2)
+
+
+def test_a_reached_target_blacklists_its_surroundings():
+    cost, obs, origin = designed_map()
+    roi = RegionOfInterest((0.0, 0.0), 20.0)
+    cfg = ExplorationConfig(cluster_split_m=None)
+    ex = FrontierExplorer(roi, cfg)
+    first = ex.decide(cost, obs, origin, R, ROBOT, 0.0).target_xy
+    ex.report_reached(first)
+    assert ex.blacklist[-1] == (float(first[0]), float(first[1]), cfg.reached_blacklist_radius_m)
+    c = ex.decide(cost, obs, origin, R, ROBOT, 1.0).candidates
+    assert c.counts["dropped_blacklist"] > 0
+    assert np.all(np.linalg.norm(c.xy[c.mask] - first, axis=1) > cfg.reached_blacklist_radius_m)
+    off = FrontierExplorer(roi, dataclasses.replace(cfg, reached_blacklist_radius_m=0.0))
+    off.report_reached(first)
+    assert off.blacklist == []

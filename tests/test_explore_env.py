@@ -63,9 +63,9 @@ def test_invalid_action_is_reported_not_hidden(terrain):
     env = make(terrain)
     obs, info = env.reset(seed=0)
     masked = np.flatnonzero(~info["action_mask"])
-    if masked.size:
-        _, _, _, _, info2 = env.step(int(masked[0]))
-        assert info2["nav_status"] == "failed" and "invalid action" in info2["nav_reason"]
+    assert masked.size  # this terrain and RoI leave some of the K slots empty
+    _, r, _, _, info2 = env.step(int(masked[0]))
+    assert info2["nav_status"] == "failed" and "invalid action" in info2["nav_reason"] and r == 0.0
     with pytest.raises(ValueError, match="out of range"):
         env.step(99)
 

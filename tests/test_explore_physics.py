@@ -22,14 +22,18 @@ def test_two_envs_under_make_vec_explore_with_the_learned_policy():
     assert obs["map"].shape == (2, 3, 64, 64)
     agent = FrontierAgent()
     coverage0 = info["coverage_pct"].copy()
+    assert np.all(coverage0 > 0)  # the approach already mapped part of the RoI
     done = np.zeros(2, bool)
+    best = coverage0.copy()  # the most either env covered before its first episode ended
     for _ in range(6):
         actions = [agent(None, {k: info[k][i] for k in ("action_mask", "candidate_score")})
                    if info["action_mask"][i].any() else 0 for i in range(2)]
         obs, r, term, trunc, info = envs.step(np.array(actions))
+        assert np.all(np.isfinite(r))
+        best = np.where(done, best, np.maximum(best, info["coverage_pct"]))
         done |= term | trunc
         if done.all():
             break
-    assert np.all(info["coverage_pct"] >= 0) and np.all(np.isfinite(r))
-    assert (info["coverage_pct"] > coverage0).any() or done.any()
+    # every env explored: its first episode's coverage grew (a scout that fell at once would not)
+    assert np.all(best > coverage0 + 1.0), (coverage0, best)
     envs.close()

@@ -185,3 +185,15 @@ def test_bad_inputs_raise():
         m.update(np.zeros((4, 3)), [0, 0, 0], 2 * np.eye(3))
     with pytest.raises(ValueError, match="size_m"):
         ElevationConfig(size_m=1.05)
+
+
+def test_depth_argument_not_the_point_distance_drives_the_noise_model():
+    cfg = ElevationConfig(size_m=2.0, variance_growth_per_s=0.0)
+    pt = np.array([[0.0, 0.0, -1.0]])  # a body-frame point 1 m below the frame origin
+    with_depth, own = ElevationMap(cfg), ElevationMap(cfg)
+    with_depth.update(pt, [0.0, 0.0, 1.0], np.eye(3), depth=[3.0])  # ... seen 3 m from the camera
+    own.update(pt, [0.0, 0.0, 1.0], np.eye(3))
+    (i,), (j,) = np.nonzero(with_depth.observed)
+    assert with_depth.variance[i, j] == pytest.approx(measurement_variance(3.0, cfg.depth_noise))
+    assert own.variance[i, j] == pytest.approx(measurement_variance(1.0, cfg.depth_noise))
+    assert with_depth.variance[i, j] > 20 * own.variance[i, j]  # (0.047 / 0.007)^2 ~ 45

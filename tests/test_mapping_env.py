@@ -36,3 +36,33 @@ def test_mapper_on_env_info_stream():
     assert np.isfinite(g["traversability_proprio"]).sum() >= 5  # base cell + four foot cells
     known = np.isfinite(g["traversability_geometric"])
     np.testing.assert_array_equal(np.isfinite(g["cost_nav"]), known)
+
+
+def test_pose_drift_and_noise_of_the_registration_pose():
+    """Ablation 3c's pose error: drift = drift_per_m x distance walked, in one horizontal direction; white noise
+    of std_m on every registration; the estimate is the true pose plus that error."""
+    from scout_env.envs.kinematic import KinematicScoutTestDouble
+    from scout_env.mapping.wrappers import PoseEstimateWrapper, PoseNoiseConfig
+
+    terrain = generate_terrain(0, TerrainConfig(size=20.0))
+    env = PoseEstimateWrapper(KinematicScoutTestDouble(terrain), PoseNoiseConfig(std_m=0.0, drift_per_m=0.1))
+    _, info = env.reset(seed=0, options={"pose": (-3.0, 0.0, 0.0)})
+    np.testing.assert_array_equal(info["pose_error"], 0.0)
+    walked, errors = 0.0, []
+    for _ in range(100):
+        _, _, _, _, info = env.step(np.array([0.5, 0.0, 0.2]))
+        walked += info["distance_m"]
+        err = info["pose_error"]
+        assert abs(np.linalg.norm(err) - 0.1 * walked) < 1e-12
+        assert err[2] == 0.0
+        np.testing.assert_allclose(info["pose_estimate"][0], info["base_pos"] + err, atol=1e-15)
+        errors.append(err / np.linalg.norm(err))
+    assert walked > 0.8  # 100 steps at 0.5 m/s
+    np.testing.assert_allclose(np.array(errors) - errors[0], 0.0, atol=1e-12)  # one fixed direction
+    env = PoseEstimateWrapper(KinematicScoutTestDouble(terrain), PoseNoiseConfig(std_m=0.02, drift_per_m=0.0))
+    env.reset(seed=1, options={"pose": (-3.0, 0.0, 0.0)})
+    n = 2000
+    e = np.array([env.step(np.array([0.2, 0.0, 0.0]))[4]["pose_error"] for _ in range(n)])
+    bound = 0.02 * 4 / np.sqrt(2 * n)  # 4 sigma of a sample std
+    np.testing.assert_allclose(e.std(axis=0), 0.02, atol=bound)
+    np.testing.assert_allclose(e.mean(axis=0), 0.0, atol=4 * 0.02 / np.sqrt(n))

@@ -34,13 +34,18 @@ def test_chain_on_slope_with_rock():
     rng = np.random.default_rng(0)
     mapper = TerrainMapper(extent=(-2.0, 8.0, -4.0, 4.0))
     g = mapper.global_map
-    observed = []
+    observed, n_points, n_outliers = [], 0, 0
     for k in range(12):
         rx = 0.15 * k
         pts, depth = frame(rng, rx)
         upd = mapper.update_depth_world(pts, depth, robot_xy=(rx, 0.0), time=0.2 * k)
         assert upd.elevation.n_nonfinite == 0 and upd.elevation.n_off_map > 0  # 8 m map: some points fall off
         observed.append(int(g.observed.sum()))
+        n_points += upd.elevation.n_points
+        n_outliers += upd.elevation.n_outliers
+    # consistent points pass the gate: ~0.1 % rejected here; without the sub-cell spread
+    # (ElevationConfig.gate_cell_variance) a 15 deg slope's well-observed cells reject ~1.6 %
+    assert n_outliers / n_points < 0.005
     assert all(b >= a for a, b in zip(observed, observed[1:])) and observed[-1] > observed[0]
     xs, ys = g.cell_centers()
     X, Y = np.meshgrid(xs, ys)

@@ -33,6 +33,9 @@ def test_tilted_plane_slope_and_zero_roughness(deg, azimuth):
     n = out["normal"]
     np.testing.assert_allclose(np.linalg.norm(n, axis=-1), 1.0, atol=1e-12)
     np.testing.assert_allclose(n[..., 2], math.cos(s), atol=1e-9)
+    # the plane rises along (cos az, sin az): its upward normal leans the other way
+    expect = np.broadcast_to(-math.sin(s) * np.array([math.cos(azimuth), math.sin(azimuth)]), n[inner][..., :2].shape)
+    np.testing.assert_allclose(n[inner][..., :2], expect, atol=1e-9)
 
 
 def test_flat_ground_is_fully_traversable():

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from scout_env.navigation import NavigationConfig, Navigator, PathCost, path_blocked, plan_path, world_to_cell
+from scout_env.navigation.planner import smooth_path
 
 R = 0.1
 ORIGIN = (0.0, 0.0)
@@ -47,11 +48,14 @@ def test_plan_avoids_wall_and_path_blocked():
     assert path_blocked(plan.path_ij, cost, PathCost(unknown_cost=None), obs2)
 
 
-def test_goal_in_lethal_cell_moves_to_nearest_reachable():
+def test_goal_in_lethal_cell_moves_to_the_cheapest_reachable_cell_within_the_search_radius():
     cost, obs = free_map()
     cost[30, 70] = 252
     plan = plan_path(cost, (2.05, 3.05), (7.05, 3.05), ORIGIN, R, CFG, obs)
-    assert plan.ok and plan.goal_moved and np.linalg.norm(plan.goal_xy - (7.05, 3.05)) <= CFG.goal_search_radius_m
+    # the disc's cell of least cost-to-go from a start due west: its west end, goal_search_radius_m short
+    assert plan.ok and plan.goal_moved
+    np.testing.assert_allclose(plan.goal_xy, (7.05 - CFG.goal_search_radius_m, 3.05), atol=1e-9)
+    np.testing.assert_allclose(plan.path_xy[-1], plan.goal_xy, atol=1e-9)
     with pytest.raises(ValueError, match="outside the map"):
         plan_path(cost, (2.05, 3.05), (70.0, 3.05), ORIGIN, R, CFG, obs)
 
@@ -301,3 +305,16 @@ def test_arc_collision_check():
     p = np.array([2.09, 1.91, -np.pi / 4])  # cell (19, 20); the first sample is in (18, 21): cuts (19, 21)
     assert hit(p, 0.5, 0.0, 0.2, corner)
     assert not hit(p, 0.5, 0.0, 0.2, np.zeros((40, 40), np.uint8))
+
+
+def test_smooth_path_is_a_moving_average_with_the_endpoints_kept():
+    # an L: 5 points east along y = 0, then 5 north along x = 4
+    p = np.array([[0, 0], [1, 0], [2, 0], [3, 0], [4, 0], [4, 1], [4, 2], [4, 3], [4, 4]], float)
+    s3 = smooth_path(p, 3)
+    np.testing.assert_allclose(s3[4], p[3:6].mean(axis=0))  # the corner: mean of itself and its neighbours
+    np.testing.assert_allclose(s3[1:3], p[1:3])  # straight runs are unchanged
+    np.testing.assert_allclose(s3[[0, -1]], p[[0, -1]])
+    s5 = smooth_path(p, 5)
+    np.testing.assert_allclose(s5[4], p[2:7].mean(axis=0))
+    np.testing.assert_allclose(s5[3], p[1:6].mean(axis=0))
+    assert smooth_path(p, 1) is not p and np.array_equal(smooth_path(p, 1), p)

@@ -102,12 +102,25 @@ def test_noise_grows_with_depth_squared(terrain):
     cfg = DepthSensorConfig()
     assert cfg.noise_std(np.array([4.0]))[0] == pytest.approx(cfg.noise_sigma0 + 16 * cfg.noise_k)
     sensor = DepthSensor(flat_terrain(size=20.0, resolution=0.05), cfg)
-    pos, rot = np.array([0.0, 0.0, 1.0]), np.array([[0, 0, 1.0], [0, 1, 0], [-1.0, 0, 0]])  # looking straight down
-    clean = sensor.ranges(pos, rot)
+    rot = np.array([[0, 0, 1.0], [0, 1, 0], [-1.0, 0, 0]])  # looking straight down
+    dir_z = (sensor.rays_camera @ rot.T)[:, 2]
     rng = np.random.default_rng(0)
-    errs = np.array([sensor.capture(pos, rot, rng)[0][:, 2] for _ in range(20)])
-    valid = np.isfinite(clean) & (clean >= 0.4)
-    assert errs.std() == pytest.approx(cfg.noise_std(clean[valid]).mean() * 0.9, rel=0.35)
+    spread = {}
+    for h in (1.0, 3.0):
+        pos = np.array([0.0, 0.0, h])
+        clean = sensor.ranges(pos, rot)
+        valid = np.isfinite(clean) & (clean >= cfg.min_range)
+        # the ground is z = 0: a point's z error is its range error times the ray's z component
+        z = np.array([sensor.capture(pos, rot, rng, keep_invalid=True)[0][valid, 2] for _ in range(20)])
+        z_clean = h + clean[valid] * dir_z[valid]
+        np.testing.assert_allclose(z_clean, 0.0, atol=3e-4)  # the ray-caster's bisection: < 0.3 mm
+        standardised = z / (cfg.noise_std(clean[valid]) * np.abs(dir_z[valid]))
+        assert standardised.std() == pytest.approx(1.0, abs=0.03) and abs(standardised.mean()) < 0.03
+        spread[h] = (z / np.abs(dir_z[valid])).std(axis=0).mean()  # range-noise std, averaged over rays
+    # sigma0 + k d^2: about (0.002 + 9 * 0.005) / (0.002 + 0.005) ~ 6 times the noise 3 m down as 1 m down
+    # (the rays' slant ranges are a little longer than h); a linear law would give ~2.4
+    ratio_d2 = (cfg.noise_sigma0 + cfg.noise_k * 9) / (cfg.noise_sigma0 + cfg.noise_k)
+    assert spread[3.0] / spread[1.0] == pytest.approx(ratio_d2, rel=0.2)
 
 
 @pytest.mark.parametrize("kw,msg", [(dict(width=0), "width"), (dict(hfov_deg=190), "hfov_deg"),
