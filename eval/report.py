@@ -50,7 +50,7 @@ ISSUE_TARGETS = IssueTargets()
 
 METRICS = ("coverage_pct", "time_s", "distance_m", "targets", "cot_explore", "cot_renav", "falls", "rescues",
            "renav_time_s", "renav_distance_m", "approach_time_s", "wall_s", "sim_s", "realtime_factor",
-           "renav_regolith_distance_m", "explore_regolith_distance_m")
+           "renav_regolith_distance_m", "explore_regolith_distance_m", "renav_trail_share")
 TABLE_METRICS = ("coverage_pct", "time_s", "distance_m", "targets", "cot_explore", "cot_renav", "falls",
                  "rescues", "realtime_factor")
 HEADERS = {"coverage_pct": "Coverage (%)", "time_s": "Time (s)", "distance_m": "Distance (m)",
@@ -110,13 +110,47 @@ def episode_checks(summary: dict, trace: dict | None, cfg: CheckConfig = CheckCo
 
 
 # ---------------------------------------------------------------- loading
+# "On the exploration trail": within the Go2's half-width plus a margin of where it walked while exploring
+TRAIL_RADIUS_M = 0.3
+TRAIL_STEP_M = 0.05  # the ~1 Hz trace is densified to points this far apart along each segment
+
+
+def densify(xy: np.ndarray, step: float = TRAIL_STEP_M) -> np.ndarray:
+    """Points every <= `step` m along the polyline `xy` (N, 2), its vertices included."""
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    if len(xy) < 2:
+        return xy.copy()
+    seg = np.diff(xy, axis=0)
+    n = np.maximum(np.ceil(np.linalg.norm(seg, axis=1) / step).astype(int), 1)
+    s = np.concatenate([np.arange(k) / k for k in n])
+    start = np.repeat(np.arange(len(seg)), n)
+    return np.vstack([xy[start] + s[:, None] * seg[start], xy[-1:]])
+
+
+def renav_trail_share(trace: dict, radius: float = TRAIL_RADIUS_M) -> float:
+    """Share of the re-navigation path (trace stage 2) lying within `radius` of the exploration path (stage 1),
+    by length: how much re-navigation reuses ground the scout has walked. NaN without either stage."""
+    from scipy.spatial import cKDTree
+
+    stage = np.asarray(trace["stage"])
+    walked = densify(np.column_stack([trace["x"], trace["y"]])[stage == 1])
+    renav = densify(np.column_stack([trace["x"], trace["y"]])[stage == 2])
+    if len(walked) < 2 or len(renav) < 2:
+        return math.nan
+    dist, _ = cKDTree(walked).query(renav, distance_upper_bound=radius)
+    return float(np.mean(np.isfinite(dist)))
+
+
 def load_episodes(root) -> list[dict]:
-    """One row per finished episode: its summary.json plus 'variant' and 'dir'."""
+    """One row per finished episode: its summary.json plus 'variant', 'dir' and, from its trajectory.csv,
+    'renav_trail_share'."""
     rows = []
     for path in sorted(Path(root).glob("*/*/seed*/summary.json")):
         row = json.loads(path.read_text())
         row["variant"] = path.parents[2].name
         row["dir"] = str(path.parent)
+        if (path.parent / "trajectory.csv").is_file():
+            row["renav_trail_share"] = renav_trail_share(load_trace(path.parent))
         rows.append(row)
     return rows
 
@@ -370,8 +404,9 @@ def stats_md(rows, alpha: float = StatsConfig.alpha) -> str:
 
     sections = [
         ("(b) Re-navigation on the combined vs the geometry-only costmap", "paper", "geometric",
-         ("cot_renav", "renav_time_s", "renav_distance_m", "falls"),
-         "A = `paper` (combined costmap, eq. 11), B = `geometric` (T_g only: no proprioception); same seeds, two-sided."),
+         ("cot_renav", "renav_time_s", "renav_distance_m", "renav_trail_share", "falls"),
+         "A = `paper` (combined costmap, eq. 11), B = `geometric` (T_g only: no proprioception); same seeds, two-sided. "
+         f"`renav_trail_share`: share of the re-navigation path within {TRAIL_RADIUS_M} m of the exploration path."),
         ("(c) Lunar vs Earth gravity", "paper", "earth",
          ("coverage_pct", "time_s", "distance_m", "cot_explore", "cot_renav", "falls"),
          "A = `paper` (moon, 1.62 m/s^2), B = `earth` (9.81 m/s^2, Earth policy); paired by RoI and seed, two-sided."),
@@ -379,7 +414,8 @@ def stats_md(rows, alpha: float = StatsConfig.alpha) -> str:
          ("coverage_pct", "time_s", "distance_m", "cot_explore", "cot_renav"),
          "A = `posenoise`, B = `paper` (ground-truth poses); paired by RoI and seed, two-sided; A - B is the degradation."),
         ("(e) Loose-regolith patches: re-navigation on the combined vs the geometry-only costmap", "regolith",
-         "regolith_geometric", ("cot_renav", "renav_regolith_distance_m", "renav_time_s", "renav_distance_m", "falls"),
+         "regolith_geometric", ("cot_renav", "renav_regolith_distance_m", "renav_time_s", "renav_distance_m",
+                                "renav_trail_share", "falls"),
          "Terrain with low-friction discs that depth and T_g cannot see (scout_env.terrain.regolith); A = `regolith` "
          "(combined costmap), B = `regolith_geometric` (T_g only); same seeds and exploration, two-sided."),
     ]

@@ -149,3 +149,24 @@ def test_variants_figure_leaves_a_gap_where_a_variant_did_not_run():
         assert len(ax.patches) == 4 == len(bars)  # 3 paper + 1 earth, no zero-height placeholders
         earth = [p for p in ax.patches if p.get_x() + p.get_width() / 2 < 0.5]
         assert sorted(p.get_height() for p in earth) == [97.0, 98.0]
+
+
+def test_renav_trail_share_of_known_paths():
+    from eval.report import densify, renav_trail_share
+
+    d = densify(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.3]]), 0.05)
+    assert len(d) == 20 + 6 + 1 and np.allclose(d[[0, 20, -1]], [[0, 0], [1, 0], [1, 0.3]])
+    assert np.max(np.linalg.norm(np.diff(d, axis=0), axis=1)) <= 0.05 + 1e-12
+
+    def trace(explore, renav):  # 1 Hz-like sparse samples: stage 1 then stage 2
+        xy = np.vstack([explore, renav])
+        return {"x": xy[:, 0], "y": xy[:, 1], "stage": np.r_[np.ones(len(explore)), np.full(len(renav), 2.0)]}
+
+    walked = np.array([[0.0, 0.0], [10.0, 0.0]])  # two samples 10 m apart: the segment between them counts
+    assert renav_trail_share(trace(walked, np.array([[0.0, 0.2], [10.0, 0.2]]))) == 1.0  # 0.2 m beside it
+    assert renav_trail_share(trace(walked, np.array([[0.0, 0.5], [10.0, 0.5]]))) == 0.0  # 0.5 m > 0.3 m
+    # 5 m along the trail, then 5 m straight away from it: half, to the 5 cm densification (the 0.3 m within reach
+    # on the way out add 0.3 / 10)
+    half = renav_trail_share(trace(walked, np.array([[5.0, 0.0], [10.0, 0.0], [10.0, 5.0]])))
+    assert half == pytest.approx(0.5 + 0.3 / 10, abs=0.01)
+    assert math.isnan(renav_trail_share(trace(walked, np.zeros((0, 2)))))
