@@ -332,7 +332,10 @@ def main(argv=None) -> dict:
     from eval.report import write_report
 
     cmd = "python -m eval.sweep " + " ".join(sys.argv[1:] if argv is None else argv)
-    meta = {"command": f"`{cmd}`", "code": _git_state(), "finished (UTC)": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M"),
+    code = _git_state()
+    if not res["ran"]:  # a re-run that only rewrote the report: the episodes ran in earlier commands
+        code += " (this command only rewrote the report; every episode was resumed from disk)"
+    meta = {"command": f"`{cmd}`", "code": code, "finished (UTC)": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M"),
             "episodes": f"{res['planned']} planned, {res['skipped']} resumed from disk, {res['ran']} run, "
                         f"{len(res['failures'])} failed"
                         + (" - INTERRUPTED before the end (re-run the same command to resume)"

@@ -98,6 +98,7 @@ def test_sweep_parallel_failures_and_resume(tmp_path, capsys):
     assert "was run with other settings {'v_max': (0.6, 0.4)}" in capsys.readouterr().err
     res3 = sweep.main(argv)
     assert res3["skipped"] == 12 and res3["ran"] == 0
+    assert "this command only rewrote the report" in (root / "results.md").read_text()
     capsys.readouterr()
     sweep.main(argv + ["--list", "--seeds", "7"])
     listed = capsys.readouterr().out.splitlines()
