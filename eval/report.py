@@ -406,21 +406,25 @@ def stats_md(rows, alpha: float = StatsConfig.alpha) -> str:
         ("(b) Re-navigation on the combined vs the geometry-only costmap", "paper", "geometric",
          ("cot_renav", "renav_time_s", "renav_distance_m", "renav_trail_share", "falls"),
          "A = `paper` (combined costmap, eq. 11), B = `geometric` (T_g only: no proprioception); same seeds, two-sided. "
-         f"`renav_trail_share`: share of the re-navigation path within {TRAIL_RADIUS_M} m of the exploration path."),
+         f"`renav_trail_share`: share of the re-navigation path within {TRAIL_RADIUS_M} m of the exploration path.",
+         None),
         ("(c) Lunar vs Earth gravity", "paper", "earth",
          ("coverage_pct", "time_s", "distance_m", "cot_explore", "cot_renav", "falls"),
-         "A = `paper` (moon, 1.62 m/s^2), B = `earth` (9.81 m/s^2, Earth policy); paired by RoI and seed, two-sided."),
+         "A = `paper` (moon, 1.62 m/s^2), B = `earth` (9.81 m/s^2, Earth policy); paired by RoI and seed, two-sided.",
+         None),
         ("(d) Pose noise / drift in the map registration vs ground-truth poses", "posenoise", "paper",
          ("coverage_pct", "time_s", "distance_m", "cot_explore", "cot_renav"),
-         "A = `posenoise`, B = `paper` (ground-truth poses); paired by RoI and seed, two-sided; A - B is the degradation."),
+         "A = `posenoise`, B = `paper` (ground-truth poses); paired by RoI and seed, two-sided; A - B is the degradation.",
+         None),
         ("(e) Loose-regolith patches: re-navigation on the combined vs the geometry-only costmap", "regolith",
          "regolith_geometric", ("cot_renav", "renav_regolith_distance_m", "renav_time_s", "renav_distance_m",
                                 "renav_trail_share", "falls"),
          "Terrain with low-friction discs that depth and T_g cannot see (scout_env.terrain.regolith); A = `regolith` "
-         "(combined costmap), B = `regolith_geometric` (T_g only); same seeds and exploration, two-sided."),
-    ]
+         "(combined costmap), B = `regolith_geometric` (T_g only); same seeds and exploration, two-sided.",
+         _regolith_sensing_md),
+    ]  # (title, variant A, variant B, metrics, blurb, extra(rows, alpha) -> more lines, or None)
     present = set(variants_in(rows))
-    for title, va, vb, metrics, blurb in sections:
+    for title, va, vb, metrics, blurb, extra in sections:
         out += [f"### {title}", "", blurb, ""]
         if va not in present or vb not in present:
             missing = sorted({va, vb} - present)
@@ -435,8 +439,8 @@ def stats_md(rows, alpha: float = StatsConfig.alpha) -> str:
         out += [_test_table(tests, alpha), ""]
         if unmatched:
             out += [f"{unmatched} episode(s) had no partner with the same (RoI, seed) and were left out.", ""]
-        if va == "regolith":
-            out += _regolith_sensing_md(rows, alpha)
+        if extra is not None:
+            out += extra(rows, alpha)
     return "\n".join(out)
 
 

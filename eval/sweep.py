@@ -172,15 +172,18 @@ def run_episode(ep: Episode, runner: str = DEFAULT_RUNNER) -> dict:
         return {"name": ep.name, "ok": False, "error": f"{type(e).__name__}: {e}", "wall_s": time.perf_counter() - t0}
 
 
-def run_sweep(episodes, workers: int, runner: str = DEFAULT_RUNNER, progress: bool = True) -> dict:
-    """Run the unfinished episodes in `workers` spawned processes; returns counts and failures."""
+def run_sweep(episodes, workers: int, runner: str = DEFAULT_RUNNER, progress: bool = True,
+              done: dict[str, bool] | None = None) -> dict:
+    """Run the unfinished episodes in `workers` spawned processes; returns counts and failures.
+
+    `done`: episode name -> already finished, where the caller has read it (else read here with `finished`)."""
     import multiprocessing as mp
 
     from tqdm import tqdm
 
     if workers < 1:
         raise ValueError(f"workers={workers!r} must be >= 1")
-    todo = [ep for ep in episodes if not finished(ep, runner)]
+    todo = [ep for ep in episodes if not (done[ep.name] if done is not None else finished(ep, runner))]
     out = {"planned": len(episodes), "skipped": len(episodes) - len(todo), "ran": 0, "failures": [], "wall_s": {}}
     if not todo:
         return out
@@ -327,7 +330,7 @@ def main(argv=None) -> dict:
         return {"planned": len(episodes), "skipped": 0, "ran": 0, "failures": [], "wall_s": {}}
     t0 = time.perf_counter()
     signal.signal(signal.SIGTERM, _interrupt)  # a killed sweep still writes its partial report
-    res = run_sweep(episodes, args.workers, args.runner, progress=not args.no_progress)
+    res = run_sweep(episodes, args.workers, args.runner, progress=not args.no_progress, done=done)
     wall = time.perf_counter() - t0
     from eval.report import write_report
 
