@@ -170,3 +170,14 @@ def test_renav_trail_share_of_known_paths():
     half = renav_trail_share(trace(walked, np.array([[5.0, 0.0], [10.0, 0.0], [10.0, 5.0]])))
     assert half == pytest.approx(0.5 + 0.3 / 10, abs=0.01)
     assert math.isnan(renav_trail_share(trace(walked, np.zeros((0, 2)))))
+
+
+def test_trail_figure_names_each_variants_share():
+    from eval.figures import trail_figure
+
+    walked = {"x": np.array([0.0, 10.0, 0.0, 10.0]), "y": np.array([0.0, 0.0, 0.1, 0.1]),
+              "stage": np.array([1.0, 1.0, 2.0, 2.0])}
+    away = {**walked, "y": np.array([0.0, 0.0, 2.0, 2.0])}
+    fig = trail_figure({"on": walked, "off": away}, (-1.0, 11.0, -1.0, 3.0))
+    texts = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert any("on: 100 %" in t for t in texts) and any("off: 0 %" in t for t in texts)
