@@ -162,9 +162,10 @@ def bench_margin(repeats):
 def bench_proprio_step(repeats):
     """TerrainMapper.update_proprio (estimator + attribution + T_c/C_nav refresh), ms per control step."""
     import mujoco
-    from pathlib import Path
 
-    m = mujoco.MjModel.from_xml_path(str(Path(__file__).resolve().parents[1] / "assets" / "go2.xml"))
+    from scout_env.scene import asset_path
+
+    m = mujoco.MjModel.from_xml_path(str(asset_path("go2.xml")))
     d = mujoco.MjData(m)
     d.qpos[:] = m.key("home").qpos if m.nkey else d.qpos
     mujoco.mj_forward(m, d)

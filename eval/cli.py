@@ -75,3 +75,21 @@ def command(text: str) -> tuple[float, float, float]:
         return parse_command(text)
     except ValueError as e:
         raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def policy_gravity_error(path: str, gravity: str, flag: str = "--policy") -> str | None:
+    """Why the policy at `path` cannot drive a `gravity` scene, or None. A TorchScript policy's card is read from
+    its zip; a training checkpoint keeps its gravity in pickled infos, so it is loaded (torch) to check."""
+    from scout_env.locomotion.policy import load_policy, trained_gravity
+
+    trained = trained_gravity(path)
+    if trained is None:
+        try:
+            load_policy(path, gravity=gravity)
+        except ValueError as e:
+            return f"{flag} {path}: {e}"
+        return None
+    if trained != gravity:
+        return (f"{flag} {path} was trained for gravity {trained!r}, not {gravity!r}: "
+                f"{'pass --gravity ' + trained + ' or ' if flag == '--policy' else 'give '}a policy trained for {gravity!r}")
+    return None

@@ -10,7 +10,7 @@ import json
 import time
 from pathlib import Path
 
-from eval.cli import DefaultsFormatter, existing_file, number, turn_rate_cap
+from eval.cli import DefaultsFormatter, existing_file, number, policy_gravity_error, turn_rate_cap
 
 DEFAULT_RUNNER = "scout_env.mission:run_mission"
 ROIS = ("A", "B", "C")
@@ -116,6 +116,8 @@ def main(argv=None) -> dict:
     from eval.outputs import write_outputs
 
     run_mission, MissionConfig = load_runner(args.runner)
+    if args.policy is not None and (why := policy_gravity_error(args.policy, args.gravity)):
+        ap.error(why)
     try:
         config = MissionConfig(**mission_kwargs(args))
     except ValueError as e:  # the mission's own limits (e.g. v_max within the policy's range)

@@ -345,7 +345,7 @@ def variants_figure(agg: list, metrics=("coverage_pct", "cot_explore", "cot_rena
 def trail_figure(traces: dict, roi_bounds=None, title: str = "", cfg: FigureConfig = FigureConfig()) -> Figure:
     """One episode's exploration path (stage 1, grey) and the re-navigation paths (stage 2) of several variants over
     it, e.g. {"combined (T_c)": trace, "geometric (T_g)": trace} of the same seed; `roi_bounds` (x0, x1, y0, y1)."""
-    from eval.report import renav_trail_share  # the number in each legend entry
+    from eval.report import TRAIL_RADIUS_M, renav_trail_share  # the number in each legend entry
 
     fig = Figure(figsize=(6.4, 6.0), dpi=cfg.dpi)
     ax = fig.add_subplot()
@@ -353,11 +353,13 @@ def trail_figure(traces: dict, roi_bounds=None, title: str = "", cfg: FigureConf
     ex = np.asarray(first["stage"]) == 1
     ax.plot(first["x"][ex], first["y"][ex], color="0.55", lw=6, alpha=0.35, solid_capstyle="round",
             label="exploration path")
-    for (label, tr), color in zip(traces.items(), ("tab:red", "tab:blue", "tab:green", "tab:purple")):
+    colors = colormaps["tab10"].colors
+    for k, (label, tr) in enumerate(traces.items()):
+        color = ("tab:red", "tab:blue")[k] if k < 2 else colors[k % len(colors)]
         rn = np.asarray(tr["stage"]) == 2
         ax.plot(tr["x"][rn], tr["y"][rn], color=color, lw=1.2,
-                label=f"re-navigation, {label}: {100 * renav_trail_share(tr):.0f} % of it within 0.3 m of the "
-                      f"exploration path")
+                label=f"re-navigation, {label}: {100 * renav_trail_share(tr):.0f} % of it within {TRAIL_RADIUS_M} m "
+                      f"of the exploration path")
     if roi_bounds is not None:
         x0, x1, y0, y1 = roi_bounds
         ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ls="--", color="k", lw=0.8))

@@ -112,33 +112,43 @@ def episode_checks(summary: dict, trace: dict | None, cfg: CheckConfig = CheckCo
 # ---------------------------------------------------------------- loading
 # "On the exploration trail": within the Go2's half-width plus a margin of where it walked while exploring
 TRAIL_RADIUS_M = 0.3
-TRAIL_STEP_M = 0.05  # the ~1 Hz trace is densified to points this far apart along each segment
+TRAIL_STEP_M = 0.05  # the ~1 Hz trace is sampled at most this far apart along each segment
 
 
-def densify(xy: np.ndarray, step: float = TRAIL_STEP_M) -> np.ndarray:
-    """Points every <= `step` m along the polyline `xy` (N, 2), its vertices included."""
+TRAIL_JUMP_M = 2.0  # a longer step between ~1 Hz samples (v_max 0.6 m/s) is a stand-up elsewhere, not walked
+
+
+def _walked_samples(xy: np.ndarray, step: float = TRAIL_STEP_M, jump: float = TRAIL_JUMP_M):
+    """Sub-segment midpoints (M, 2) along the polyline `xy` and their lengths (M,): non-finite rows dropped,
+    segments longer than `jump` (a respawn) and of zero length (standing) left out."""
     xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    xy = xy[np.isfinite(xy).all(axis=1)]
     if len(xy) < 2:
-        return xy.copy()
+        return np.zeros((0, 2)), np.zeros(0)
     seg = np.diff(xy, axis=0)
-    n = np.maximum(np.ceil(np.linalg.norm(seg, axis=1) / step).astype(int), 1)
-    s = np.concatenate([np.arange(k) / k for k in n])
-    start = np.repeat(np.arange(len(seg)), n)
-    return np.vstack([xy[start] + s[:, None] * seg[start], xy[-1:]])
+    length = np.linalg.norm(seg, axis=1)
+    keep = (length > 0) & (length <= jump)
+    start, seg, length = xy[:-1][keep], seg[keep], length[keep]
+    n = np.maximum(np.ceil(length / step).astype(int), 1)
+    k = np.repeat(np.arange(len(seg)), n)
+    s = np.concatenate([(np.arange(m) + 0.5) / m for m in n]) if len(n) else np.zeros(0)
+    return start[k] + s[:, None] * seg[k], np.repeat(length / n, n)
 
 
 def renav_trail_share(trace: dict, radius: float = TRAIL_RADIUS_M) -> float:
-    """Share of the re-navigation path (trace stage 2) lying within `radius` of the exploration path (stage 1),
-    by length: how much re-navigation reuses ground the scout has walked. NaN without either stage."""
+    """Share of the re-navigation path's length (trace stage 2) lying within `radius` of the exploration path
+    (stage 1): how much re-navigation reuses ground the scout has walked. Jumps (stand-ups after a fall or a
+    trap) are not path. NaN without a walked stretch of either stage."""
     from scipy.spatial import cKDTree
 
     stage = np.asarray(trace["stage"])
-    walked = densify(np.column_stack([trace["x"], trace["y"]])[stage == 1])
-    renav = densify(np.column_stack([trace["x"], trace["y"]])[stage == 2])
-    if len(walked) < 2 or len(renav) < 2:
+    xy = np.column_stack([trace["x"], trace["y"]])
+    walked, _ = _walked_samples(xy[stage == 1])
+    renav, weight = _walked_samples(xy[stage == 2])
+    if not len(walked) or not weight.sum() > 0:
         return math.nan
     dist, _ = cKDTree(walked).query(renav, distance_upper_bound=radius)
-    return float(np.mean(np.isfinite(dist)))
+    return float(weight[np.isfinite(dist)].sum() / weight.sum())
 
 
 def load_episodes(root) -> list[dict]:
@@ -149,8 +159,10 @@ def load_episodes(root) -> list[dict]:
         row = json.loads(path.read_text())
         row["variant"] = path.parents[2].name
         row["dir"] = str(path.parent)
-        if (path.parent / "trajectory.csv").is_file():
+        try:
             row["renav_trail_share"] = renav_trail_share(load_trace(path.parent))
+        except (OSError, ValueError, KeyError):  # no or a malformed trace: the consistency checks name it
+            row["renav_trail_share"] = math.nan
         rows.append(row)
     return rows
 

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 
-from eval.cli import DefaultsFormatter, existing_file, number, turn_rate_cap
+from eval.cli import DefaultsFormatter, existing_file, number, policy_gravity_error, turn_rate_cap
 from eval.explore import DEFAULT_RUNNER, GRAVITIES, RENAV_WZ_MAX, ROIS, STABILITY_REFERENCES, load_runner
 
 
@@ -183,7 +183,8 @@ def run_sweep(episodes, workers: int, runner: str = DEFAULT_RUNNER, progress: bo
 
     if workers < 1:
         raise ValueError(f"workers={workers!r} must be >= 1")
-    todo = [ep for ep in episodes if not (done[ep.name] if done is not None else finished(ep, runner))]
+    known = done or {}
+    todo = [ep for ep in episodes if not (known[ep.name] if ep.name in known else finished(ep, runner))]
     out = {"planned": len(episodes), "skipped": len(episodes) - len(todo), "ran": 0, "failures": [], "wall_s": {}}
     if not todo:
         return out
@@ -313,6 +314,11 @@ def main(argv=None) -> dict:
         build_parser().error("--policy drives the lunar variants; the earth variant takes --earth-policy")
     episodes = plan_episodes(args.rois, seeds, variants, base, args.out, cfg, args.earth_policy)
     _, MissionConfig = load_runner(args.runner)
+    policies = {(ep.kwargs.get("policy_path"), ep.kwargs.get("gravity", "moon"), ep.variant == "earth")
+                for ep in episodes if ep.kwargs.get("policy_path")}
+    for path, gravity, earth in sorted(policies):  # each policy file once, before any worker starts
+        if why := policy_gravity_error(path, gravity, "--earth-policy" if earth else "--policy"):
+            build_parser().error(why)
     for ep in episodes:  # fail now, in the parent, rather than once per worker
         try:
             mc = MissionConfig(**ep.kwargs)
@@ -336,7 +342,7 @@ def main(argv=None) -> dict:
 
     cmd = "python -m eval.sweep " + " ".join(sys.argv[1:] if argv is None else argv)
     code = _git_state()
-    if not res["ran"]:  # a re-run that only rewrote the report: the episodes ran in earlier commands
+    if res["planned"] and res["skipped"] == res["planned"]:  # only rewrote the report: the episodes ran earlier
         code += " (this command only rewrote the report; every episode was resumed from disk)"
     meta = {"command": f"`{cmd}`", "code": code, "finished (UTC)": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M"),
             "episodes": f"{res['planned']} planned, {res['skipped']} resumed from disk, {res['ran']} run, "

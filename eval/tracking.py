@@ -22,7 +22,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from eval.cli import DefaultsFormatter, existing_file, number
+from eval.cli import DefaultsFormatter, existing_file, number, policy_gravity_error
 from scout_env.envs.locomotion import fall_geom_ids, fall_reason
 from scout_env.locomotion import spec
 from scout_env.scene import build_model, resolve_gravity
@@ -294,12 +294,8 @@ def parse_args(argv=None):
     p.add_argument("--skip-cot", action="store_true",
                    help="only the random-command run: skip the flat-ground CoT, stand, slope and rock tests")
     a = p.parse_args(argv)
-    if a.policy is not None:
-        from scout_env.locomotion.policy import trained_gravity
-        trained = trained_gravity(a.policy)
-        if trained is not None and trained != a.gravity:
-            p.error(f"--policy {a.policy} was trained for gravity {trained!r}: pass --gravity {trained} "
-                    f"or a policy trained for {a.gravity!r}")
+    if a.policy is not None and (why := policy_gravity_error(a.policy, a.gravity)):
+        p.error(why)
     return a
 
 

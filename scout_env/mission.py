@@ -66,7 +66,7 @@ class MissionConfig:
             if trained is not None and trained != self.gravity:
                 raise ValueError(f"MissionConfig.policy_path={self.policy_path!r} was trained for gravity "
                                  f"{trained!r}, but gravity={self.gravity!r}: pass gravity={trained!r} "
-                                 f"(--gravity {trained}) or a policy trained for {self.gravity!r}")
+                                 f"or a policy trained for {self.gravity!r}")
         self._check_explore_overrides()
         check_choice(self, "renav_cost", RENAV_COSTS)
         if not 0 < self.v_max <= 0.8:

@@ -157,8 +157,9 @@ def test_sweep_interrupt_keeps_finished_and_stops_workers(tmp_path, monkeypatch)
 
 
 def test_sweep_gait_reference_needs_the_policy_table(tmp_path, capsys):
-    policy = tmp_path / "mine.pt"
-    policy.write_bytes(b"not read: the table is looked up before any worker starts")
+    from scout_env.locomotion.policy import POLICY_DIR
+    policy = tmp_path / "mine.pt"  # a real policy without its gait-margin table beside it
+    policy.write_bytes((POLICY_DIR / "go2_moon.pt").read_bytes())
     with pytest.raises(SystemExit):
         sweep.main(["--out", str(tmp_path / "s"), "--rois", "A", "--seeds", "1", "--policy", str(policy),
                     "--stability-ref", "gait", "--runner", FAKE])
@@ -170,14 +171,19 @@ def test_a_policy_of_the_other_gravity_is_a_usage_error_naming_the_fix(tmp_path,
     from eval import tracking
     from scout_env.locomotion.policy import POLICY_DIR, trained_gravity
     moon, earth = str(POLICY_DIR / "go2_moon.pt"), str(POLICY_DIR / "go2_earth.pt")
+    ckpt = str(POLICY_DIR / "ckpt" / "go2_moon_run2_it697.pt")  # a training checkpoint: gravity in its infos
     assert (trained_gravity(moon), trained_gravity(earth)) == ("moon", "earth")
-    assert trained_gravity(POLICY_DIR / "go2_moon.json") is None  # not a zip: left to load_policy
+    assert trained_gravity(POLICY_DIR / "go2_moon.json") is None and trained_gravity(ckpt) is None
     cases = [(explore.main, ["--roi", "A", "--seed", "0", "--out", str(tmp_path / "e"), "--gravity", "earth",
                              "--policy", moon], "--gravity moon"),
+             (explore.main, ["--roi", "A", "--seed", "0", "--out", str(tmp_path / "e"), "--gravity", "earth",
+                             "--policy", ckpt], "trained for gravity='moon'"),
              (tracking.main, ["--seed", "1", "--duration", "1", "--json", str(tmp_path / "t.json"), "--policy", earth],
               "--gravity earth"),
              (sweep.main, ["--out", str(tmp_path / "s"), "--gravity", "earth", "--policy", moon, "--list"],
               "--gravity moon"),
+             (sweep.main, ["--out", str(tmp_path / "s"), "--variants", "paper", "earth", "--earth-policy", moon,
+                           "--list"], "--earth-policy"),
              (sweep.main, ["--out", str(tmp_path / "s"), "--variants", "earth", "--policy", moon, "--list"],
               "--earth-policy")]
     for main, argv, hint in cases:

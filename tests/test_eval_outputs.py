@@ -152,32 +152,38 @@ def test_variants_figure_leaves_a_gap_where_a_variant_did_not_run():
 
 
 def test_renav_trail_share_of_known_paths():
-    from eval.report import densify, renav_trail_share
+    from eval.report import _walked_samples, renav_trail_share
 
-    d = densify(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.3]]), 0.05)
-    assert len(d) == 20 + 6 + 1 and np.allclose(d[[0, 20, -1]], [[0, 0], [1, 0], [1, 0.3]])
-    assert np.max(np.linalg.norm(np.diff(d, axis=0), axis=1)) <= 0.05 + 1e-12
+    pts, w = _walked_samples(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [1.0, 0.3], [9.0, 9.0], [np.nan, 0.0]]))
+    assert w.sum() == pytest.approx(1.3) and np.all(w <= 0.05 + 1e-12)  # standing, the 12 m jump and NaN left out
+    np.testing.assert_allclose(pts[0], (0.025, 0.0))
 
-    def trace(explore, renav):  # 1 Hz-like sparse samples: stage 1 then stage 2
+    def line(x0, y0, x1, y1, n):  # 1 Hz-like samples along a straight walk
+        return np.linspace((x0, y0), (x1, y1), n)
+
+    def trace(explore, renav):
         xy = np.vstack([explore, renav])
         return {"x": xy[:, 0], "y": xy[:, 1], "stage": np.r_[np.ones(len(explore)), np.full(len(renav), 2.0)]}
 
-    walked = np.array([[0.0, 0.0], [10.0, 0.0]])  # two samples 10 m apart: the segment between them counts
-    assert renav_trail_share(trace(walked, np.array([[0.0, 0.2], [10.0, 0.2]]))) == 1.0  # 0.2 m beside it
-    assert renav_trail_share(trace(walked, np.array([[0.0, 0.5], [10.0, 0.5]]))) == 0.0  # 0.5 m > 0.3 m
-    # 5 m along the trail, then 5 m straight away from it: half, to the 5 cm densification (the 0.3 m within reach
-    # on the way out add 0.3 / 10)
-    half = renav_trail_share(trace(walked, np.array([[5.0, 0.0], [10.0, 0.0], [10.0, 5.0]])))
-    assert half == pytest.approx(0.5 + 0.3 / 10, abs=0.01)
+    walked = line(0, 0, 10, 0, 21)
+    assert renav_trail_share(trace(walked, line(0, 0.2, 10, 0.2, 21))) == 1.0  # 0.2 m beside it
+    assert renav_trail_share(trace(walked, line(0, 0.5, 10, 0.5, 21))) == 0.0  # 0.5 m > 0.3 m
+    # 5 m along the trail, then 5 m straight away from it: half by length, plus the first 0.3 m of the way out
+    half = renav_trail_share(trace(walked, np.vstack([line(5, 0, 10, 0, 11), line(10, 0.5, 10, 5, 10)])))
+    assert half == pytest.approx((5 + 0.3) / 10, abs=0.01)
+    # standing on the trail for 40 samples adds no length; a stand-up jump back onto it is not path
+    still = np.vstack([line(5, 0, 10, 0, 11), np.tile([[10.0, 0.0]], (40, 1)), line(10, 0.5, 10, 5, 10),
+                       line(3, 0, 3.5, 0, 2)])
+    assert renav_trail_share(trace(walked, still)) == pytest.approx((5 + 0.3 + 0.5) / 10.5, abs=0.01)
     assert math.isnan(renav_trail_share(trace(walked, np.zeros((0, 2)))))
 
 
 def test_trail_figure_names_each_variants_share():
     from eval.figures import trail_figure
 
-    walked = {"x": np.array([0.0, 10.0, 0.0, 10.0]), "y": np.array([0.0, 0.0, 0.1, 0.1]),
-              "stage": np.array([1.0, 1.0, 2.0, 2.0])}
-    away = {**walked, "y": np.array([0.0, 0.0, 2.0, 2.0])}
+    x = np.r_[np.linspace(0, 10, 11), np.linspace(0, 10, 11)]
+    walked = {"x": x, "y": np.r_[np.zeros(11), np.full(11, 0.1)], "stage": np.r_[np.ones(11), np.full(11, 2.0)]}
+    away = {**walked, "y": np.r_[np.zeros(11), np.full(11, 2.0)]}
     fig = trail_figure({"on": walked, "off": away}, (-1.0, 11.0, -1.0, 3.0))
     texts = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     assert any("on: 100 %" in t for t in texts) and any("off: 0 %" in t for t in texts)

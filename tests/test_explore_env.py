@@ -416,7 +416,8 @@ def test_registered_explore_env_is_not_cut_short_of_the_budget():
 @pytest.mark.parametrize("kw, msg", [(dict(roi="D"), "MissionConfig.roi='D'"), (dict(gravity="mars"), "gravity='mars'"),
                                      (dict(pose_noise_std=float("nan")), "pose_noise_std=nan"),
                                      (dict(policy_path="nope.pt"), "no such file"),
-                                     (dict(gravity="earth", policy_path="policies/go2_moon.pt"),
+                                     (dict(gravity="earth", policy_path=str(__import__(
+                                         "scout_env.locomotion.policy", fromlist=["POLICY_DIR"]).POLICY_DIR / "go2_moon.pt")),
                                       "trained for gravity .moon."),
                                      (dict(renavigate="no"), "renavigate='no'"),
                                      (dict(max_rescues=True), "max_rescues=True"),

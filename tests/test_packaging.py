@@ -1,6 +1,7 @@
 """A non-editable install carries the MJCF and the shipped policies (pyproject maps assets/ and policies/)."""
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
@@ -9,7 +10,8 @@ import zipfile
 from pathlib import Path
 
 import pytest
-from setuptools import find_packages
+
+find_packages = pytest.importorskip("setuptools").find_packages  # the test extra installs it (>= 77)
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -35,8 +37,8 @@ def test_wheel_runs_outside_the_checkout(tmp_path):
         copy = shutil.copytree if (ROOT / name).is_dir() else shutil.copy2
         copy(ROOT / name, src / name, **({"ignore": shutil.ignore_patterns("__pycache__", "ckpt")}
                                          if (ROOT / name).is_dir() else {}))
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "-w", str(out),
-                    str(src)], check=True, cwd=src)
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation",
+                    "--disable-pip-version-check", "-w", str(out), str(src)], check=True, cwd=src)
     (wheel,) = out.glob("scout_env-*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())
     for need in ("scout_env/assets/go2.xml", "scout_env/policies/go2_moon.pt", "scout_env/policies/go2_moon.json",
@@ -46,12 +48,19 @@ def test_wheel_runs_outside_the_checkout(tmp_path):
     site = tmp_path / "site"
     subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(site), str(wheel)],
                    check=True)
-    probe = ("import scout_env, scout_env.scene as s, scout_env.locomotion.policy as p;"
-             "assert scout_env.__file__.startswith(%r), scout_env.__file__;"
+    # the venv's editable install stays importable (a meta-path finder): drop it, so that a module missing from
+    # the wheel fails here instead of being taken from the checkout; then load what a mission needs
+    probe = ("import sys; sys.meta_path[:] = [f for f in sys.meta_path if 'editable' not in repr(f).lower()];"
+             "import scout_env, scout_env.scene as s, scout_env.locomotion.policy as p;"
+             "from scout_env.mapping.proprio import ProprioceptiveEstimator; ProprioceptiveEstimator();"
+             "import scout_env.agents, scout_env.mission, eval.explore;"
+             "bad = [m.__file__ for n, m in list(sys.modules.items()) if n.split('.')[0] in ('scout_env', 'eval',"
+             " 'train') and getattr(m, '__file__', None) and not m.__file__.startswith(%r)];"
+             "assert not bad, bad;"
              "print(s.asset_path('go2.xml')); print(p.POLICY_DIR); p.load_policy(gravity='moon')") % str(site)
-    # from an empty folder with only the target on the path: the checkout's folders cannot be found
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     res = subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, capture_output=True, text=True,
-                         env={"PYTHONPATH": str(site), "PATH": "/usr/bin:/bin"})
+                         env={**env, "PYTHONPATH": str(site)})
     assert res.returncode == 0, res.stderr
     asset, policies = res.stdout.split()
     assert asset == str(site / "scout_env" / "assets" / "go2.xml")

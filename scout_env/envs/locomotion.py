@@ -272,10 +272,13 @@ class ScoutLocomotionEnv(gym.Env):
 
     def _fall_reason(self) -> str | None:
         """Why the episode terminates: 'off terrain' (walked off the DEM) or `fall_reason`'s; None if it goes on."""
+        reason = fall_reason(self.model, self.data, self._fall_geoms, self.config.fall_tilt_deg)
+        if reason == "non-finite":  # before the DEM test: a NaN position is on no terrain either
+            return reason
         x, y = self.data.qpos[:2].tolist()
         if not self.terrain.contains_point(x, y):
             return "off terrain"
-        return fall_reason(self.model, self.data, self._fall_geoms, self.config.fall_tilt_deg)
+        return reason
 
     def _reward(self, v_body=None) -> float:
         """Velocity-tracking reward (the env is mostly a sensor/physics platform; PPO trains in MJX)."""

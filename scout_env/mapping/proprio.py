@@ -33,7 +33,6 @@ from .elevation import quat_wxyz_to_matrix, vector_norm
 
 N_FEET = 4
 N_JOINTS = 12
-GO2_MJCF = Path(__file__).resolve().parents[2] / "assets" / "go2.xml"
 
 
 # --- slip (eq. 5) ---------------------------------------------------------------------------
@@ -371,7 +370,10 @@ def load_pinocchio_model(path=None):
     """Pinocchio model (free-flyer root) of the project's Go2 MJCF."""
     import pinocchio as pin
 
-    p = Path(path) if path is not None else GO2_MJCF
+    if path is None:
+        from scout_env.scene import asset_path  # the checkout's assets/ or the wheel's scout_env/assets
+        path = asset_path("go2.xml")
+    p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"MJCF not found: {p}")
     return pin.buildModelFromMJCF(str(p))
