@@ -113,8 +113,6 @@ def episode_checks(summary: dict, trace: dict | None, cfg: CheckConfig = CheckCo
 # "On the exploration trail": within the Go2's half-width plus a margin of where it walked while exploring
 TRAIL_RADIUS_M = 0.3
 TRAIL_STEP_M = 0.05  # the ~1 Hz trace is sampled at most this far apart along each segment
-
-
 TRAIL_JUMP_M = 2.0  # a longer step between ~1 Hz samples (v_max 0.6 m/s) is a stand-up elsewhere, not walked
 
 

@@ -26,14 +26,21 @@ PATCH_SINK = 0.05  # m: crop samples outside the disc go this far below the terr
 PATCH_PRIORITY = 2
 
 
+def data_dir(folder: str, probe: str) -> Path:
+    """The repository's top-level `folder` (a checkout or an editable install) if it holds `probe`, else the
+    wheel's copy of it inside the package (pyproject.toml maps assets/ and policies/ to scout_env/<folder>)."""
+    package = Path(__file__).resolve().parent
+    repo = package.parent / folder
+    return repo if (repo / probe).is_file() else package / folder
+
+
 def asset_path(name: str = "go2.xml") -> Path:
-    """Path of a file in the repository's `assets/` folder (a checkout or an editable install), else in the
-    wheel's copy of it, scout_env/assets (pyproject.toml maps one onto the other)."""
-    for root in (Path(__file__).resolve().parent.parent / "assets", Path(__file__).resolve().parent / "assets"):
-        if (root / name).is_file():
-            return root / name
-    raise FileNotFoundError(f"asset {name!r} not found in {Path(__file__).resolve().parent.parent / 'assets'} "
-                            f"or {Path(__file__).resolve().parent / 'assets'}")
+    """Path of a file in the repository's `assets/` folder, else in the wheel's scout_env/assets."""
+    path = data_dir("assets", name) / name
+    if not path.is_file():
+        package = Path(__file__).resolve().parent
+        raise FileNotFoundError(f"asset {name!r} not found in {package.parent / 'assets'} or {package / 'assets'}")
+    return path
 
 
 def resolve_gravity(gravity: str | float) -> float:

@@ -12,17 +12,9 @@ from pathlib import Path
 import numpy as np
 
 from scout_env.locomotion import spec
-from scout_env.scene import GRAVITY
+from scout_env.scene import GRAVITY, data_dir
 
-
-def _policy_dir() -> Path:
-    """The repository's policies/ (editable install, a checkout), else the wheel's copy in scout_env/policies."""
-    package = Path(__file__).resolve().parent.parent
-    repo = package.parent / "policies"
-    return repo if (repo / "go2_moon.pt").is_file() else package / "policies"
-
-
-POLICY_DIR = _policy_dir()
+POLICY_DIR = data_dir("policies", "go2_moon.pt")  # the repository's policies/, else the wheel's copy
 SHIPPED = {"moon": "go2_moon.pt", "earth": "go2_earth.pt"}
 
 
