@@ -209,3 +209,56 @@ def mean_band(series, grid) -> tuple[np.ndarray, np.ndarray, int]:
     stack = np.stack([resample_hold(t, y, grid) for t, y in series])
     std = stack.std(axis=0, ddof=1) if len(series) > 1 else np.zeros(stack.shape[1])
     return stack.mean(axis=0), std, len(series)
+
+
+@dataclass(frozen=True)
+class RateComparison:
+    """Event counts over exposures (e.g. falls over hours walked), b against a."""
+    count_a: int
+    exposure_a: float
+    count_b: int
+    exposure_b: float
+    ratio: float     # rate ratio (count_b / exposure_b) / (count_a / exposure_a); inf when a has no events
+    ci_low: float    # exact CI of the ratio (Clopper-Pearson on the conditional binomial)
+    ci_high: float
+    p: float         # exact conditional binomial test of equal rates, two-sided
+
+
+def _check_rate_args(count, exposure) -> None:
+    if isinstance(count, bool) or int(count) != count or count < 0:
+        raise ValueError(f"count={count!r} must be a whole number >= 0")
+    if not (np.isfinite(exposure) and exposure > 0):
+        raise ValueError(f"exposure={exposure!r} must be finite and > 0")
+
+
+def poisson_rate_interval(count: int, exposure: float,
+                          confidence: float = StatsConfig.confidence) -> tuple[float, float]:
+    """Exact (Garwood) confidence interval of a Poisson rate, count events over `exposure` units."""
+    _check_rate_args(count, exposure)
+    _check_confidence(confidence)
+    alpha = 1.0 - confidence
+    low = float(sps.chi2.ppf(alpha / 2, 2 * count)) / 2 if count > 0 else 0.0
+    high = float(sps.chi2.ppf(1 - alpha / 2, 2 * count + 2)) / 2
+    return low / exposure, high / exposure
+
+
+def compare_rates(count_a: int, exposure_a: float, count_b: int, exposure_b: float,
+                  confidence: float = StatsConfig.confidence) -> RateComparison:
+    """Two Poisson rates compared exactly: given N = a + b events, b ~ Binomial(N, e_b / (e_a + e_b)) under
+    equal rates. With no events at all the ratio is undefined (nan) and p = 1."""
+    _check_rate_args(count_a, exposure_a)
+    _check_rate_args(count_b, exposure_b)
+    _check_confidence(confidence)
+    a, b, n = int(count_a), int(count_b), int(count_a + count_b)
+    scale = exposure_a / exposure_b  # odds pi / (1 - pi) times this is the rate ratio
+    if n == 0:
+        return RateComparison(a, exposure_a, b, exposure_b, math.nan, math.nan, math.nan, 1.0)
+    p = float(sps.binomtest(b, n, exposure_b / (exposure_a + exposure_b)).pvalue)
+    ci = sps.binomtest(b, n).proportion_ci(confidence_level=confidence, method="exact")
+
+    def odds_to_ratio(pi: float) -> float:
+        return math.inf if pi >= 1.0 else pi / (1.0 - pi) * scale
+
+    ratio = math.inf if a == 0 else (b / exposure_b) / (a / exposure_a)
+    return RateComparison(a, exposure_a, b, exposure_b, ratio, odds_to_ratio(float(ci.low)),
+                          odds_to_ratio(float(ci.high)), p)

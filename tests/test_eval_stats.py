@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from eval.stats import (describe, mean_band, paired_test, resample_hold, significance_sentence, t_interval,
-                        wilcoxon_min_p)
+from eval.stats import (compare_rates, describe, mean_band, paired_test, poisson_rate_interval, resample_hold,
+                        significance_sentence, t_interval, wilcoxon_min_p)
 
 
 def test_describe_known_sample():
@@ -90,3 +90,35 @@ def test_resample_hold_and_band():
     assert std == pytest.approx(np.std([[0, 5, 10, 10], [0, 4, 8, 20]], axis=0, ddof=1))
     with pytest.raises(ValueError, match="non-decreasing"):
         resample_hold([1.0, 0.0], [0.0, 1.0], grid)
+
+
+def test_poisson_rate_interval_exact_values():
+    # k = 0: upper bound solves exp(-mu) = alpha / 2, i.e. mu = -ln(0.025)
+    assert poisson_rate_interval(0, 1.0) == pytest.approx((0.0, -math.log(0.025)))
+    # k = 1: lower bound solves 1 - exp(-mu) = 0.025; upper P(X <= 1; mu) = 0.025 (5.5716, Garwood's table)
+    lo, hi = poisson_rate_interval(1, 1.0)
+    assert lo == pytest.approx(-math.log(0.975))
+    assert math.exp(-hi) * (1 + hi) == pytest.approx(0.025) and hi == pytest.approx(5.5716, abs=1e-4)
+    # a rate: the same interval over twice the exposure is half as wide
+    assert poisson_rate_interval(10, 2.0) == pytest.approx(tuple(v / 2 for v in poisson_rate_interval(10, 1.0)))
+    for bad in ((-1, 1.0), (1.5, 1.0), (1, 0.0), (1, math.nan)):
+        with pytest.raises(ValueError, match="count|exposure"):
+            poisson_rate_interval(*bad)
+
+
+def test_compare_rates_exact_binomial():
+    # 10 events against none over equal exposure: two-sided p = 2 * 0.5 ** 10; ratio 0 with an exact upper bound
+    c = compare_rates(10, 1.0, 0, 1.0)
+    assert c.p == pytest.approx(2 * 0.5 ** 10) and c.ratio == 0.0 and c.ci_low == 0.0
+    pi_hi = 1 - 0.025 ** (1 / 10)  # Clopper-Pearson upper bound of b / N for b = 0, N = 10
+    assert c.ci_high == pytest.approx(pi_hi / (1 - pi_hi))
+    # equal rates over unequal exposures (5 in 1 h, 10 in 2 h): ratio 1, nothing to detect
+    c = compare_rates(5, 1.0, 10, 2.0)
+    assert c.ratio == pytest.approx(1.0) and c.p == pytest.approx(1.0) and c.ci_low < 1.0 < c.ci_high
+    # the 12-seed protocol's 4 vs 8 falls cannot be told apart
+    c = compare_rates(4, 1.0, 8, 1.0)
+    assert c.ratio == pytest.approx(2.0) and c.p > 0.05 and c.ci_low < 1.0
+    # no events at all: undefined ratio, no evidence
+    c = compare_rates(0, 1.0, 0, 1.0)
+    assert math.isnan(c.ratio) and c.p == 1.0
+    assert compare_rates(0, 1.0, 3, 1.0).ratio == math.inf

@@ -1,0 +1,332 @@
+"""Is one locomotion policy better than another? Random-command tracking over many terrain seeds, with statistics.
+
+    python -m eval.compare_policies --policies BASE.pt NEW.pt [...] --seeds 1001-1100 --out DIR [--workers 2]
+
+Every policy walks `eval.tracking`'s random-command run (same terrain seed = same DEM and the same command
+sequence until the first fall) on every seed. The first policy is the baseline: each other one is compared with it
+over the same seeds, falls as Poisson rates (exact conditional binomial test, rate ratio with an exact CI) and
+per-seed fall counts (Wilcoxon), tracking errors and CoT by paired tests (`eval.stats.paired_test`). A 300 s run
+takes ~4 s of one core, so 100 seeds x 2 policies is ~7 min on 2 cores; 12 seeds (eval.tracking's reported set)
+cannot tell 4 falls from 8 (rate ratio CI 0.5-9).
+
+Writes DIR/<label>/s<seed>.json (one per run; an interrupted comparison resumes), DIR/per_seed.csv,
+DIR/compare.md (table, tests, the command) and DIR/compare.png.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from eval.cli import DefaultsFormatter, existing_file, number, policy_gravity_error
+
+METRICS = ("mean_abs_err_v", "mean_abs_err_wz", "cot")  # per-seed values compared by paired tests
+METRIC_LABELS = {"mean_abs_err_v": "err_v [m/s]", "mean_abs_err_wz": "err_wz [rad/s]", "cot": "CoT"}
+
+
+@dataclass(frozen=True)
+class Run:
+    """One tracking run: which policy (its label), which seed, and where its result goes."""
+    label: str
+    policy: str | None  # None: the shipped policy for `gravity`
+    gravity: str
+    seed: int
+    duration_s: float
+    hold_s: float
+    out_json: str
+
+
+def seed_list(text: str) -> list[int]:
+    """'1001-1100' or '5' or '3,7,9-12' -> seeds (each >= 0, no repeats)."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        try:
+            lo, _, hi = part.partition("-")
+            a, b = int(lo), int(hi) if hi else int(lo)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"seeds {text!r}: {part!r} is not N or N-M") from None
+        if a < 0 or b < a:
+            raise argparse.ArgumentTypeError(f"seeds {text!r}: {part!r} needs 0 <= N <= M")
+        seeds.extend(range(a, b + 1))
+    if len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(f"seeds {text!r}: a seed is listed twice")
+    return seeds
+
+
+def default_labels(policies) -> list[str]:
+    """File stems ('shipped' for None), made unique with their parent folder where two stems agree."""
+    stems = ["shipped" if p is None else Path(p).stem for p in policies]
+    return [f"{Path(p).parent.name}_{s}" if p is not None and stems.count(s) > 1 else s
+            for p, s in zip(policies, stems)]
+
+
+def plan_runs(policies, labels, seeds, gravity: str, duration_s: float, hold_s: float, out: Path) -> list[Run]:
+    return [Run(label, policy, gravity, seed, duration_s, hold_s, str(out / label / f"s{seed}.json"))
+            for policy, label in zip(policies, labels) for seed in seeds]
+
+
+def _settings(run: Run) -> dict:
+    return {"policy": run.policy, "gravity": run.gravity, "seed": run.seed, "duration_s": run.duration_s,
+            "hold_s": run.hold_s}
+
+
+def load_finished(run: Run) -> dict | None:
+    """The stored result of `run`, None if it has not run; ValueError if it ran with other settings."""
+    path = Path(run.out_json)
+    if not path.is_file():
+        return None
+    stored = json.loads(path.read_text())
+    if stored.get("settings") != _settings(run):
+        raise ValueError(f"{path} holds a run with settings {stored.get('settings')}, not {_settings(run)}: "
+                         f"use another --out or delete it")
+    return stored
+
+
+def track_one(run: Run) -> dict:
+    """Worker: one random-command run, written to run.out_json; returns the stored dict."""
+    from eval.sweep import _limit_torch_threads
+    from eval.tracking import TrackingConfig, run_tracking
+    from scout_env.locomotion.policy import load_policy
+    from scout_env.scene import resolve_gravity
+
+    _limit_torch_threads()
+    t0 = time.perf_counter()
+    controller = load_policy(run.policy, gravity=run.gravity)  # ~0.1 s against ~4 s of walking: no cache
+    out = run_tracking(controller, resolve_gravity(run.gravity), run.seed, run.duration_s,
+                       TrackingConfig(hold_s=run.hold_s))
+    out.update({"settings": _settings(run), "label": run.label, "wall_s": time.perf_counter() - t0})
+    from eval.outputs import json_clean
+    path = Path(run.out_json)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(json_clean(out), indent=1, allow_nan=False))
+    tmp.replace(path)  # a run killed mid-write leaves no half file that would count as finished
+    return out
+
+
+def run_all(runs, workers: int, progress: bool = True) -> tuple[dict[tuple[str, int], dict], int]:
+    """Results of every run by (label, seed), and how many ran: stored ones are read, the others run in
+    `workers` processes."""
+    import multiprocessing as mp
+
+    from tqdm import tqdm
+
+    from eval.sweep import _init_worker
+
+    if workers < 1:
+        raise ValueError(f"workers={workers!r} must be >= 1")
+    results, todo = {}, []
+    for run in runs:
+        stored = load_finished(run)
+        if stored is None:
+            todo.append(run)
+        else:
+            results[(run.label, run.seed)] = stored
+    if not todo:
+        return results, 0
+    bar = tqdm(total=len(todo), desc="tracking runs", unit="run", disable=not progress)
+    pool = mp.get_context("spawn").Pool(min(workers, len(todo)), initializer=_init_worker)
+    try:
+        for out in pool.imap_unordered(track_one, todo):
+            results[(out["label"], out["settings"]["seed"])] = out
+            bar.update(1)
+    except KeyboardInterrupt:
+        pool.terminate()  # finished runs are on disk; running them again resumes
+        raise
+    else:
+        pool.close()
+    finally:
+        pool.join()
+        bar.close()
+    return results, len(todo)
+
+
+@dataclass(frozen=True)
+class PolicySummary:
+    label: str
+    n: int
+    hours: float
+    falls: int
+    falls_per_h: float
+    falls_per_h_low: float
+    falls_per_h_high: float
+    seeds_with_fall: int
+    means: dict      # metric -> eval.stats.Description
+
+
+def summarize(label: str, rows: list[dict]) -> PolicySummary:
+    from eval.stats import describe, poisson_rate_interval
+
+    hours = sum(r["settings"]["duration_s"] for r in rows) / 3600.0
+    falls = sum(int(r["falls"]) for r in rows)
+    lo, hi = poisson_rate_interval(falls, hours)
+    means = {m: describe([math.nan if r[m] is None else r[m] for r in rows]) for m in METRICS}
+    return PolicySummary(label, len(rows), hours, falls, falls / hours, lo, hi, sum(r["falls"] > 0 for r in rows),
+                         means)
+
+
+def compare(base_rows: list[dict], rows: list[dict]) -> dict:
+    """Paired tests of one policy against the baseline over the seeds both ran (same order)."""
+    from eval.stats import compare_rates, paired_test
+
+    def col(rs, m):
+        return [math.nan if r[m] is None else r[m] for r in rs]
+
+    hours = sum(r["settings"]["duration_s"] for r in rows) / 3600.0
+    base_hours = sum(r["settings"]["duration_s"] for r in base_rows) / 3600.0
+    return {"falls": compare_rates(sum(r["falls"] for r in base_rows), base_hours, sum(r["falls"] for r in rows),
+                                   hours),
+            "falls_per_seed": paired_test([float(r["falls"]) for r in rows], [float(r["falls"]) for r in base_rows]),
+            **{m: paired_test(col(rows, m), col(base_rows, m)) for m in METRICS}}
+
+
+def _fmt(x: float, spec: str = ".3f") -> str:
+    return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, spec)
+
+
+def summary_table(summaries: list[PolicySummary]) -> str:
+    head = ("| policy | seeds | hours | falls (seeds with one) | falls per hour (95 % CI) | err_v m/s | err_wz rad/s "
+            "| CoT |\n| --- | --- | --- | --- | --- | --- | --- | --- |")
+    lines = [head]
+    for s in summaries:
+        def mean_ci(m):
+            d = s.means[m]
+            return f"{_fmt(d.mean)} ({_fmt(d.ci_low)}-{_fmt(d.ci_high)})"
+        lines.append(f"| {s.label} | {s.n} | {s.hours:.2f} | {s.falls} ({s.seeds_with_fall}) | {s.falls_per_h:.2f} "
+                     f"({s.falls_per_h_low:.2f}-{s.falls_per_h_high:.2f}) | {mean_ci('mean_abs_err_v')} | "
+                     f"{mean_ci('mean_abs_err_wz')} | {mean_ci('cot')} |")
+    return "\n".join(lines)
+
+
+def comparison_lines(base: str, label: str, c: dict) -> list[str]:
+    f = c["falls"]
+    lines = [f"- **{label} vs {base}** ({c['mean_abs_err_v'].n} seeds): falls {f.count_b} vs {f.count_a}, rate ratio "
+             f"{_fmt(f.ratio, '.2f')} (95 % CI {_fmt(f.ci_low, '.2f')}-{_fmt(f.ci_high, '.2f')}), exact p = "
+             f"{f.p:.3g}; per-seed fall counts Wilcoxon p = {_fmt(c['falls_per_seed'].p_w, '.3g')}"]
+    for m in METRICS:
+        t = c[m]
+        lines.append(f"  - {METRIC_LABELS[m]}: {_fmt(t.mean_a)} vs {_fmt(t.mean_b)}, difference {_fmt(t.mean_diff)} "
+                     f"(95 % CI {_fmt(t.ci_low)} to {_fmt(t.ci_high)}), paired t p = {_fmt(t.p_t, '.3g')}, "
+                     f"Wilcoxon p = {_fmt(t.p_w, '.3g')}" + (f" [{t.n_dropped} seeds without a value]"
+                                                             if t.n_dropped else ""))
+    return lines
+
+
+def comparison_figure(summaries: list[PolicySummary], path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 4, figsize=(13, 3.4))
+    x = range(len(summaries))
+    labels = [s.label for s in summaries]
+    rate = [s.falls_per_h for s in summaries]
+    axes[0].bar(x, rate, color="tab:red", yerr=[[r - s.falls_per_h_low for r, s in zip(rate, summaries)],
+                                                [s.falls_per_h_high - r for r, s in zip(rate, summaries)]], capsize=4)
+    axes[0].set_title("falls per hour (exact 95 % CI)")
+    for ax, m in zip(axes[1:], METRICS):
+        d = [s.means[m] for s in summaries]
+        ax.bar(x, [v.mean for v in d], color="tab:blue",
+               yerr=[[v.mean - v.ci_low for v in d], [v.ci_high - v.mean for v in d]], capsize=4)
+        ax.set_title(f"{METRIC_LABELS[m]} (mean, 95 % CI)")
+    for ax in axes:
+        ax.set_xticks(list(x), labels, rotation=20, ha="right", fontsize=8)
+    n = summaries[0].n
+    fig.suptitle(f"random-command tracking, {n} terrain seeds x {summaries[0].hours * 3600 / max(n, 1):g} s each")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_per_seed_csv(path: Path, labels, seeds, results) -> None:
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["policy", "seed", "falls", *METRICS, "steady_err_v", "steady_err_wz", "distance_m"])
+        for label in labels:
+            for seed in seeds:
+                r = results[(label, seed)]
+                w.writerow([label, seed, r["falls"], *[r[m] for m in METRICS], r["steady_err_v"], r["steady_err_wz"],
+                            r["distance_m"]])
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m eval.compare_policies", description=__doc__.split("\n")[0],
+                                formatter_class=DefaultsFormatter)
+    p.add_argument("--policies", nargs="+", required=True, metavar="POLICY",
+                   help="TorchScript policies or train.locomotion checkpoints; the first is the baseline; "
+                        "'shipped' = the shipped policy for --gravity")
+    p.add_argument("--labels", nargs="+", default=None, help="one name per policy (default: the file names)")
+    p.add_argument("--seeds", type=seed_list, default=seed_list("1001-1100"),
+                   help="terrain seeds, e.g. 1001-1100 or 3,7,9-12 (every seed is unseen in training)")
+    p.add_argument("--duration", type=number(float, 0.02, True, "s of random commands per seed"), default=300.0,
+                   help="s of random commands per seed")
+    p.add_argument("--hold", type=number(float, 0.02, True, "s each random command is held"), default=4.0,
+                   help="s each random command is held")
+    p.add_argument("--gravity", choices=("moon", "earth"), default="moon", help="scene gravity")
+    p.add_argument("--workers", type=number(int, 1, True, "worker processes"), default=os.cpu_count() or 1,
+                   help="worker processes (one core each)")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    return p
+
+
+def main(argv=None) -> dict:
+    ap = build_parser()
+    a = ap.parse_args(argv)
+    policies = [None if p == "shipped" else p for p in a.policies]
+    for p in policies:
+        if p is not None:
+            try:
+                existing_file(p)
+            except argparse.ArgumentTypeError as e:
+                ap.error(f"--policies: {e}")
+            if why := policy_gravity_error(p, a.gravity, "--policies"):
+                ap.error(why)
+    labels = a.labels or default_labels(policies)
+    if len(labels) != len(policies):
+        ap.error(f"--labels: {len(labels)} names for {len(policies)} policies")
+    if len(set(labels)) != len(labels):
+        ap.error(f"--labels {labels}: names must be unique (they are folder names under --out)")
+    if bad := [lb for lb in labels if not lb or "/" in lb or lb.startswith(".")]:
+        ap.error(f"--labels {bad}: a label is a folder name (no '/', not empty, no leading '.')")
+    runs = plan_runs(policies, labels, a.seeds, a.gravity, a.duration, a.hold, a.out)
+    try:
+        for run in runs:
+            load_finished(run)  # a folder of another comparison fails now, not after an hour of runs
+    except ValueError as e:
+        ap.error(str(e))
+    t0 = time.perf_counter()
+    results, n_ran = run_all(runs, a.workers)
+    wall = time.perf_counter() - t0
+    rows = {lb: [results[(lb, s)] for s in a.seeds] for lb in labels}
+    summaries = [summarize(lb, rows[lb]) for lb in labels]
+    comparisons = {lb: compare(rows[labels[0]], rows[lb]) for lb in labels[1:]}
+    a.out.mkdir(parents=True, exist_ok=True)
+    write_per_seed_csv(a.out / "per_seed.csv", labels, a.seeds, results)
+    comparison_figure(summaries, a.out / "compare.png")
+    text = ["# Policy comparison: random-command tracking", "",
+            f"`python -m eval.compare_policies {' '.join(sys.argv[1:] if argv is None else argv)}`", "",
+            f"{len(a.seeds)} terrain seeds x {a.duration:g} s, gravity {a.gravity}, commands held {a.hold:g} s; "
+            f"{len(runs)} runs: {n_ran} ran in {wall:.0f} s wall on {a.workers} workers, {len(runs) - n_ran} were read "
+            f"from earlier runs of this command. Baseline: {labels[0]}.", "", summary_table(summaries), ""]
+    for lb, c in comparisons.items():
+        text += comparison_lines(labels[0], lb, c)
+    text += ["", "Falls: events over hours walked, exact Poisson CIs; the rate test conditions on the total count. "
+                 "After a fall the robot is respawned and the run goes on, so a seed can fall more than once.",
+             "![comparison](compare.png)", ""]
+    (a.out / "compare.md").write_text("\n".join(text))
+    print(summary_table(summaries))
+    for lb, c in comparisons.items():
+        print("\n".join(comparison_lines(labels[0], lb, c)))
+    print(f"-> {a.out / 'compare.md'}, per_seed.csv, compare.png ({wall:.0f} s wall)")
+    return {"summaries": [asdict(s) for s in summaries], "comparisons": comparisons, "wall_s": wall}
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,59 @@
+"""eval.compare_policies: seed parsing, labels, and an end-to-end comparison of a policy with itself."""
+import argparse
+import csv
+import json
+
+import pytest
+
+from eval.compare_policies import default_labels, main, seed_list
+
+
+def test_seed_list():
+    assert seed_list("1001-1003,7") == [1001, 1002, 1003, 7]
+    assert seed_list("5") == [5]
+    for bad, why in (("5-3", "0 <= N <= M"), ("a", "not N or N-M"), ("1-3,2", "twice"), ("-2", "not N or N-M")):
+        with pytest.raises(argparse.ArgumentTypeError, match=why):
+            seed_list(bad)
+
+
+def test_default_labels_unique_by_folder():
+    assert default_labels([None, "runs/x/model.pt", "runs/y/model.pt", "p/go2.pt"]) == \
+        ["shipped", "x_model", "y_model", "go2"]
+
+
+@pytest.mark.slow
+def test_policy_against_itself(tmp_path, capsys):
+    out = tmp_path / "cmp"
+    args = ["--policies", "shipped", "shipped", "--labels", "a", "b", "--seeds", "3-4", "--duration", "2",
+            "--workers", "1", "--out", str(out)]
+    res = main(args)
+    # the same policy on the same seeds is deterministic: identical rows, no difference, nothing significant
+    a, b = res["summaries"]
+    assert a["n"] == b["n"] == 2 and a["falls"] == b["falls"]
+    c = res["comparisons"]["b"]
+    for m in ("mean_abs_err_v", "mean_abs_err_wz", "cot"):
+        assert c[m].mean_diff == 0.0 and c[m].p_t == 1.0
+    assert c["falls"].p == 1.0
+    rows = list(csv.DictReader(open(out / "per_seed.csv")))
+    assert [(r["policy"], r["seed"]) for r in rows] == [("a", "3"), ("a", "4"), ("b", "3"), ("b", "4")]
+    assert rows[0]["mean_abs_err_v"] == rows[2]["mean_abs_err_v"]
+    assert (out / "compare.png").stat().st_size > 0
+    md = (out / "compare.md").read_text()
+    assert "4 runs: 4 ran" in md and "b vs a" in md
+    stored = json.loads((out / "a" / "s3.json").read_text())
+    assert stored["settings"] == {"policy": None, "gravity": "moon", "seed": 3, "duration_s": 2.0, "hold_s": 4.0}
+    # a second call reads the stored runs instead of walking again
+    main(args)
+    assert "4 runs: 0 ran" in (out / "compare.md").read_text()
+    # the same folder with other settings is refused before anything runs
+    capsys.readouterr()
+    with pytest.raises(SystemExit):
+        main([*args[:-6], "--duration", "3", "--workers", "1", "--out", str(out)])
+    assert "holds a run with settings" in capsys.readouterr().err
+
+
+def test_bad_labels(tmp_path, capsys):
+    for labels, why in ((["a"], "1 names for 2 policies"), (["a", "a"], "unique"), (["a", "x/y"], "folder name")):
+        with pytest.raises(SystemExit):
+            main(["--policies", "shipped", "shipped", "--labels", *labels, "--seeds", "1", "--out", str(tmp_path)])
+        assert why in capsys.readouterr().err
