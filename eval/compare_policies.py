@@ -25,6 +25,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from eval.cli import DefaultsFormatter, existing_file, number, policy_gravity_error
+from eval.tracking import COMMAND_SETS, COMMANDS_HELP, TrackingConfig
 
 METRICS = ("mean_abs_err_v", "mean_abs_err_wz", "cot")  # per-seed values compared by paired tests
 METRIC_LABELS = {"mean_abs_err_v": "err_v [m/s]", "mean_abs_err_wz": "err_wz [rad/s]", "cot": "CoT"}
@@ -39,6 +40,7 @@ class Run:
     seed: int
     duration_s: float
     hold_s: float
+    commands: str  # eval.tracking.COMMAND_SETS
     out_json: str
 
 
@@ -67,14 +69,15 @@ def default_labels(policies) -> list[str]:
             for p, s in zip(policies, stems)]
 
 
-def plan_runs(policies, labels, seeds, gravity: str, duration_s: float, hold_s: float, out: Path) -> list[Run]:
-    return [Run(label, policy, gravity, seed, duration_s, hold_s, str(out / label / f"s{seed}.json"))
+def plan_runs(policies, labels, seeds, gravity: str, duration_s: float, hold_s: float, commands: str,
+              out: Path) -> list[Run]:
+    return [Run(label, policy, gravity, seed, duration_s, hold_s, commands, str(out / label / f"s{seed}.json"))
             for policy, label in zip(policies, labels) for seed in seeds]
 
 
 def _settings(run: Run) -> dict:
     return {"policy": run.policy, "gravity": run.gravity, "seed": run.seed, "duration_s": run.duration_s,
-            "hold_s": run.hold_s}
+            "hold_s": run.hold_s, "commands": run.commands}
 
 
 def load_finished(run: Run) -> dict | None:
@@ -92,7 +95,7 @@ def load_finished(run: Run) -> dict | None:
 def track_one(run: Run) -> dict:
     """Worker: one random-command run, written to run.out_json; returns the stored dict."""
     from eval.sweep import _limit_torch_threads
-    from eval.tracking import TrackingConfig, run_tracking
+    from eval.tracking import run_tracking
     from scout_env.locomotion.policy import load_policy
     from scout_env.scene import resolve_gravity
 
@@ -100,7 +103,7 @@ def track_one(run: Run) -> dict:
     t0 = time.perf_counter()
     controller = load_policy(run.policy, gravity=run.gravity)  # ~0.1 s against ~4 s of walking: no cache
     out = run_tracking(controller, resolve_gravity(run.gravity), run.seed, run.duration_s,
-                       TrackingConfig(hold_s=run.hold_s))
+                       TrackingConfig(hold_s=run.hold_s, command_set=run.commands))
     out.update({"settings": _settings(run), "label": run.label, "wall_s": time.perf_counter() - t0})
     from eval.outputs import json_clean
     path = Path(run.out_json)
@@ -267,8 +270,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="terrain seeds, e.g. 1001-1100 or 3,7,9-12 (every seed is unseen in training)")
     p.add_argument("--duration", type=number(float, 0.02, True, "s of random commands per seed"), default=300.0,
                    help="s of random commands per seed")
-    p.add_argument("--hold", type=number(float, 0.02, True, "s each random command is held"), default=4.0,
+    p.add_argument("--hold", type=number(float, 0.02, True, "s each random command is held"),
+                   default=TrackingConfig.hold_s,
                    help="s each random command is held")
+    p.add_argument("--commands", choices=COMMAND_SETS, default=TrackingConfig.command_set, help=COMMANDS_HELP)
     p.add_argument("--gravity", choices=("moon", "earth"), default="moon", help="scene gravity")
     p.add_argument("--workers", type=number(int, 1, True, "worker processes"), default=os.cpu_count() or 1,
                    help="worker processes (one core each)")
@@ -295,7 +300,7 @@ def main(argv=None) -> dict:
         ap.error(f"--labels {labels}: names must be unique (they are folder names under --out)")
     if bad := [lb for lb in labels if not lb or "/" in lb or lb.startswith(".")]:
         ap.error(f"--labels {bad}: a label is a folder name (no '/', not empty, no leading '.')")
-    runs = plan_runs(policies, labels, a.seeds, a.gravity, a.duration, a.hold, a.out)
+    runs = plan_runs(policies, labels, a.seeds, a.gravity, a.duration, a.hold, a.commands, a.out)
     try:
         for run in runs:
             load_finished(run)  # a folder of another comparison fails now, not after an hour of runs
@@ -312,7 +317,8 @@ def main(argv=None) -> dict:
     comparison_figure(summaries, a.out / "compare.png")
     text = ["# Policy comparison: random-command tracking", "",
             f"`python -m eval.compare_policies {' '.join(sys.argv[1:] if argv is None else argv)}`", "",
-            f"{len(a.seeds)} terrain seeds x {a.duration:g} s, gravity {a.gravity}, commands held {a.hold:g} s; "
+            f"{len(a.seeds)} terrain seeds x {a.duration:g} s, gravity {a.gravity}, '{a.commands}' commands held "
+            f"{a.hold:g} s; "
             f"{len(runs)} runs: {n_ran} ran in {wall:.0f} s wall on {a.workers} workers, {len(runs) - n_ran} were read "
             f"from earlier runs of this command. Baseline: {labels[0]}.", "", summary_table(summaries), ""]
     for lb, c in comparisons.items():

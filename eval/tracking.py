@@ -26,6 +26,7 @@ from eval.cli import DefaultsFormatter, existing_file, number, policy_gravity_er
 from scout_env.envs.locomotion import fall_geom_ids, fall_reason
 from scout_env.locomotion import spec
 from scout_env.scene import build_model, resolve_gravity
+from scout_env.validation import check_choice
 
 # Published CoT figure compared with. It is a *total electrical* CoT (battery power), so it includes motor
 # and electronics losses that eq. 6 (mechanical |tau qdot|) leaves out; the like-for-like comparison is the
@@ -47,6 +48,22 @@ class TrackingConfig:
     cot_duration_s: float = 20.0
     cot_warmup_s: float = 3.0        # s excluded at the start of the CoT test
     stand_duration_s: float = 10.0
+    # Which random commands: "full" = the issue's training box (vx -0.6..0.8, vy +-0.4, wz +-1 m/s, rad/s);
+    # "navigation" = what the mission's regulated pure pursuit sends (scout_env.navigation): vy = 0, vx between
+    # the regulated minimum speed and v_max, |wz| <= wz_max, and in-place turns (rotate to heading, recovery).
+    command_set: str = "full"
+    turn_in_place_prob: float = 0.15  # "navigation": share of in-place turns, |wz| in [turn_in_place_min, wz_max]
+    turn_in_place_min: float = 0.3    # rad/s: the recovery spin's 0.6 and rotate-to-heading's 1.0 lie inside
+
+    def __post_init__(self):
+        check_choice(self, "command_set", COMMAND_SETS)
+        if not 0.0 <= self.turn_in_place_prob <= 1.0:
+            raise ValueError(f"TrackingConfig.turn_in_place_prob={self.turn_in_place_prob!r}: must be in [0, 1]")
+
+
+COMMAND_SETS = ("full", "navigation")
+COMMANDS_HELP = ("random commands: the training box ('full') or what the mission's pure pursuit sends "
+                 "('navigation': no sideways walking, 0.25-0.6 m/s, turns in place)")
 
 
 def yaw_of(q) -> float:
@@ -109,9 +126,16 @@ class Rollout:
 
 
 def random_commands(rng, cfg: TrackingConfig) -> np.ndarray:
+    """One command segment of cfg.command_set (zero with probability cfg.zero_prob)."""
     if rng.uniform() < cfg.zero_prob:
         return np.zeros(3)
-    return rng.uniform(spec.COMMAND_LOW, spec.COMMAND_HIGH).astype(np.float64)
+    if cfg.command_set == "full":
+        return rng.uniform(spec.COMMAND_LOW, spec.COMMAND_HIGH).astype(np.float64)
+    from scout_env.navigation import NavigationConfig
+    nav = NavigationConfig()
+    if rng.uniform() < cfg.turn_in_place_prob:
+        return np.array([0.0, 0.0, rng.choice((-1.0, 1.0)) * rng.uniform(cfg.turn_in_place_min, nav.wz_max)])
+    return np.array([rng.uniform(nav.regulated_min_speed, nav.v_max), 0.0, rng.uniform(-nav.wz_max, nav.wz_max)])
 
 
 def steer_home(pos_xy, yaw) -> np.ndarray:
@@ -291,6 +315,7 @@ def parse_args(argv=None):
                    help="TorchScript policy or train.locomotion checkpoint (default: the shipped one for --gravity)")
     p.add_argument("--hold", type=number(float, 0.02, True, "s each random command is held"),
                    default=TrackingConfig.hold_s, help="s each random command is held (default %(default)s)")
+    p.add_argument("--commands", choices=COMMAND_SETS, default=TrackingConfig.command_set, help=COMMANDS_HELP)
     p.add_argument("--skip-cot", action="store_true",
                    help="only the random-command run: skip the flat-ground CoT, stand, slope and rock tests")
     a = p.parse_args(argv)
@@ -302,13 +327,14 @@ def parse_args(argv=None):
 def main(argv=None) -> int:
     from scout_env.locomotion.policy import load_policy
     a = parse_args(argv)
-    cfg = TrackingConfig(hold_s=a.hold)
+    cfg = TrackingConfig(hold_s=a.hold, command_set=a.commands)
     g = resolve_gravity(a.gravity)
     ctrl = load_policy(a.policy, gravity=a.gravity)
     t0 = time.time()
     out = run_tracking(ctrl, g, a.seed, a.duration, cfg)
     out.update({"commands": {"low": spec.COMMAND_LOW.tolist(), "high": spec.COMMAND_HIGH.tolist(),
-                             "hold_s": cfg.hold_s, "zero_prob": cfg.zero_prob},
+                             "hold_s": cfg.hold_s, "zero_prob": cfg.zero_prob,
+                             "set": cfg.command_set},
                 "sim_s": a.duration, "gravity": a.gravity, "policy": str(a.policy or f"shipped ({a.gravity})")})
     if not a.skip_cot:
         out["straight_walk"] = run_straight_cot(ctrl, g, cfg)
@@ -328,7 +354,8 @@ def _fmt(x, spec: str) -> str:
 
 def summary_lines(out: dict, path) -> str:
     """What a person reads after a run: the random-command errors and CoT, and the straight-walk CoT apart."""
-    lines = [f"random commands, {out['sim_s']:g} s: err_v {_fmt(out['mean_abs_err_v'], '.3f')} m/s "
+    kind = "" if (out.get("commands") or {}).get("set", "full") == "full" else out["commands"]["set"] + " "
+    lines = [f"random {kind}commands, {out['sim_s']:g} s: err_v {_fmt(out['mean_abs_err_v'], '.3f')} m/s "
              f"(steady {_fmt(out['steady_err_v'], '.3f')}), err_wz {_fmt(out['mean_abs_err_wz'], '.3f')} rad/s "
              f"(steady {_fmt(out['steady_err_wz'], '.3f')}), falls {out['falls']}, "
              f"CoT over the run {_fmt(out['cot'], '.2f')} (json 'cot')"]

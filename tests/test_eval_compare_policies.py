@@ -41,7 +41,8 @@ def test_policy_against_itself(tmp_path, capsys):
     md = (out / "compare.md").read_text()
     assert "4 runs: 4 ran" in md and "b vs a" in md
     stored = json.loads((out / "a" / "s3.json").read_text())
-    assert stored["settings"] == {"policy": None, "gravity": "moon", "seed": 3, "duration_s": 2.0, "hold_s": 4.0}
+    assert stored["settings"] == {"policy": None, "gravity": "moon", "seed": 3, "duration_s": 2.0, "hold_s": 4.0,
+                                 "commands": "full"}
     # a second call reads the stored runs instead of walking again
     main(args)
     assert "4 runs: 0 ran" in (out / "compare.md").read_text()

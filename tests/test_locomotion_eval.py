@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from eval.tracking import TrackingConfig, cost_of_transport, rock_terrain, run_stand, slope_terrain
+from eval.tracking import TrackingConfig, cost_of_transport, random_commands, rock_terrain, run_stand, slope_terrain
+from scout_env.locomotion import spec
 from scout_env.locomotion.policy import StanceController
 
 
@@ -37,3 +38,26 @@ def test_tracking_summary_names_both_cots_and_survives_missing_values():
     assert "CoT over the run 2.90" in text and "CoT 1.68" in text and "steady n/a" in text
     del out["straight_walk"]  # --skip-cot
     assert "straight" not in summary_lines(out, "t.json")
+
+
+def test_random_command_sets():
+    # "full": the training box, drawn exactly as before the navigation set existed (same RNG stream)
+    rng, ref = np.random.default_rng(7), np.random.default_rng(7)
+    for _ in range(50):
+        want = np.zeros(3) if ref.uniform() < 0.15 else ref.uniform(spec.COMMAND_LOW, spec.COMMAND_HIGH)
+        np.testing.assert_array_equal(random_commands(rng, TrackingConfig()), want)
+    # "navigation": no sideways walking; walking at 0.25-0.6 m/s or turning in place at 0.3-1 rad/s, or zero
+    cfg = TrackingConfig(command_set="navigation")
+    rng = np.random.default_rng(0)
+    c = np.array([random_commands(rng, cfg) for _ in range(4000)])
+    assert np.all(c[:, 1] == 0.0)
+    zero = np.all(c == 0.0, axis=1)
+    turn = (c[:, 0] == 0.0) & ~zero
+    walk = ~zero & ~turn
+    assert np.all((c[walk, 0] >= 0.25) & (c[walk, 0] <= 0.6)) and np.all(np.abs(c[walk, 2]) <= 1.0)
+    assert np.all((np.abs(c[turn, 2]) >= 0.3) & (np.abs(c[turn, 2]) <= 1.0))
+    assert zero.mean() == pytest.approx(0.15, abs=0.02)
+    assert turn.mean() == pytest.approx(0.85 * 0.15, abs=0.02)
+    assert (c[turn, 2] > 0).mean() == pytest.approx(0.5, abs=0.08)
+    with pytest.raises(ValueError, match="command_set"):
+        TrackingConfig(command_set="sideways")
