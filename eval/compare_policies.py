@@ -93,7 +93,15 @@ def load_finished(run: Run) -> dict | None:
 
 
 def track_one(run: Run) -> dict:
-    """Worker: one random-command run, written to run.out_json; returns the stored dict."""
+    """Worker: one random-command run, written to run.out_json; returns the stored dict. An error names the run."""
+    try:
+        return _track_one(run)
+    except Exception as e:
+        raise RuntimeError(f"{run.label} (policy {run.policy or 'shipped'}), seed {run.seed}: "
+                           f"{type(e).__name__}: {e}") from e
+
+
+def _track_one(run: Run) -> dict:
     from eval.sweep import _limit_torch_threads
     from eval.tracking import run_tracking
     from scout_env.locomotion.policy import load_policy
@@ -140,8 +148,8 @@ def run_all(runs, workers: int, progress: bool = True) -> tuple[dict[tuple[str, 
         for out in pool.imap_unordered(track_one, todo):
             results[(out["label"], out["settings"]["seed"])] = out
             bar.update(1)
-    except KeyboardInterrupt:
-        pool.terminate()  # finished runs are on disk; running them again resumes
+    except BaseException:
+        pool.terminate()  # Ctrl-C or a failed run: finished runs are on disk, and running again resumes
         raise
     else:
         pool.close()

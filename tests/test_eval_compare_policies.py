@@ -58,3 +58,11 @@ def test_bad_labels(tmp_path, capsys):
         with pytest.raises(SystemExit):
             main(["--policies", "shipped", "shipped", "--labels", *labels, "--seeds", "1", "--out", str(tmp_path)])
         assert why in capsys.readouterr().err
+
+
+def test_failed_run_names_itself(tmp_path):
+    from eval.compare_policies import Run, run_all
+    bad = Run("broken", str(tmp_path / "missing.pt"), "moon", 1, 1.0, 4.0, "full", str(tmp_path / "broken" / "s1.json"))
+    with pytest.raises(RuntimeError, match=r"broken \(policy .*missing.pt\), seed 1: FileNotFoundError"):
+        run_all([bad], workers=1, progress=False)
+    assert not (tmp_path / "broken" / "s1.json").exists()
