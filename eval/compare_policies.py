@@ -2,8 +2,10 @@
 
     python -m eval.compare_policies --policies BASE.pt NEW.pt [...] --seeds 1001-1100 --out DIR [--workers 2]
 
-Every policy walks `eval.tracking`'s random-command run (same terrain seed = same DEM and the same command
-sequence until the first fall) on every seed. The first policy is the baseline: each other one is compared with it
+Every policy walks `eval.tracking`'s random-command run on every seed: the same DEM and, with `--commands
+navigation`, the same command sequence (its own random stream; a steer back from the DEM edge is inserted where a
+policy's walk needs it); the `full` set shares its stream with the respawn yaws, so after a first fall or steer
+the commands differ between policies. The first policy is the baseline: each other one is compared with it
 over the same seeds, falls as Poisson rates (exact conditional binomial test, rate ratio with an exact CI) and
 per-seed fall counts (Wilcoxon), tracking errors and CoT by paired tests (`eval.stats.paired_test`). A 300 s run
 takes ~4 s of one core, so 100 seeds x 2 policies is ~7 min on 2 cores; 12 seeds (eval.tracking's reported set)
@@ -16,9 +18,12 @@ from __future__ import annotations
 
 import argparse
 import csv
+import hashlib
 import json
 import math
 import os
+import shlex
+import signal
 import sys
 import time
 from dataclasses import asdict, dataclass
@@ -75,20 +80,41 @@ def plan_runs(policies, labels, seeds, gravity: str, duration_s: float, hold_s: 
             for policy, label in zip(policies, labels) for seed in seeds]
 
 
-def _settings(run: Run) -> dict:
-    return {"policy": run.policy, "gravity": run.gravity, "seed": run.seed, "duration_s": run.duration_s,
-            "hold_s": run.hold_s, "commands": run.commands}
+def policy_file(policy: str | None, gravity: str) -> Path:
+    """The file a run loads: the given path, or the shipped policy for `gravity`."""
+    if policy is not None:
+        return Path(policy)
+    from scout_env.locomotion.policy import POLICY_DIR, SHIPPED
+    return POLICY_DIR / SHIPPED[gravity]
 
 
-def load_finished(run: Run) -> dict | None:
-    """The stored result of `run`, None if it has not run; ValueError if it ran with other settings."""
+def file_sha256(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _settings(run: Run, policy_sha256: str) -> dict:
+    """What a stored run must match to be reused: the policy's bytes (not its path: a checkpoint rewritten in
+    place is another policy), the seed and every tracking parameter."""
+    return {"policy_sha256": policy_sha256, "gravity": run.gravity, "seed": run.seed, "duration_s": run.duration_s,
+            "tracking": asdict(TrackingConfig(hold_s=run.hold_s, command_set=run.commands))}
+
+
+def load_finished(run: Run, policy_sha256: str) -> dict | None:
+    """The stored result of `run`, None if it has not run; ValueError naming the file and the differing settings
+    if it ran with others (or is unreadable)."""
     path = Path(run.out_json)
     if not path.is_file():
         return None
-    stored = json.loads(path.read_text())
-    if stored.get("settings") != _settings(run):
-        raise ValueError(f"{path} holds a run with settings {stored.get('settings')}, not {_settings(run)}: "
-                         f"use another --out or delete it")
+    try:
+        stored = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{path} is not a readable result ({e}): delete it to run it again") from None
+    want, have = _settings(run, policy_sha256), stored.get("settings") or {}
+    if have != want:
+        differ = sorted(k for k in set(want) | set(have) if want.get(k) != have.get(k))
+        raise ValueError(f"{path} was run with other settings ({', '.join(differ)} differ"
+                         f"{': another policy file' if 'policy_sha256' in differ else ''}): use another --out "
+                         f"or delete it")
     return stored
 
 
@@ -109,33 +135,45 @@ def _track_one(run: Run) -> dict:
 
     _limit_torch_threads()
     t0 = time.perf_counter()
-    controller = load_policy(run.policy, gravity=run.gravity)  # ~0.1 s against ~4 s of walking: no cache
-    out = run_tracking(controller, resolve_gravity(run.gravity), run.seed, run.duration_s,
-                       TrackingConfig(hold_s=run.hold_s, command_set=run.commands))
-    out.update({"settings": _settings(run), "label": run.label, "wall_s": time.perf_counter() - t0})
+    path = policy_file(run.policy, run.gravity)
+    sha = file_sha256(path)
+    controller = load_policy(path, gravity=run.gravity)  # ~0.1 s against ~4 s of walking: no cache
+    cfg = TrackingConfig(hold_s=run.hold_s, command_set=run.commands)
+    out = run_tracking(controller, resolve_gravity(run.gravity), run.seed, run.duration_s, cfg)
+    out.update({"settings": _settings(run, sha), "label": run.label, "policy": str(path),
+                "wall_s": time.perf_counter() - t0})
     from eval.outputs import json_clean
-    path = Path(run.out_json)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
+    out_path = Path(run.out_json)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out_path.with_suffix(".tmp")
     tmp.write_text(json.dumps(json_clean(out), indent=1, allow_nan=False))
-    tmp.replace(path)  # a run killed mid-write leaves no half file that would count as finished
+    tmp.replace(out_path)  # a run killed mid-write leaves no half file that would count as finished
     return out
+
+
+def _init_track_worker() -> None:
+    from eval.sweep import _init_worker
+    _init_worker()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle: it stops the workers
 
 
 def run_all(runs, workers: int, progress: bool = True) -> tuple[dict[tuple[str, int], dict], int]:
     """Results of every run by (label, seed), and how many ran: stored ones are read, the others run in
-    `workers` processes."""
+    `workers` processes. A failed run or a dead worker stops the rest (RuntimeError); finished runs stay on disk."""
     import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
 
     from tqdm import tqdm
 
-    from eval.sweep import _init_worker
+    from eval.sweep import stop_pool
 
     if workers < 1:
         raise ValueError(f"workers={workers!r} must be >= 1")
+    shas = {(p, g): file_sha256(policy_file(p, g)) for p, g in {(r.policy, r.gravity) for r in runs}}
     results, todo = {}, []
     for run in runs:
-        stored = load_finished(run)
+        stored = load_finished(run, shas[(run.policy, run.gravity)])
         if stored is None:
             todo.append(run)
         else:
@@ -143,18 +181,25 @@ def run_all(runs, workers: int, progress: bool = True) -> tuple[dict[tuple[str, 
     if not todo:
         return results, 0
     bar = tqdm(total=len(todo), desc="tracking runs", unit="run", disable=not progress)
-    pool = mp.get_context("spawn").Pool(min(workers, len(todo)), initializer=_init_worker)
+    pool = ProcessPoolExecutor(min(workers, len(todo)), mp_context=mp.get_context("spawn"),
+                               initializer=_init_track_worker)
     try:
-        for out in pool.imap_unordered(track_one, todo):
+        futures = {pool.submit(track_one, run): run for run in todo}
+        for fut in as_completed(futures):
+            try:
+                out = fut.result()
+            except BrokenProcessPool as e:  # a worker was killed (OOM, segfault): say which run, do not hang
+                run = futures[fut]
+                raise RuntimeError(f"a worker process died with runs in flight (first reported: {run.label}, seed "
+                                   f"{run.seed}; {e})") from None
             results[(out["label"], out["settings"]["seed"])] = out
             bar.update(1)
     except BaseException:
-        pool.terminate()  # Ctrl-C or a failed run: finished runs are on disk, and running again resumes
+        stop_pool(pool)
         raise
     else:
-        pool.close()
+        pool.shutdown(wait=True)
     finally:
-        pool.join()
         bar.close()
     return results, len(todo)
 
@@ -230,7 +275,7 @@ def comparison_lines(base: str, label: str, c: dict) -> list[str]:
     return lines
 
 
-def comparison_figure(summaries: list[PolicySummary], path: Path) -> None:
+def comparison_figure(summaries: list[PolicySummary], path: Path, what: str = "") -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -250,7 +295,8 @@ def comparison_figure(summaries: list[PolicySummary], path: Path) -> None:
     for ax in axes:
         ax.set_xticks(list(x), labels, rotation=20, ha="right", fontsize=8)
     n = summaries[0].n
-    fig.suptitle(f"random-command tracking, {n} terrain seeds x {summaries[0].hours * 3600 / max(n, 1):g} s each")
+    fig.suptitle(f"random-command tracking{what}, {n} terrain seeds x {summaries[0].hours * 3600 / max(n, 1):g} s "
+                 f"each (bars: unpaired CIs; the tests in compare.md are paired)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -267,6 +313,21 @@ def write_per_seed_csv(path: Path, labels, seeds, results) -> None:
                             r["distance_m"]])
 
 
+FALL_SITE_FIELDS = ("t", "reason", "x", "y", "command", "slope_deg", "relief_0.5m", "nearest_rock")
+
+
+def write_fall_sites_csv(path: Path, labels, seeds, results) -> None:
+    """Every fall: the policy, seed and eval.tracking's fall site (time, cause, place, command, ground, rock)."""
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["policy", "seed", *FALL_SITE_FIELDS])
+        for label in labels:
+            for seed in seeds:
+                for site in results[(label, seed)].get("fall_sites") or []:
+                    w.writerow([label, seed, *[json.dumps(site.get(k)) if isinstance(site.get(k), (list, dict))
+                                               else site.get(k) for k in FALL_SITE_FIELDS]])
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m eval.compare_policies", description=__doc__.split("\n")[0],
                                 formatter_class=DefaultsFormatter)
@@ -274,7 +335,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="TorchScript policies or train.locomotion checkpoints; the first is the baseline; "
                         "'shipped' = the shipped policy for --gravity")
     p.add_argument("--labels", nargs="+", default=None, help="one name per policy (default: the file names)")
-    p.add_argument("--seeds", type=seed_list, default=seed_list("1001-1100"),
+    p.add_argument("--seeds", type=seed_list, default="1001-1100",
                    help="terrain seeds, e.g. 1001-1100 or 3,7,9-12 (every seed is unseen in training)")
     p.add_argument("--duration", type=number(float, 0.02, True, "s of random commands per seed"), default=300.0,
                    help="s of random commands per seed")
@@ -302,43 +363,54 @@ def main(argv=None) -> dict:
             if why := policy_gravity_error(p, a.gravity, "--policies"):
                 ap.error(why)
     labels = a.labels or default_labels(policies)
+    flag = "--labels" if a.labels else "the default labels (file names)"
     if len(labels) != len(policies):
         ap.error(f"--labels: {len(labels)} names for {len(policies)} policies")
     if len(set(labels)) != len(labels):
-        ap.error(f"--labels {labels}: names must be unique (they are folder names under --out)")
-    if bad := [lb for lb in labels if not lb or "/" in lb or lb.startswith(".")]:
-        ap.error(f"--labels {bad}: a label is a folder name (no '/', not empty, no leading '.')")
+        ap.error(f"{flag} {labels}: names must be unique (they are folder names under --out)"
+                 + ("" if a.labels else "; pass --labels"))
+    if bad := [lb for lb in labels if not lb or "/" in lb or "|" in lb or lb.startswith(".")]:
+        ap.error(f"{flag} {bad}: a label is a folder name and a table cell (no '/' or '|', not empty, "
+                 f"no leading '.')")
     runs = plan_runs(policies, labels, a.seeds, a.gravity, a.duration, a.hold, a.commands, a.out)
-    try:
-        for run in runs:
-            load_finished(run)  # a folder of another comparison fails now, not after an hour of runs
-    except ValueError as e:
-        ap.error(str(e))
+    from eval.sweep import _interrupt
     t0 = time.perf_counter()
-    results, n_ran = run_all(runs, a.workers)
+    signal.signal(signal.SIGTERM, _interrupt)  # a kill ends like Ctrl-C: workers stopped, finished runs kept
+    try:
+        results, n_ran = run_all(runs, a.workers)
+    except ValueError as e:  # a stored run of other settings: nothing has run yet
+        ap.error(str(e))
+    except (KeyboardInterrupt, RuntimeError) as e:
+        why = "interrupted" if isinstance(e, KeyboardInterrupt) else f"failed: {e}"
+        print(f"compare_policies {why}; finished runs are in {a.out}, and the same command resumes", file=sys.stderr)
+        raise SystemExit(130 if isinstance(e, KeyboardInterrupt) else 1) from None
     wall = time.perf_counter() - t0
     rows = {lb: [results[(lb, s)] for s in a.seeds] for lb in labels}
     summaries = [summarize(lb, rows[lb]) for lb in labels]
     comparisons = {lb: compare(rows[labels[0]], rows[lb]) for lb in labels[1:]}
     a.out.mkdir(parents=True, exist_ok=True)
     write_per_seed_csv(a.out / "per_seed.csv", labels, a.seeds, results)
-    comparison_figure(summaries, a.out / "compare.png")
+    write_fall_sites_csv(a.out / "fall_sites.csv", labels, a.seeds, results)
+    what = f" ('{a.commands}' commands, {a.gravity})"
+    comparison_figure(summaries, a.out / "compare.png", what)
+    ran = (f"{n_ran} ran in {wall:.0f} s wall on {min(a.workers, n_ran)} worker process(es)" if n_ran
+           else "none ran")
     text = ["# Policy comparison: random-command tracking", "",
-            f"`python -m eval.compare_policies {' '.join(sys.argv[1:] if argv is None else argv)}`", "",
+            f"`python -m eval.compare_policies {shlex.join(sys.argv[1:] if argv is None else argv)}`", "",
             f"{len(a.seeds)} terrain seeds x {a.duration:g} s, gravity {a.gravity}, '{a.commands}' commands held "
-            f"{a.hold:g} s; "
-            f"{len(runs)} runs: {n_ran} ran in {wall:.0f} s wall on {a.workers} workers, {len(runs) - n_ran} were read "
-            f"from earlier runs of this command. Baseline: {labels[0]}.", "", summary_table(summaries), ""]
+            f"{a.hold:g} s; {len(runs)} runs: {ran}, {len(runs) - n_ran} read from earlier runs of this command. "
+            f"Baseline: {labels[0]}.", "", summary_table(summaries), ""]
     for lb, c in comparisons.items():
         text += comparison_lines(labels[0], lb, c)
     text += ["", "Falls: events over hours walked, exact Poisson CIs; the rate test conditions on the total count. "
-                 "After a fall the robot is respawned and the run goes on, so a seed can fall more than once.",
+                 "After a fall the robot is respawned and the run goes on, so a seed can fall more than once; every "
+                 "fall is in fall_sites.csv.",
              "![comparison](compare.png)", ""]
     (a.out / "compare.md").write_text("\n".join(text))
     print(summary_table(summaries))
     for lb, c in comparisons.items():
         print("\n".join(comparison_lines(labels[0], lb, c)))
-    print(f"-> {a.out / 'compare.md'}, per_seed.csv, compare.png ({wall:.0f} s wall)")
+    print(f"-> {a.out / 'compare.md'}, per_seed.csv, fall_sites.csv, compare.png ({wall:.0f} s wall)")
     return {"summaries": [asdict(s) for s in summaries], "comparisons": comparisons, "wall_s": wall}
 
 

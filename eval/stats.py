@@ -221,11 +221,13 @@ class RateComparison:
     ratio: float     # rate ratio (count_b / exposure_b) / (count_a / exposure_a); inf when a has no events
     ci_low: float    # exact CI of the ratio (Clopper-Pearson on the conditional binomial)
     ci_high: float
-    p: float         # exact conditional binomial test of equal rates, two-sided
+    p: float         # exact conditional binomial test of equal rates, two-sided (scipy's method: outcomes no
+    #                  likelier than the observed one; the CI is the central one, so at unequal exposures the two
+    #                  can disagree at the margin)
 
 
 def _check_rate_args(count, exposure) -> None:
-    if isinstance(count, bool) or int(count) != count or count < 0:
+    if isinstance(count, bool) or not math.isfinite(count) or int(count) != count or count < 0:
         raise ValueError(f"count={count!r} must be a whole number >= 0")
     if not (np.isfinite(exposure) and exposure > 0):
         raise ValueError(f"exposure={exposure!r} must be finite and > 0")

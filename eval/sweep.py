@@ -153,6 +153,19 @@ def _limit_torch_threads() -> None:
             pass
 
 
+def stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Cancel what has not started and terminate the running workers."""
+    # the executor has no public way to stop running workers (and shutdown() forgets them);
+    # left alone they would run on as orphans and keep the interpreter from exiting
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    procs += [p for p in (getattr(pool, "_processes", None) or {}).values() if p not in procs]
+    for proc in procs:
+        proc.terminate()
+    for proc in procs:
+        proc.join(timeout=10)
+
+
 def run_episode(ep: Episode, runner: str = DEFAULT_RUNNER) -> dict:
     """Worker: run one mission and write its outputs; never raises (the error goes to error.txt)."""
     t0 = time.perf_counter()
@@ -211,15 +224,7 @@ def run_sweep(episodes, workers: int, runner: str = DEFAULT_RUNNER, progress: bo
     except KeyboardInterrupt:  # Ctrl-C, or SIGTERM via main(): keep what finished, drop the rest
         out["interrupted"] = True
         bar.write("interrupted: episodes in flight are abandoned (re-run to resume); finished ones are on disk")
-        # the executor has no public way to stop running workers (and shutdown() forgets them);
-        # left alone they would run on as orphans and keep the interpreter from exiting
-        procs = list((getattr(pool, "_processes", None) or {}).values())
-        pool.shutdown(wait=False, cancel_futures=True)
-        procs += [p for p in (getattr(pool, "_processes", None) or {}).values() if p not in procs]
-        for proc in procs:
-            proc.terminate()
-        for proc in procs:
-            proc.join(timeout=10)
+        stop_pool(pool)
     else:
         pool.shutdown(wait=True)
     bar.close()

@@ -49,21 +49,24 @@ class TrackingConfig:
     cot_warmup_s: float = 3.0        # s excluded at the start of the CoT test
     stand_duration_s: float = 10.0
     # Which random commands: "full" = the issue's training box (vx -0.6..0.8, vy +-0.4, wz +-1 m/s, rad/s);
-    # "navigation" = what the mission's regulated pure pursuit sends (scout_env.navigation): vy = 0, vx between
-    # the regulated minimum speed and v_max, |wz| <= wz_max, and in-place turns (rotate to heading, recovery).
+    # "navigation" = what the mission's regulated pure pursuit sends (scout_env.navigation.rpp_command on a
+    # straight path to a carrot within its rotate-to-heading cone, the robot at a random current speed): vy = 0,
+    # vx from the curvature regulation, |wz| <= wz_max; plus in-place turns at rotate_to_heading_wz. Recovery
+    # spins and backups, cost and approach slow-downs are left out (rare in a mission).
     command_set: str = "full"
-    turn_in_place_prob: float = 0.15  # "navigation": share of in-place turns, |wz| in [turn_in_place_min, wz_max]
-    turn_in_place_min: float = 0.3    # rad/s: the recovery spin's 0.6 and rotate-to-heading's 1.0 lie inside
+    turn_in_place_prob: float = 0.15  # "navigation": share of rotate-to-heading turns among non-zero commands
 
     def __post_init__(self):
         check_choice(self, "command_set", COMMAND_SETS)
-        if not 0.0 <= self.turn_in_place_prob <= 1.0:
-            raise ValueError(f"TrackingConfig.turn_in_place_prob={self.turn_in_place_prob!r}: must be in [0, 1]")
+        for name in ("zero_prob", "turn_in_place_prob"):
+            v = getattr(self, name)
+            if not 0.0 <= v <= 1.0:
+                raise ValueError(f"TrackingConfig.{name}={v!r}: must be in [0, 1]")
 
 
 COMMAND_SETS = ("full", "navigation")
 COMMANDS_HELP = ("random commands: the training box ('full') or what the mission's pure pursuit sends "
-                 "('navigation': no sideways walking, 0.25-0.6 m/s, turns in place)")
+                 "('navigation': its speed law on random carrots, no sideways walking, 1 rad/s turns in place)")
 
 
 def yaw_of(q) -> float:
@@ -131,11 +134,22 @@ def random_commands(rng, cfg: TrackingConfig) -> np.ndarray:
         return np.zeros(3)
     if cfg.command_set == "full":
         return rng.uniform(spec.COMMAND_LOW, spec.COMMAND_HIGH).astype(np.float64)
-    from scout_env.navigation import NavigationConfig
-    nav = NavigationConfig()
+    return navigation_command(rng, cfg)
+
+
+def navigation_command(rng, cfg: TrackingConfig, nav=None) -> np.ndarray:
+    """A command as the mission's RPP makes it: an in-place turn (cfg.turn_in_place_prob), else rpp_command with the
+    robot at the origin heading +x, a current speed in [0, v_max] (it sets the lookahead) and a straight 10 m path
+    whose carrot lies within +-rotate_to_heading_min_angle, at C_nav 0 (no cost slow-down)."""
+    from scout_env.navigation import NavigationConfig, rpp_command
+    nav = NavigationConfig() if nav is None else nav
     if rng.uniform() < cfg.turn_in_place_prob:
-        return np.array([0.0, 0.0, rng.choice((-1.0, 1.0)) * rng.uniform(cfg.turn_in_place_min, nav.wz_max)])
-    return np.array([rng.uniform(nav.regulated_min_speed, nav.v_max), 0.0, rng.uniform(-nav.wz_max, nav.wz_max)])
+        return np.array([0.0, 0.0, rng.choice((-1.0, 1.0)) * nav.rotate_to_heading_wz])
+    angle = rng.uniform(-nav.rotate_to_heading_min_angle, nav.rotate_to_heading_min_angle)
+    v_current = rng.uniform(0.0, nav.v_max)
+    path = np.array([[0.0, 0.0], [10.0 * np.cos(angle), 10.0 * np.sin(angle)]])
+    cmd, _ = rpp_command((0.0, 0.0, 0.0), path, v_current, 0.0, nav)
+    return cmd
 
 
 def steer_home(pos_xy, yaw) -> np.ndarray:
@@ -168,6 +182,9 @@ def run_tracking(controller, gravity: float, seed: int, duration: float, cfg: Tr
     model = build_model(terrain, gravity)
     ro = Rollout(model, controller, terrain=terrain)
     rng = np.random.default_rng(seed)
+    # "full" draws commands and respawn yaws from one stream (as the reported runs did); "navigation" keeps its
+    # commands apart, so every policy on a seed gets the same sequence whatever its falls
+    cmd_rng = rng if cfg.command_set == "full" else np.random.default_rng([seed, 1])
     steps = int(round(duration / 0.02))
     hold = int(round(cfg.hold_s / 0.02))
     settle = int(round(cfg.settle_s / 0.02))
@@ -184,7 +201,7 @@ def run_tracking(controller, gravity: float, seed: int, duration: float, cfg: Tr
                 cmd = steer_home(pos, yaw_of(ro.d.qpos[3:7]))
                 steered += 1
             else:
-                cmd = random_commands(rng, cfg)
+                cmd = random_commands(cmd_rng, cfg)
             since = 0
         xy0 = ro.d.qpos[:2].copy()
         v, e = ro.step(cmd)
@@ -332,9 +349,9 @@ def main(argv=None) -> int:
     ctrl = load_policy(a.policy, gravity=a.gravity)
     t0 = time.time()
     out = run_tracking(ctrl, g, a.seed, a.duration, cfg)
-    out.update({"commands": {"low": spec.COMMAND_LOW.tolist(), "high": spec.COMMAND_HIGH.tolist(),
-                             "hold_s": cfg.hold_s, "zero_prob": cfg.zero_prob,
-                             "set": cfg.command_set},
+    out.update({"commands": {"set": cfg.command_set, "hold_s": cfg.hold_s, "zero_prob": cfg.zero_prob,
+                             **({"low": spec.COMMAND_LOW.tolist(), "high": spec.COMMAND_HIGH.tolist()}
+                                if cfg.command_set == "full" else {"turn_in_place_prob": cfg.turn_in_place_prob})},
                 "sim_s": a.duration, "gravity": a.gravity, "policy": str(a.policy or f"shipped ({a.gravity})")})
     if not a.skip_cot:
         out["straight_walk"] = run_straight_cot(ctrl, g, cfg)

@@ -1,7 +1,9 @@
 """eval.compare_policies: seed parsing, labels, and an end-to-end comparison of a policy with itself."""
 import argparse
 import csv
+import hashlib
 import json
+import shutil
 
 import pytest
 
@@ -39,22 +41,39 @@ def test_policy_against_itself(tmp_path, capsys):
     assert rows[0]["mean_abs_err_v"] == rows[2]["mean_abs_err_v"]
     assert (out / "compare.png").stat().st_size > 0
     md = (out / "compare.md").read_text()
-    assert "4 runs: 4 ran" in md and "b vs a" in md
+    assert "4 runs: 4 ran" in md and "b vs a" in md and "'full' commands" in md
     stored = json.loads((out / "a" / "s3.json").read_text())
-    assert stored["settings"] == {"policy": None, "gravity": "moon", "seed": 3, "duration_s": 2.0, "hold_s": 4.0,
-                                 "commands": "full"}
+    from scout_env.locomotion.policy import POLICY_DIR
+    assert stored["settings"]["policy_sha256"] == hashlib.sha256((POLICY_DIR / "go2_moon.pt").read_bytes()).hexdigest()
+    assert stored["settings"]["tracking"]["command_set"] == "full" and stored["settings"]["duration_s"] == 2.0
+    assert (out / "fall_sites.csv").read_text().startswith("policy,seed,t,reason")
     # a second call reads the stored runs instead of walking again
     main(args)
-    assert "4 runs: 0 ran" in (out / "compare.md").read_text()
-    # the same folder with other settings is refused before anything runs
+    assert "4 runs: none ran, 4 read" in (out / "compare.md").read_text()
+    # the same folder with other settings is refused before anything runs, naming what differs
     capsys.readouterr()
     with pytest.raises(SystemExit):
         main([*args[:-6], "--duration", "3", "--workers", "1", "--out", str(out)])
-    assert "holds a run with settings" in capsys.readouterr().err
+    assert "other settings (duration_s differ)" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_rewritten_policy_file_is_not_reused(tmp_path, capsys):
+    from scout_env.locomotion.policy import POLICY_DIR
+    pol = tmp_path / "p.pt"
+    shutil.copy(POLICY_DIR / "go2_moon.pt", pol)
+    args = ["--policies", str(pol), "--seeds", "1", "--duration", "1", "--workers", "1", "--out", str(tmp_path / "c")]
+    main(args)
+    shutil.copy(POLICY_DIR / "ckpt" / "go2_moon_run3_it826.pt", pol)  # another policy under the same name
+    capsys.readouterr()
+    with pytest.raises(SystemExit):
+        main(args)
+    assert "policy_sha256 differ: another policy file" in capsys.readouterr().err
 
 
 def test_bad_labels(tmp_path, capsys):
-    for labels, why in ((["a"], "1 names for 2 policies"), (["a", "a"], "unique"), (["a", "x/y"], "folder name")):
+    for labels, why in ((["a"], "1 names for 2 policies"), (["a", "a"], "unique"), (["a", "x/y"], "folder name"),
+                        (["a", "x|y"], "table cell")):
         with pytest.raises(SystemExit):
             main(["--policies", "shipped", "shipped", "--labels", *labels, "--seeds", "1", "--out", str(tmp_path)])
         assert why in capsys.readouterr().err
@@ -62,7 +81,16 @@ def test_bad_labels(tmp_path, capsys):
 
 def test_failed_run_names_itself(tmp_path):
     from eval.compare_policies import Run, run_all
-    bad = Run("broken", str(tmp_path / "missing.pt"), "moon", 1, 1.0, 4.0, "full", str(tmp_path / "broken" / "s1.json"))
-    with pytest.raises(RuntimeError, match=r"broken \(policy .*missing.pt\), seed 1: FileNotFoundError"):
+    pol = tmp_path / "broken.pt"
+    pol.write_bytes(b"not a policy")
+    bad = Run("broken", str(pol), "moon", 1, 1.0, 4.0, "full", str(tmp_path / "broken" / "s1.json"))
+    with pytest.raises(RuntimeError, match=r"broken \(policy .*broken.pt\), seed 1: ValueError"):
         run_all([bad], workers=1, progress=False)
     assert not (tmp_path / "broken" / "s1.json").exists()
+
+
+def test_default_label_clash_says_pass_labels(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["--policies", "shipped", "shipped", "--seeds", "1", "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert "default labels" in err and "pass --labels" in err

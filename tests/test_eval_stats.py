@@ -101,7 +101,7 @@ def test_poisson_rate_interval_exact_values():
     assert math.exp(-hi) * (1 + hi) == pytest.approx(0.025) and hi == pytest.approx(5.5716, abs=1e-4)
     # a rate: the same interval over twice the exposure is half as wide
     assert poisson_rate_interval(10, 2.0) == pytest.approx(tuple(v / 2 for v in poisson_rate_interval(10, 1.0)))
-    for bad in ((-1, 1.0), (1.5, 1.0), (1, 0.0), (1, math.nan)):
+    for bad in ((-1, 1.0), (1.5, 1.0), (math.nan, 1.0), (math.inf, 1.0), (1, 0.0), (1, math.nan)):
         with pytest.raises(ValueError, match="count|exposure"):
             poisson_rate_interval(*bad)
 
@@ -115,6 +115,11 @@ def test_compare_rates_exact_binomial():
     # equal rates over unequal exposures (5 in 1 h, 10 in 2 h): ratio 1, nothing to detect
     c = compare_rates(5, 1.0, 10, 2.0)
     assert c.ratio == pytest.approx(1.0) and c.p == pytest.approx(1.0) and c.ci_low < 1.0 < c.ci_high
+    # unequal exposures, exact bound: 3 events in 1 h against none in 2 h; pi = b / N has the Clopper-Pearson upper
+    # bound 1 - 0.025 ** (1 / 3), and the rate ratio is its odds times e_a / e_b = 0.5
+    c = compare_rates(3, 1.0, 0, 2.0)
+    q = 0.025 ** (1 / 3)
+    assert c.ratio == 0.0 and c.ci_high == pytest.approx((1 - q) / q * 0.5)
     # the 12-seed protocol's 4 vs 8 falls cannot be told apart
     c = compare_rates(4, 1.0, 8, 1.0)
     assert c.ratio == pytest.approx(2.0) and c.p > 0.05 and c.ci_low < 1.0

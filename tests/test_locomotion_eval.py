@@ -46,7 +46,11 @@ def test_random_command_sets():
     for _ in range(50):
         want = np.zeros(3) if ref.uniform() < 0.15 else ref.uniform(spec.COMMAND_LOW, spec.COMMAND_HIGH)
         np.testing.assert_array_equal(random_commands(rng, TrackingConfig()), want)
-    # "navigation": no sideways walking; walking at 0.25-0.6 m/s or turning in place at 0.3-1 rad/s, or zero
+    # "navigation": the RPP's own commands: no sideways walking, in-place turns at rotate_to_heading_wz, walking
+    # arcs within the speed law (curvature regulation below regulated_min_radius caps |wz| at v_max / R_min
+    # whenever the speed is above the regulated minimum), or zero
+    from scout_env.navigation import NavigationConfig
+    nav = NavigationConfig()
     cfg = TrackingConfig(command_set="navigation")
     rng = np.random.default_rng(0)
     c = np.array([random_commands(rng, cfg) for _ in range(4000)])
@@ -54,10 +58,14 @@ def test_random_command_sets():
     zero = np.all(c == 0.0, axis=1)
     turn = (c[:, 0] == 0.0) & ~zero
     walk = ~zero & ~turn
-    assert np.all((c[walk, 0] >= 0.25) & (c[walk, 0] <= 0.6)) and np.all(np.abs(c[walk, 2]) <= 1.0)
-    assert np.all((np.abs(c[turn, 2]) >= 0.3) & (np.abs(c[turn, 2]) <= 1.0))
+    assert np.all(np.abs(c[turn, 2]) == nav.rotate_to_heading_wz)
+    assert np.all((c[walk, 0] > 0.0) & (c[walk, 0] <= nav.v_max + 1e-12)) and np.all(np.abs(c[walk, 2]) <= nav.wz_max)
+    fast = walk & (c[:, 0] > nav.regulated_min_speed + 1e-9)
+    assert fast.sum() > 1000 and np.abs(c[fast, 2]).max() <= nav.v_max / nav.regulated_min_radius + 1e-9
+    assert np.abs(c[walk, 2]).max() > 0.9  # slow tight arcs still reach the wz limit
     assert zero.mean() == pytest.approx(0.15, abs=0.02)
     assert turn.mean() == pytest.approx(0.85 * 0.15, abs=0.02)
     assert (c[turn, 2] > 0).mean() == pytest.approx(0.5, abs=0.08)
-    with pytest.raises(ValueError, match="command_set"):
-        TrackingConfig(command_set="sideways")
+    for bad in ({"command_set": "sideways"}, {"turn_in_place_prob": 1.5}, {"zero_prob": -0.1}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            TrackingConfig(**bad)
