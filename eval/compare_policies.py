@@ -217,10 +217,15 @@ class PolicySummary:
     means: dict      # metric -> eval.stats.Description
 
 
+def _hours(rows: list[dict]) -> float:
+    """Walking time of stored runs, the exposure of the fall rates."""
+    return sum(r["settings"]["duration_s"] for r in rows) / 3600.0
+
+
 def summarize(label: str, rows: list[dict]) -> PolicySummary:
     from eval.stats import describe, poisson_rate_interval
 
-    hours = sum(r["settings"]["duration_s"] for r in rows) / 3600.0
+    hours = _hours(rows)
     falls = sum(int(r["falls"]) for r in rows)
     lo, hi = poisson_rate_interval(falls, hours)
     means = {m: describe([math.nan if r[m] is None else r[m] for r in rows]) for m in METRICS}
@@ -235,10 +240,8 @@ def compare(base_rows: list[dict], rows: list[dict]) -> dict:
     def col(rs, m):
         return [math.nan if r[m] is None else r[m] for r in rs]
 
-    hours = sum(r["settings"]["duration_s"] for r in rows) / 3600.0
-    base_hours = sum(r["settings"]["duration_s"] for r in base_rows) / 3600.0
-    return {"falls": compare_rates(sum(r["falls"] for r in base_rows), base_hours, sum(r["falls"] for r in rows),
-                                   hours),
+    return {"falls": compare_rates(sum(r["falls"] for r in base_rows), _hours(base_rows), sum(r["falls"] for r in rows),
+                                   _hours(rows)),
             "falls_per_seed": paired_test([float(r["falls"]) for r in rows], [float(r["falls"]) for r in base_rows]),
             **{m: paired_test(col(rows, m), col(base_rows, m)) for m in METRICS}}
 

@@ -26,7 +26,7 @@ from eval.cli import DefaultsFormatter, existing_file, number, policy_gravity_er
 from scout_env.envs.locomotion import fall_geom_ids, fall_reason
 from scout_env.locomotion import spec
 from scout_env.scene import build_model, resolve_gravity
-from scout_env.validation import check_choice
+from scout_env.validation import check_choice, check_numbers
 
 # Published CoT figure compared with. It is a *total electrical* CoT (battery power), so it includes motor
 # and electronics losses that eq. 6 (mechanical |tau qdot|) leaves out; the like-for-like comparison is the
@@ -58,10 +58,7 @@ class TrackingConfig:
 
     def __post_init__(self):
         check_choice(self, "command_set", COMMAND_SETS)
-        for name in ("zero_prob", "turn_in_place_prob"):
-            v = getattr(self, name)
-            if not 0.0 <= v <= 1.0:
-                raise ValueError(f"TrackingConfig.{name}={v!r}: must be in [0, 1]")
+        check_numbers(self, unit_interval=("zero_prob", "turn_in_place_prob"))
 
 
 COMMAND_SETS = ("full", "navigation")
@@ -137,12 +134,12 @@ def random_commands(rng, cfg: TrackingConfig) -> np.ndarray:
     return navigation_command(rng, cfg)
 
 
-def navigation_command(rng, cfg: TrackingConfig, nav=None) -> np.ndarray:
+def navigation_command(rng, cfg: TrackingConfig) -> np.ndarray:
     """A command as the mission's RPP makes it: an in-place turn (cfg.turn_in_place_prob), else rpp_command with the
     robot at the origin heading +x, a current speed in [0, v_max] (it sets the lookahead) and a straight 10 m path
     whose carrot lies within +-rotate_to_heading_min_angle, at C_nav 0 (no cost slow-down)."""
     from scout_env.navigation import NavigationConfig, rpp_command
-    nav = NavigationConfig() if nav is None else nav
+    nav = NavigationConfig()  # the mission's defaults
     if rng.uniform() < cfg.turn_in_place_prob:
         return np.array([0.0, 0.0, rng.choice((-1.0, 1.0)) * nav.rotate_to_heading_wz])
     angle = rng.uniform(-nav.rotate_to_heading_min_angle, nav.rotate_to_heading_min_angle)
