@@ -55,6 +55,34 @@ def test_command_turn_in_place_share():
     expected = 0.95 * (E.turn_in_place_prob + (1 - E.zero_command_prob - E.turn_in_place_prob) * small_xy)
     assert abs(in_place.mean() - expected) < 0.006
 
+
+def test_command_forward_arc_share():
+    e = dataclasses.replace(E, forward_command_prob=0.5)
+    u = np.array([[1.0, 0.0, 1.0], [0.5, 1.0, 0.0], [0.04, 1.0, 0.5]])
+    start = E.zero_command_prob + E.turn_in_place_prob
+    u_zero = np.full(3, start + 0.25)  # inside the forward slice
+    c = task.command_from_uniform(u, u_zero, e)
+    np.testing.assert_allclose(c[0], [0.6, 0.0, 1.0], atol=1e-6)  # vx = forward_vx_max, no sideways part
+    np.testing.assert_allclose(c[1], [0.3, 0.0, -1.0], atol=1e-6)
+    np.testing.assert_allclose(c[2], [0.0, 0.0, 0.0], atol=1e-6)  # vx 0.024 and wz 0 below small_command
+    np.testing.assert_allclose(np.asarray(task.command_from_uniform(jnp.asarray(u), jnp.asarray(u_zero), e, jnp)),
+                               c, atol=1e-6)
+    # just past the slice, and with the share 0: the box draw
+    past = task.command_from_uniform(u, np.full(3, start + 0.5 + 1e-3), e)
+    np.testing.assert_allclose(past[0], [0.8, -0.4, 1.0], atol=1e-6)
+    np.testing.assert_array_equal(task.command_from_uniform(u, u_zero, E), past)
+    # over many draws: the share of forward arcs (vy == 0 with vx >= 0) beside the box's own
+    rng = np.random.default_rng(0)
+    c = task.command_from_uniform(rng.random((20000, 3)), rng.random(20000), e)
+    arcs = (c[:, 1] == 0) & (c[:, 0] > 0)
+    # the slice less its draws with vx < 2 * small_command (the planar pair snaps to zero); a box vy is never 0
+    assert abs(arcs.mean() - 0.5 * (1 - 2 * E.small_command / 0.6)) < 0.01
+    assert c[arcs, 0].max() <= 0.6 + 1e-6
+    with pytest.raises(ValueError, match="forward_command_prob"):
+        dataclasses.replace(E, forward_command_prob=0.8)  # 0.15 + 0.15 + 0.8 > 1
+    with pytest.raises(ValueError, match="forward_vx_max=0"):
+        dataclasses.replace(E, forward_vx_max=0.0)
+
 def test_air_time_first_contact_after_swing():
     dt = 0.02
     air, last = np.zeros(1), np.zeros(1, bool)
@@ -189,7 +217,34 @@ def test_reward_override_changes_only_the_named_weight():
     assert c1.reward.feet_clearance == -1.0  # applied after the recipe
 
 
-@pytest.mark.parametrize("bad, message", [("energy", "expected NAME=VALUE"), ("energi=-1", "not a RewardConfig field"),
+def test_env_override_and_stored_config_defaults():
+    from train.locomotion import _with_defaults, make_config, parse_args
+    from train.config import TrainConfig
+    c = make_config(parse_args(["--out", "unused", "--recipe", "2", "--env", "forward_command_prob=0.5"]))
+    assert c.env.forward_command_prob == 0.5 and c.env.turn_in_place_prob == 0.0  # after the recipe
+    # a checkpoint written before a field existed compares equal to the same recipe with that field at its default
+    c2 = make_config(parse_args(["--out", "unused", "--recipe", "2"])).to_dict()
+    old = {**c2, "env": {k: v for k, v in c2["env"].items() if k != "forward_command_prob"}}
+    assert _with_defaults(old, TrainConfig().to_dict()) == c2
+    assert _with_defaults(old, TrainConfig().to_dict()) != c.to_dict()
+
+
+@pytest.mark.parametrize("flag, bad, message", [("--env", "n_substeps=3", "not a float field of EnvConfig"),
+                                                ("--env", "forward_command_prob=2", "forward_command_prob=2.0")])
+def test_env_override_rejects_bad_input(flag, bad, message, capsys):
+    from train.locomotion import make_config, parse_args
+    try:
+        make_config(parse_args(["--out", "unused", flag, bad]))
+    except ValueError as e:  # the config's own range check
+        assert message in str(e)
+        return
+    except SystemExit:
+        assert message in capsys.readouterr().err
+        return
+    pytest.fail(f"{flag} {bad} accepted")
+
+
+@pytest.mark.parametrize("bad, message", [("energy", "expected NAME=VALUE"), ("energi=-1", "not a float field of RewardConfig"),
                                           ("energy=abc", "not a number"), ("energy=nan", "must be finite")])
 def test_reward_override_rejects_bad_input(bad, message, capsys):
     from train.locomotion import parse_args

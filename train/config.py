@@ -28,6 +28,11 @@ class EnvConfig:
     # 0.25 on 0.5 (eval.slope_envelope), while the navigator turns the scout in place before many legs.
     # Recipe 3 (default); 0 in recipes 1 and 2.
     turn_in_place_prob: float = 0.15
+    # share of forward-arc commands (vy = 0, vx in [0, forward_vx_max], wz from its range): what the mission's
+    # pure pursuit sends (no sideways or backward walking, v_max 0.6 m/s, tight arcs at low speed). 0 in every
+    # recipe so far; a continuation can weight training towards the mission (`--env forward_command_prob=0.5`).
+    forward_command_prob: float = 0.0
+    forward_vx_max: float = 0.6      # m/s; NavigationConfig.v_max, the issues' v_max <= 0.6 m/s
     small_command: float = 0.05      # |v| (m/s) and |wz| (rad/s) below which a command axis counts as zero
     fall_height: float = 0.12        # m base clearance: stands in for trunk-ground contact (the trunk does not collide in MJX)
     fall_tilt_deg: float = 60.0      # base tilt; same as ScoutLocomotion-v0's fall test
@@ -41,13 +46,11 @@ class EnvConfig:
                                              "FL_calf", "FR_calf", "RL_calf", "RR_calf")
 
     def __post_init__(self):
-        for name in ("zero_command_prob", "turn_in_place_prob"):
-            v = getattr(self, name)
-            if not 0.0 <= v <= 1.0:
-                raise ValueError(f"EnvConfig.{name}={v!r}: must be in [0, 1]")
-        if self.zero_command_prob + self.turn_in_place_prob > 1.0:
-            raise ValueError(f"EnvConfig zero_command_prob + turn_in_place_prob = "
-                             f"{self.zero_command_prob + self.turn_in_place_prob!r}: must be <= 1")
+        shares = ("zero_command_prob", "turn_in_place_prob", "forward_command_prob")
+        check_numbers(self, unit_interval=shares, positive=("forward_vx_max",))
+        total = sum(getattr(self, name) for name in shares)
+        if total > 1.0:
+            raise ValueError(f"EnvConfig {' + '.join(shares)} = {total!r}: must be <= 1")
 
 
 @dataclass(frozen=True)

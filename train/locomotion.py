@@ -33,23 +33,35 @@ class _BudgetReached(Exception):
     """Raised from the iteration callback when --max-minutes is used up."""
 
 
-def _reward_override(text: str) -> tuple[str, float]:
-    """'name=value' -> (name, value) for a float field of RewardConfig; argparse turns errors into usage errors."""
-    from train.config import RewardConfig
-    fields = [f.name for f in dataclasses.fields(RewardConfig)]
-    name, sep, value = text.partition("=")
-    name = name.strip()
-    if not sep:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected NAME=VALUE")
-    if name not in fields:
-        raise argparse.ArgumentTypeError(f"{name!r} is not a RewardConfig field; one of {', '.join(fields)}")
-    try:
-        v = float(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{name}={value!r}: not a number") from None
-    if not math.isfinite(v):
-        raise argparse.ArgumentTypeError(f"{name}={value!r}: must be finite")
-    return name, v
+def _float_field_override(config_name: str):
+    """argparse type for 'name=value' -> (name, value), for a float field of train.config's `config_name` class."""
+    def parse(text: str) -> tuple[str, float]:
+        import train.config
+        cls = getattr(train.config, config_name)
+        fields = [f.name for f in dataclasses.fields(cls) if f.type in (float, "float")]
+        name, sep, value = text.partition("=")
+        name = name.strip()
+        if not sep:
+            raise argparse.ArgumentTypeError(f"{text!r}: expected NAME=VALUE")
+        if name not in fields:
+            raise argparse.ArgumentTypeError(f"{name!r} is not a float field of {config_name}; one of {', '.join(fields)}")
+        try:
+            v = float(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}={value!r}: not a number") from None
+        if not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"{name}={value!r}: must be finite")
+        return name, v
+    parse.__name__ = f"{config_name} field"  # argparse names the type in its error messages
+    return parse
+
+
+def _with_defaults(stored: dict, defaults: dict) -> dict:
+    """A checkpoint's stored config with fields added since it was written filled in from `defaults`."""
+    out = dict(defaults)
+    for k, v in stored.items():
+        out[k] = _with_defaults(v, defaults[k]) if isinstance(v, dict) and isinstance(defaults.get(k), dict) else v
+    return out
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -86,8 +98,11 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help="3 (default): train/config.py as is; 2: the shipped run-2 policy's recipe (no turn-in-place "
                         "commands, 30 deg crater walls); 1: run 1's (as 2, and only the feet touch the ground, "
                         "no swing-foot clearance reward)")
-    p.add_argument("--reward", action="append", default=[], metavar="NAME=VALUE", type=_reward_override,
+    p.add_argument("--reward", action="append", default=[], metavar="NAME=VALUE", type=_float_field_override("RewardConfig"),
                    help="override one RewardConfig weight or target (repeatable), e.g. --reward energy=-6e-3; "
+                        "applied after --recipe and stored in the checkpoint's config")
+    p.add_argument("--env", action="append", default=[], metavar="NAME=VALUE", type=_float_field_override("EnvConfig"),
+                   help="override one float field of EnvConfig (repeatable), e.g. --env forward_command_prob=0.5; "
                         "applied after --recipe and stored in the checkpoint's config")
     p.add_argument("--quiet", action="store_true", help="no per-iteration progress bar")
     p.add_argument("--distributed", action="store_true",
@@ -165,6 +180,8 @@ def make_config(args):
         cfg = dataclasses.replace(cfg, terrain=TINY_TERRAIN)
     if args.reward:
         cfg = dataclasses.replace(cfg, reward=dataclasses.replace(cfg.reward, **dict(args.reward)))
+    if args.env:
+        cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, **dict(args.env)))
     ppo = {"num_steps_per_env": args.steps_per_env, "entropy_coef": args.entropy_coef,
            "learning_rate": args.learning_rate, "schedule": "fixed" if args.fixed_lr else None}
     ppo = {k: v for k, v in ppo.items() if v is not None}
@@ -206,7 +223,10 @@ def main(argv=None) -> int:
     prev = {}
     if args.resume is not None:
         prev = torch.load(args.resume, weights_only=False, map_location="cpu").get("infos") or {}
-        if prev.get("config") and prev["config"] != cfg.to_dict():
+        # fields added since the checkpoint was written count at their defaults (each new field's default
+        # leaves the earlier recipes unchanged)
+        from train.config import TrainConfig
+        if prev.get("config") and _with_defaults(prev["config"], TrainConfig().to_dict()) != cfg.to_dict():
             print("warning: checkpoint recipe differs from this command's; continuing with this command's",
                   file=sys.stderr)
     levels = prev.get("levels")

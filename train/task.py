@@ -51,9 +51,16 @@ def command_from_uniform(u_cmd, u_zero, e: EnvConfig, xp=np):
     Uniform over the command box of `spec`; axes below `small_command` snap to 0 (the planar pair
     together), and with probability `zero_command_prob` the whole command is zero (stand still).
     With probability `turn_in_place_prob` (the next slice of u_zero) the planar pair is zero: a turn in place.
+    With probability `forward_command_prob` (the slice after that) the command is a forward arc, as the
+    mission's pure pursuit sends: vy = 0, vx = u_cmd[0] * forward_vx_max, wz from the box.
     """
     lo, hi = xp.asarray(spec.COMMAND_LOW), xp.asarray(spec.COMMAND_HIGH)
     c = lo + u_cmd * (hi - lo)
+    if e.forward_command_prob > 0:  # a Python branch: recipes without it keep their exact arithmetic
+        start = e.zero_command_prob + e.turn_in_place_prob
+        forward = ((u_zero >= start) & (u_zero < start + e.forward_command_prob))[..., None]
+        arc = xp.concatenate([u_cmd[..., :1] * e.forward_vx_max, xp.zeros_like(c[..., 1:2]), c[..., 2:3]], axis=-1)
+        c = xp.where(forward, arc, c)
     small_xy = xp.linalg.norm(c[..., :2], axis=-1, keepdims=True) < 2 * e.small_command
     small_wz = xp.abs(c[..., 2:3]) < e.small_command
     turn = ((u_zero >= e.zero_command_prob) & (u_zero < e.zero_command_prob + e.turn_in_place_prob))[..., None]
