@@ -1,12 +1,16 @@
 """One exploration mission (paper III-B/C): approach the RoI, explore, re-navigate; write the outputs.
 
-python -m eval.explore --roi A --seed 0 --out runs/roi_A_seed0
+python -m eval.explore --roi A --seed 0 --out runs/roi_A_seed0 [--video]
+
+--video adds OUT/video.mp4, a chase-camera time-lapse (one frame per --video-every s simulated, 20 fps; Mesa's
+EGL renders it on the CPU, ~0.3 s a frame here, so a RoI-A mission takes a few minutes longer).
 """
 from __future__ import annotations
 
 import argparse
 import importlib
 import json
+import os
 import time
 from pathlib import Path
 
@@ -56,6 +60,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_mission_arguments(ap, single=True)
     ap.add_argument("--out", required=True, type=Path, help="output directory")
     ap.add_argument("--runner", default=DEFAULT_RUNNER, help=argparse.SUPPRESS)  # tests inject a fake mission
+    ap.add_argument("--video", action="store_true", help="also write OUT/video.mp4, a chase-camera time-lapse")
+    ap.add_argument("--video-every", type=number(float, 0.0, False, "s simulated"), default=0.5,
+                    help="simulated seconds between video frames (played at 20 fps)")
     return ap
 
 
@@ -113,6 +120,8 @@ def summary_lines(summary: dict, wall_s: float) -> list[str]:
 def main(argv=None) -> dict:
     ap = build_parser()
     args = ap.parse_args(argv)
+    if args.video:  # before anything imports mujoco, which picks its GL backend at import: headless by default
+        os.environ.setdefault("MUJOCO_GL", "egl")
     from eval.outputs import write_outputs
 
     run_mission, MissionConfig = load_runner(args.runner)
@@ -122,9 +131,19 @@ def main(argv=None) -> dict:
         config = MissionConfig(**mission_kwargs(args))
     except ValueError as e:  # the mission's own limits (e.g. v_max within the policy's range)
         ap.error(str(e))
+    video = {}
+    if args.video:
+        from scout_env.envs.render import VideoConfig
+        video = {"video": VideoConfig(path=str(args.out / "video.mp4"), every_s=args.video_every)}
+    elif args.video_every != 0.5:
+        ap.error(f"--video-every {args.video_every} needs --video")
     t0 = time.perf_counter()
-    result = run_mission(config, progress=True)
+    result = run_mission(config, progress=True, **video)
     paths = write_outputs(result, args.out)
+    if args.video:
+        from scout_env.envs.render import contact_sheet
+        paths["video"] = args.out / "video.mp4"
+        paths["video_frames"] = contact_sheet(paths["video"], args.out / "video_frames.png")
     wall = time.perf_counter() - t0
     print("\n".join(summary_lines(result.summary, wall)))
     checks = json.loads((args.out / "summary.json").read_text()).get("eval_checks", [])

@@ -218,13 +218,15 @@ def _policy_label(base, config) -> str:
     return getattr(ctrl, "name", type(ctrl).__name__)
 
 
-def run_mission(config: MissionConfig = MissionConfig(), progress: bool = True, base_env=None) -> MissionResult:
+def run_mission(config: MissionConfig = MissionConfig(), progress: bool = True, base_env=None,
+                video=None) -> MissionResult:
     """Run the protocol; `base_env` replaces ScoutLocomotion-v0 in fast plumbing tests only
-    (the kinematic test double); every reported figure comes from the default full physics."""
+    (the kinematic test double); every reported figure comes from the default full physics.
+    `video`: a `scout_env.envs.render.VideoConfig` for a chase-camera time-lapse of the whole mission (needs
+    OpenGL, e.g. MUJOCO_GL=egl; rendering only reads the state, so the run is the same, only slower)."""
     from scout_env.envs.locomotion import ScoutLocomotionEnv
-    from scout_env.agents import FrontierAgent
     from scout_env.locomotion.policy import load_policy
-    from scout_env.terrain import generate_terrain, hillshade
+    from scout_env.terrain import generate_terrain
 
     wall0 = time.perf_counter()
     if base_env is None:
@@ -240,8 +242,46 @@ def run_mission(config: MissionConfig = MissionConfig(), progress: bool = True, 
     patches = tuple(getattr(base, "regolith_patches", ()))
     rec = _Recorder(control_dt=base.config.control_dt, regolith_patches=patches)
     rec.cot_mg = base.mass * base.gravity
-    env = ScoutExploreEnv(config.explore_config(), base_env=base, recorder=rec)
+    timelapse = None
+    if video is not None:
+        if not hasattr(base, "model"):
+            raise ValueError(f"video needs a MuJoCo base env; {type(base).__name__} has no model to render")
+        timelapse = _mission_timelapse(base, config, video, lambda: rec.coverage_fn())
+    env = ScoutExploreEnv(config.explore_config(), base_env=base,
+                          recorder=rec if timelapse is None else _feed_both(rec, timelapse))
     rec.coverage_fn = lambda: env.coverage_pct() if hasattr(env, "explorer") else 0.0
+    try:
+        return _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, timelapse)
+    finally:
+        if timelapse is not None:
+            timelapse.close()
+
+
+def _feed_both(rec, timelapse):
+    def feed(info, stage):
+        rec(info, stage)
+        timelapse(info, stage)
+    return feed
+
+
+def _mission_timelapse(base, config: MissionConfig, video, coverage):
+    """A TimeLapse of `base` captioned with the RoI, stage, time, coverage and command."""
+    from scout_env.envs.explore import STAGES
+    from scout_env.envs.render import TimeLapse
+    names = {v: k for k, v in STAGES.items()}
+    title = f"RoI-{config.roi} seed {config.seed}, {config.gravity} gravity"
+
+    def lines(info, stage):
+        vx, vy, wz = info.get("command", np.zeros(3)).tolist()
+        return [title, f"{names.get(stage, stage)}  t = {info['sim_time']:.0f} s  coverage {coverage():.1f} %",
+                f"command vx {vx:+.2f} m/s  wz {wz:+.2f} rad/s"]
+    return TimeLapse(base.model, base.data, video, caption_fn=lines)
+
+
+def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, timelapse) -> MissionResult:
+    """Approach, exploration and re-navigation (run_mission's body once the envs exist)."""
+    from scout_env.agents import FrontierAgent
+    from scout_env.terrain import hillshade
     agent = FrontierAgent()
     bar = None
     if progress:
@@ -333,6 +373,9 @@ def run_mission(config: MissionConfig = MissionConfig(), progress: bool = True, 
         # where a navigator recovery started and the costmap got a hard-going floor (ExploreConfig.hard_going_*)
         "hard_going_sites": [[round(x, 3), round(y, 3)] for x, y in env.hard_going_sites],
     }
+    if timelapse is not None:  # the wall time above includes rendering
+        summary["video"] = {"path": str(timelapse.video.path), "frames": timelapse.video.frames,
+                            "every_s": timelapse.config.every_s, "fps": timelapse.config.fps}
     layers = {k: v.copy() for k, v in gm.layers.items()}
     if patches:
         summary.update(regolith_summary(patches, layers, *gm.cell_centers(), rec))

@@ -3,6 +3,9 @@ import os
 import tempfile
 from pathlib import Path
 
+# offscreen rendering without a display (tests/test_render.py): Mesa's EGL; mujoco reads this at import
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 
 def pytest_configure(config):
     # One JAX compilation cache for the whole run, shared by the xdist workers and the trainer subprocesses the

@@ -150,13 +150,20 @@ def yaw_of(quat_wxyz: np.ndarray) -> float:
 class ScoutLocomotionEnv(gym.Env):
     """Go2 + lunar DEM + sensors; the action is a base velocity command."""
 
-    metadata = {"render_modes": [], "render_fps": 50}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
 
     def __init__(self, terrain=None, terrain_seed: int = 0, terrain_config=None, gravity="moon",
                  controller="policy", config: LocomotionConfig = LocomotionConfig(), sensor_noise: bool = True,
-                 regolith_patches=()):
-        """`regolith_patches`: low-friction `scout_env.terrain.RegolithPatch` discs on the terrain (none by default)."""
+                 regolith_patches=(), render_mode: str | None = None, render_config=None):
+        """`regolith_patches`: low-friction `scout_env.terrain.RegolithPatch` discs on the terrain (none by default).
+        `render_mode="rgb_array"`: `render()` returns a chase-camera frame (`scout_env.envs.render`; needs OpenGL,
+        e.g. MUJOCO_GL=egl without a display) drawn as `render_config` (a RenderConfig) says."""
         from scout_env.terrain import TerrainConfig, generate_terrain
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode={render_mode!r}: expected None or one of {self.metadata['render_modes']}")
+        self.render_mode = render_mode
+        self._render_config = render_config
+        self._chase_camera = None  # made at the first render(): the GL context costs seconds
         self.config = config
         self.gravity = resolve_gravity(gravity)
         self.terrain = terrain if terrain is not None else generate_terrain(terrain_seed, terrain_config or TerrainConfig())
@@ -242,6 +249,22 @@ class ScoutLocomotionEnv(gym.Env):
         d.ctrl[:] = self.model.key("home").ctrl
         mujoco.mj_forward(self.model, d)
         self.controller.reset(self.model, d)
+
+    # --- pictures --------------------------------------------------------------------------
+    def render(self):
+        """(height, width, 3) uint8 chase-camera frame of the current state (render_mode "rgb_array"), else None."""
+        if self.render_mode is None:
+            return None
+        if self._chase_camera is None:
+            from scout_env.envs.render import ChaseCamera, RenderConfig
+            self._chase_camera = ChaseCamera(self.model, self._render_config or RenderConfig())
+        return self._chase_camera.render(self.data)
+
+    def close(self):
+        if self._chase_camera is not None:
+            self._chase_camera.close()
+            self._chase_camera = None
+        super().close()
 
     # --- step ------------------------------------------------------------------------------
     def step(self, action):
