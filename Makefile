@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup explore test bench clean
+.PHONY: setup explore video test bench clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -17,6 +17,10 @@ setup: $(STAMP)
 # The main job: an exploration run of RoI-A with the shipped policy.
 explore: $(STAMP)
 	$(BIN)/python -m eval.explore --roi A --seed 0 --out runs/roi_A_seed0
+
+# The same run with a chase-camera time-lapse (video.mp4, video_frames.png); a few minutes longer (CPU rendering).
+video: $(STAMP)
+	$(BIN)/python -m eval.explore --roi A --seed 0 --out runs/roi_A_seed0_video --video
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -n 2 --dist loadgroup -q

@@ -84,7 +84,9 @@ def caption(frame: np.ndarray, lines) -> np.ndarray:
     scale = max(out.shape[0] / 480.0, 0.5) * 0.6
     for k, text in enumerate(lines):
         org = (10, int(24 * scale / 0.6 * (k + 1)))
-        cv2.putText(out, str(text), org, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 3, cv2.LINE_AA)
+        # a drop shadow in the same weight (a thicker stroke is a wider font in OpenCV 5: it would not line up)
+        cv2.putText(out, str(text), (org[0] + 1, org[1] + 1), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 1,
+                    cv2.LINE_AA)
         cv2.putText(out, str(text), org, cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 1, cv2.LINE_AA)
     return out
 
