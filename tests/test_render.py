@@ -157,3 +157,40 @@ def test_render_config_is_frozen():
 def test_gymnasium_env_checker_with_rgb_array(env):
     from gymnasium.utils.env_checker import check_env
     check_env(env, skip_render_check=False)
+
+
+def test_map_picture_puts_cells_and_robot_where_they_are():
+    from scout_env.envs.render import map_picture
+    cost = np.zeros((20, 30), np.uint8)   # 0.1 m cells, origin (-1, -1): x in [-1, 2], y in [-1, 1]
+    cost[:, :10] = 255                    # unknown west third
+    cost[15:, 20:] = 252                  # dearest valid cost in the north-east corner
+    img = map_picture(cost, (-1.0, -1.0), 0.1, (-1.0, 2.0, -1.0, 1.0), px_per_cell=2)
+    assert img.shape == (40, 60, 3) and img.dtype == np.uint8
+    np.testing.assert_array_equal(img[20, 5], (45, 48, 62))      # unknown
+    np.testing.assert_array_equal(img[30, 30], (225, 222, 212))  # free, south middle
+    np.testing.assert_array_equal(img[2, 55], (120, 10, 10))     # north (top rows) east: dear
+    # a robot at (1.5, -0.5) facing north: dark pixels around its cell and above it, none far away
+    with_robot = map_picture(cost, (-1.0, -1.0), 0.1, (-1.0, 2.0, -1.0, 1.0), pose=(1.5, -0.5, np.pi / 2),
+                             px_per_cell=2)
+    dark = with_robot.sum(axis=2) < 60
+    rows, cols = np.nonzero(dark & ~(img.sum(axis=2) < 60))
+    # tail at row 40 - 2 * 5 = 30, tip 1 m north at row 10 (plus the 2 px stroke)
+    assert abs(cols.mean() - 50) < 3 and 8 <= rows.min() <= 11 and 29 <= rows.max() <= 32
+    with pytest.raises(ValueError, match="do not overlap"):
+        map_picture(cost, (-1.0, -1.0), 0.1, (5.0, 6.0, 5.0, 6.0))
+    with pytest.raises(ValueError, match="2-D uint8"):
+        map_picture(cost.astype(float), (-1.0, -1.0), 0.1, (-1.0, 2.0, -1.0, 1.0))
+
+
+def test_explore_env_renders_its_map():
+    from scout_env.envs.explore import ExploreConfig, ScoutExploreEnv
+    from scout_env.envs.kinematic import KinematicScoutTestDouble
+    base = KinematicScoutTestDouble(generate_terrain(2, TerrainConfig(size=30.0)))
+    env = ScoutExploreEnv(ExploreConfig(roi="A"), base_env=base, render_mode="rgb_array")
+    env.reset(seed=2)
+    img = env.render()
+    assert img.ndim == 3 and img.shape[0] == img.shape[1] and 700 <= img.shape[0] <= 800
+    assert (img == (45, 48, 62)).all(axis=2).mean() > 0.3  # most of the RoI still unknown after the approach
+    assert ScoutExploreEnv(ExploreConfig(roi="A"), base_env=base).render() is None
+    with pytest.raises(ValueError, match="render_mode='video'"):
+        ScoutExploreEnv(ExploreConfig(roi="A"), base_env=base, render_mode="video")

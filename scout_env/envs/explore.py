@@ -166,16 +166,21 @@ class ScoutExploreEnv(gym.Env):
     Terminates when no valid frontier is left, the coverage goal is met or a fall ends the episode;
     truncates at the exploration time budget.
     """
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 1}
 
     def __init__(self, config: ExploreConfig = ExploreConfig(), terrain_seed: int = 0, terrain=None,
                  terrain_config=None, gravity="moon", controller="policy", base_env=None, recorder=None,
-                 regolith_patches=(), roi: str | float | None = None):
+                 regolith_patches=(), roi: str | float | None = None, render_mode: str | None = None):
         """`base_env`: a ScoutLocomotion-v0 instance (default: built here) or, in fast tests only,
         the kinematic test double. `recorder(info, stage)` is called every control step.
         `regolith_patches`: low-friction discs for the built base env (`scout_env.terrain.regolith_patches`).
-        `roi`: shorthand for `config.roi` ("A" | "B" | "C" or a side length in m), e.g. gym.make(..., roi="B")."""
+        `roi`: shorthand for `config.roi` ("A" | "B" | "C" or a side length in m), e.g. gym.make(..., roi="B").
+        `render_mode="rgb_array"`: `render()` returns a top-down picture of the costmap C_nav (unknown dark),
+        the RoI, the robot, its targets and its current path (`scout_env.envs.render.map_picture`)."""
         from scout_env.envs.locomotion import ScoutLocomotionEnv
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode={render_mode!r}: expected None or one of {self.metadata['render_modes']}")
+        self.render_mode = render_mode
         if roi is not None:
             config = dataclasses.replace(config, roi=roi)
         self.config = config
@@ -208,6 +213,25 @@ class ScoutExploreEnv(gym.Env):
             # per candidate: dx, dy (m, robot-relative world axes), J_nav, info gain (m^2); zeros when masked
             "candidates": gym.spaces.Box(-np.inf, np.inf, shape=(K, 4), dtype=np.float32),
         })
+
+    # --- pictures --------------------------------------------------------------------------
+    RENDER_MARGIN_M = 3.0  # drawn around the RoI: the approach and frontier targets just outside it
+    RENDER_SIDE_PX = 780   # about this many pixels across, whatever the RoI
+
+    def render(self):
+        """(H, W, 3) uint8 top-down map of the RoI (render_mode "rgb_array"), else None."""
+        if self.render_mode is None:
+            return None
+        from scout_env.envs.render import map_picture
+        gm = self.global_map
+        xmin, xmax, ymin, ymax = self.roi.bounds
+        m = self.RENDER_MARGIN_M
+        cells = (xmax - xmin + 2 * m) / gm.resolution
+        plan = self.navigator.plan
+        path = plan.path_xy if plan is not None and plan.ok else None
+        return map_picture(self.costmap(), gm.origin, gm.resolution, (xmin - m, xmax + m, ymin - m, ymax + m),
+                           pose=self.pose(), targets=self.targets, roi_bounds=self.roi.bounds, path=path,
+                           px_per_cell=max(1, int(self.RENDER_SIDE_PX // cells)))
 
     # --- shared state ----------------------------------------------------------------------
     @property

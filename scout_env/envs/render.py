@@ -191,3 +191,52 @@ def contact_sheet(video_path, out_path, n: int = 6, cols: int = 3) -> Path:
     if not cv2.imwrite(str(out), sheet):
         raise RuntimeError(f"could not write {out}")
     return out
+
+
+def map_picture(cost_nav: np.ndarray, origin, resolution: float, bounds, pose=None, targets=(), roi_bounds=None,
+                path=None, px_per_cell: int = 3) -> np.ndarray:
+    """Top-down RGB picture of an 8-bit costmap (eq. 12) with the robot, its targets and path.
+
+    cost_nav (rows = y, cols = x, origin = the (x, y) of cell [0, 0]'s corner): 0-252 coloured from light (free)
+    to dark red (dear), 255 (unknown) dark blue-grey. `bounds` (xmin, xmax, ymin, ymax) in m is the part drawn;
+    north (+y) is up. `pose` (x, y, yaw) is drawn as an arrow, `targets` (K, 2) as numbered dots, `roi_bounds`
+    as a square and `path` (P, 2) as a line.
+    """
+    import cv2
+    from scout_env.mapping.fusion import COST_MAX_VALID, COST_UNKNOWN
+    cost = np.asarray(cost_nav)
+    if cost.ndim != 2 or cost.dtype != np.uint8:
+        raise ValueError(f"cost_nav {cost.shape} {cost.dtype}: expected a 2-D uint8 costmap")
+    if not (isinstance(px_per_cell, int) and px_per_cell >= 1):
+        raise ValueError(f"px_per_cell={px_per_cell!r}: must be an integer >= 1")
+    x0, y0 = float(origin[0]), float(origin[1])
+    xmin, xmax, ymin, ymax = (float(v) for v in bounds)
+    c0, c1 = max(int(np.floor((xmin - x0) / resolution)), 0), min(int(np.ceil((xmax - x0) / resolution)), cost.shape[1])
+    r0, r1 = max(int(np.floor((ymin - y0) / resolution)), 0), min(int(np.ceil((ymax - y0) / resolution)), cost.shape[0])
+    if c1 <= c0 or r1 <= r0:
+        raise ValueError(f"bounds {bounds} do not overlap the costmap (origin {origin}, {cost.shape} cells)")
+    crop = cost[r0:r1, c0:c1]
+    # light grey-beige (free) -> dark red (dearest valid cost) in RGB
+    t = (np.minimum(crop, COST_MAX_VALID).astype(np.float32) / COST_MAX_VALID)[..., None]
+    img = ((1 - t) * np.array([225, 222, 212], np.float32) + t * np.array([120, 10, 10], np.float32)).astype(np.uint8)
+    img[crop == COST_UNKNOWN] = (45, 48, 62)
+    img = np.ascontiguousarray(np.repeat(np.repeat(img[::-1], px_per_cell, axis=0), px_per_cell, axis=1))
+    h = img.shape[0]
+
+    def px(x, y):  # world (m) -> pixel (col, row) of the flipped, scaled crop
+        return (int(round(((x - x0) / resolution - c0) * px_per_cell)),
+                int(round(h - ((y - y0) / resolution - r0) * px_per_cell)))
+
+    if roi_bounds is not None:
+        bx0, bx1, by0, by1 = roi_bounds
+        cv2.rectangle(img, px(bx0, by1), px(bx1, by0), (40, 110, 220), 1, cv2.LINE_AA)
+    if path is not None and len(path) > 1:
+        cv2.polylines(img, [np.array([px(x, y) for x, y in np.asarray(path)[:, :2]], np.int32)], False,
+                      (20, 150, 60), 1, cv2.LINE_AA)
+    for x, y in np.asarray(targets, dtype=np.float64).reshape(-1, 2):
+        cv2.circle(img, px(x, y), max(2, px_per_cell), (240, 170, 0), -1, cv2.LINE_AA)
+    if pose is not None:
+        x, y, yaw = (float(v) for v in pose)
+        tip = (x + 1.0 * math.cos(yaw), y + 1.0 * math.sin(yaw))
+        cv2.arrowedLine(img, px(x, y), px(*tip), (0, 0, 0), 2, cv2.LINE_AA, tipLength=0.4)
+    return img
