@@ -61,8 +61,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", required=True, type=Path, help="output directory")
     ap.add_argument("--runner", default=DEFAULT_RUNNER, help=argparse.SUPPRESS)  # tests inject a fake mission
     ap.add_argument("--video", action="store_true", help="also write OUT/video.mp4, a chase-camera time-lapse")
-    ap.add_argument("--video-every", type=number(float, 0.0, False, "s simulated"), default=0.5,
-                    help="simulated seconds between video frames (played at 20 fps)")
+    ap.add_argument("--video-every", type=number(float, 0.0, False, "s simulated"), default=None,
+                    help="simulated seconds between video frames, played at 20 fps (default with --video: 0.5)")
     return ap
 
 
@@ -134,8 +134,9 @@ def main(argv=None) -> dict:
     video = {}
     if args.video:
         from scout_env.envs.render import VideoConfig
-        video = {"video": VideoConfig(path=str(args.out / "video.mp4"), every_s=args.video_every)}
-    elif args.video_every != 0.5:
+        video = {"video": VideoConfig(path=str(args.out / "video.mp4"),
+                                      **({} if args.video_every is None else {"every_s": args.video_every}))}
+    elif args.video_every is not None:
         ap.error(f"--video-every {args.video_every} needs --video")
     t0 = time.perf_counter()
     result = run_mission(config, progress=True, **video)

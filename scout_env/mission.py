@@ -247,10 +247,10 @@ def run_mission(config: MissionConfig = MissionConfig(), progress: bool = True, 
         if not hasattr(base, "model"):
             raise ValueError(f"video needs a MuJoCo base env; {type(base).__name__} has no model to render")
         timelapse = _mission_timelapse(base, config, video, lambda: rec.coverage_fn())
-    env = ScoutExploreEnv(config.explore_config(), base_env=base,
-                          recorder=rec if timelapse is None else _feed_both(rec, timelapse))
-    rec.coverage_fn = lambda: env.coverage_pct() if hasattr(env, "explorer") else 0.0
     try:
+        env = ScoutExploreEnv(config.explore_config(), base_env=base,
+                              recorder=rec if timelapse is None else _feed_both(rec, timelapse))
+        rec.coverage_fn = lambda: env.coverage_pct() if hasattr(env, "explorer") else 0.0
         return _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, timelapse)
     finally:
         if timelapse is not None:

@@ -15,8 +15,11 @@ def _offscreen_gl():
     # that EGL renders (a broken EGL must not break `import mujoco` for the whole suite). xdist workers inherit it.
     if "MUJOCO_GL" in os.environ:
         return
-    probe = subprocess.run([sys.executable, "-c", _GL_PROBE], capture_output=True, timeout=300)
-    if probe.returncode == 0:
+    try:
+        ok = subprocess.run([sys.executable, "-c", _GL_PROBE], capture_output=True, timeout=120).returncode == 0
+    except (subprocess.TimeoutExpired, OSError):  # a hanging or missing EGL: render tests skip, the rest run
+        ok = False
+    if ok:
         os.environ["MUJOCO_GL"] = "egl"
 
 

@@ -52,35 +52,38 @@ def test_frame_shows_the_robot_and_rendering_leaves_the_physics_alone(env):
     assert frame.shape == (72, 96, 3) and frame.dtype == np.uint8
     # the dark robot in the middle, light-grey regolith below it
     assert frame[28:48, 34:58].mean() < frame[52:].mean() - 20
+
+def test_rendering_leaves_the_physics_alone(env, tmp_path):
+    from scout_env.envs.render import TimeLapse
     plain = ScoutLocomotionEnv(terrain=generate_terrain(0, SMALL))
     plain.reset(seed=0)
     env.reset(seed=0)
-    for k in range(25):
+    lapse = TimeLapse(env.model, env.data, VideoConfig(path=str(tmp_path / "v.mp4"), every_s=0.02, fps=10.0,
+                                                       render=TINY))
+    for k in range(40):
         a = np.array([0.4, 0.0, 0.3])
-        plain.step(a)
-        env.step(a)
-        if k % 5 == 0:
-            env.render()
-    np.testing.assert_array_equal(env.data.qpos, plain.data.qpos)
-
-
-def _robot_pixels(frame):
-    """Dark trunk and legs against light regolith, below the black sky."""
-    return int((frame[int(0.4 * frame.shape[0]):].mean(axis=2) < 70).sum())
+        obs_p = plain.step(a)[0]
+        obs_r, _, _, _, info = env.step(a)
+        lapse(info)  # a frame every control step
+        env.render()
+        np.testing.assert_array_equal(obs_r, obs_p)
+    lapse.close()
+    assert lapse.video.frames == 40
+    for name in ("qpos", "qvel", "qacc_warmstart", "ctrl", "sensordata", "act"):
+        np.testing.assert_array_equal(getattr(env.data, name), getattr(plain.data, name), err_msg=name)
 
 
 def test_camera_follows_the_heading(env):
     frames = {}
-    for yaw in (0.0, np.pi / 2):
+    for yaw in (0.0, np.pi / 2, -2.0):
         env.reset(seed=0, options={"pose": (0.0, 0.0, yaw)})
         frames[yaw] = env.render()
+        cam = env._chase_camera._renderer.scene.camera[0].pos.copy()  # the left eye of the rendered view
+        behind = (cam[:2] - env.data.qpos[:2]) @ np.array([np.cos(yaw), np.sin(yaw)])
+        assert behind < -1.0, (yaw, behind)  # the camera sits behind the robot along its heading
     env.reset(seed=0, options={"pose": (0.0, 0.0, 0.0)})
     np.testing.assert_array_equal(env.render(), frames[0.0])  # deterministic
-    # the terrain behind differs, but the camera turned with the robot: it looks the same size from either heading
-    # (a fixed camera would see it end-on at one heading and side-on at the other)
-    assert not np.array_equal(frames[0.0], frames[np.pi / 2])
-    a, b = _robot_pixels(frames[0.0]), _robot_pixels(frames[np.pi / 2])
-    assert a > 50 and abs(a - b) / a < 0.15
+    assert not np.array_equal(frames[0.0], frames[np.pi / 2])  # another part of the terrain behind it
 
 
 def test_video_writer_round_trip_and_size_check(tmp_path):
@@ -88,8 +91,9 @@ def test_video_writer_round_trip_and_size_check(tmp_path):
     w = VideoWriter(path, fps=10.0, size=(64, 48))
     for k in range(7):
         w.write(np.full((48, 64, 3), 30 * k, np.uint8))
-    with pytest.raises(ValueError, match=r"expected \(48, 64, 3\) uint8"):
-        w.write(np.zeros((40, 64, 3), np.uint8))
+    for bad in (np.zeros((40, 64, 3), np.uint8), np.zeros((48, 64, 4), np.uint8), np.zeros(5, np.uint8)):
+        with pytest.raises(ValueError, match=r"expected \(48, 64, 3\) uint8"):
+            w.write(bad)
     w.close()
     cap = cv2.VideoCapture(str(path))
     assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 7 and cap.get(cv2.CAP_PROP_FPS) == pytest.approx(10.0)
@@ -125,12 +129,24 @@ def test_mission_video_frames_follow_sim_time(env, tmp_path):
     lapse = TimeLapse(env.model, env.data, VideoConfig(path=str(tmp_path / "v.mp4"), every_s=0.1, fps=10.0,
                                                        render=TINY), caption_fn=lambda info, stage: [f"{stage}"])
     env.reset(seed=0)
-    for _ in range(25):  # 0.5 s at 50 Hz: frames at t = 0.02, 0.12, ..., 0.42
+    for _ in range(25):  # 0.5 s at 50 Hz: frames at the first step, t = 0.02, then on the grid 0.1, ..., 0.5
         _, _, _, _, info = env.step(np.array([0.3, 0.0, 0.0]))
         lapse(info, "explore")
     lapse.close()
-    assert lapse.video.frames == 5
-    assert int(cv2.VideoCapture(str(tmp_path / "v.mp4")).get(cv2.CAP_PROP_FRAME_COUNT)) == 5
+    assert lapse.video.frames == 6
+    assert int(cv2.VideoCapture(str(tmp_path / "v.mp4")).get(cv2.CAP_PROP_FRAME_COUNT)) == 6
+    # every_s not a multiple of the 0.02 s step: frames stay on its grid (t = 0.02 .. 1.0: 34 grid slots),
+    # where "last frame + every_s" would take one every 0.04 s (25)
+    lapse = TimeLapse(env.model, env.data, VideoConfig(path=str(tmp_path / "w.mp4"), every_s=0.03, fps=10.0,
+                                                       render=TINY))
+    times = []
+    for k in range(1, 51):
+        before = lapse.video.frames
+        lapse({"sim_time": 0.02 * k})
+        if lapse.video.frames > before:
+            times.append(0.02 * k)
+    lapse.close()
+    assert len(times) == 34 and max(np.diff(times)) <= 0.04 + 1e-9
 
 
 def test_mission_video_needs_a_mujoco_base(tmp_path):
@@ -145,8 +161,8 @@ def test_mission_video_needs_a_mujoco_base(tmp_path):
 def test_explore_cli_video_every_needs_video(tmp_path, capsys):
     from eval.explore import main
     with pytest.raises(SystemExit):
-        main(["--roi", "A", "--seed", "0", "--out", str(tmp_path), "--video-every", "1.0"])
-    assert "--video-every 1.0 needs --video" in capsys.readouterr().err
+        main(["--roi", "A", "--seed", "0", "--out", str(tmp_path), "--video-every", "0.5"])
+    assert "--video-every 0.5 needs --video" in capsys.readouterr().err
 
 
 def test_render_config_is_frozen():
@@ -176,6 +192,13 @@ def test_map_picture_puts_cells_and_robot_where_they_are():
     rows, cols = np.nonzero(dark & ~(img.sum(axis=2) < 60))
     # tail at row 40 - 2 * 5 = 30, tip 1 m north at row 10 (plus the 2 px stroke)
     assert abs(cols.mean() - 50) < 3 and 8 <= rows.min() <= 11 and 29 <= rows.max() <= 32
+    # a crop (x in [0, 2], y in [0, 1]) with a target at (1.0, 0.5): the dot sits at its cell, north up
+    crop = map_picture(cost, (-1.0, -1.0), 0.1, (0.0, 2.0, 0.0, 1.0), targets=[(1.0, 0.5)], px_per_cell=2)
+    assert crop.shape == (20, 40, 3)
+    target = np.all(crop == (240, 170, 0), axis=2)
+    rows, cols = np.nonzero(target)
+    assert abs(rows.mean() - 10) <= 1.5 and abs(cols.mean() - 20) <= 1.5
+    np.testing.assert_array_equal(crop[2, 38], (120, 10, 10))  # the dear north-east corner is in the crop
     with pytest.raises(ValueError, match="do not overlap"):
         map_picture(cost, (-1.0, -1.0), 0.1, (5.0, 6.0, 5.0, 6.0))
     with pytest.raises(ValueError, match="2-D uint8"):
@@ -187,6 +210,8 @@ def test_explore_env_renders_its_map():
     from scout_env.envs.kinematic import KinematicScoutTestDouble
     base = KinematicScoutTestDouble(generate_terrain(2, TerrainConfig(size=30.0)))
     env = ScoutExploreEnv(ExploreConfig(roi="A"), base_env=base, render_mode="rgb_array")
+    with pytest.raises(RuntimeError, match="before reset"):
+        env.render()
     env.reset(seed=2)
     img = env.render()
     assert img.ndim == 3 and img.shape[0] == img.shape[1] and 700 <= img.shape[0] <= 800

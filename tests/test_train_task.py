@@ -82,6 +82,9 @@ def test_command_forward_arc_share():
         dataclasses.replace(E, forward_command_prob=0.8)  # 0.15 + 0.15 + 0.8 > 1
     with pytest.raises(ValueError, match="forward_vx_max=0"):
         dataclasses.replace(E, forward_vx_max=0.0)
+    with pytest.raises(ValueError, match="forward_vx_max=2.0: must be <= 0.8 m/s"):
+        dataclasses.replace(E, forward_vx_max=2.0)  # beyond what ScoutLocomotion-v0 accepts
+    assert dataclasses.replace(E, zero_command_prob=0.34, turn_in_place_prob=0.56, forward_command_prob=0.1)
 
 def test_air_time_first_contact_after_swing():
     dt = 0.02
@@ -224,7 +227,7 @@ def test_env_override_and_stored_config_defaults():
     assert c.env.forward_command_prob == 0.5 and c.env.turn_in_place_prob == 0.0  # after the recipe
     # a checkpoint written before a field existed compares equal to the same recipe with that field at its default
     c2 = make_config(parse_args(["--out", "unused", "--recipe", "2"])).to_dict()
-    old = {**c2, "env": {k: v for k, v in c2["env"].items() if k != "forward_command_prob"}}
+    old = {**c2, "env": {k: v for k, v in c2["env"].items() if k not in ("forward_command_prob", "forward_vx_max")}}
     assert _with_defaults(old, TrainConfig().to_dict()) == c2
     assert _with_defaults(old, TrainConfig().to_dict()) != c.to_dict()
 
@@ -232,16 +235,10 @@ def test_env_override_and_stored_config_defaults():
 @pytest.mark.parametrize("flag, bad, message", [("--env", "n_substeps=3", "not a float field of EnvConfig"),
                                                 ("--env", "forward_command_prob=2", "forward_command_prob=2.0")])
 def test_env_override_rejects_bad_input(flag, bad, message, capsys):
-    from train.locomotion import make_config, parse_args
-    try:
-        make_config(parse_args(["--out", "unused", flag, bad]))
-    except ValueError as e:  # the config's own range check
-        assert message in str(e)
-        return
-    except SystemExit:
-        assert message in capsys.readouterr().err
-        return
-    pytest.fail(f"{flag} {bad} accepted")
+    from train.locomotion import parse_args
+    with pytest.raises(SystemExit):  # a usage error, the config's own range check included
+        parse_args(["--out", "unused", flag, bad])
+    assert message in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("bad, message", [("energy", "expected NAME=VALUE"), ("energi=-1", "not a float field of RewardConfig"),

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields
 
+from scout_env.locomotion import spec
 from scout_env.validation import check_numbers
 from train.terrain_tiles import CurriculumTerrainConfig
 
@@ -49,8 +50,12 @@ class EnvConfig:
         shares = ("zero_command_prob", "turn_in_place_prob", "forward_command_prob")
         check_numbers(self, unit_interval=shares, positive=("forward_vx_max",))
         total = sum(getattr(self, name) for name in shares)
-        if total > 1.0:
+        if total > 1.0 + 1e-9:  # 0.34 + 0.56 + 0.1 is 1.0000000000000002 in floats
             raise ValueError(f"EnvConfig {' + '.join(shares)} = {total!r}: must be <= 1")
+        vx_high = float(spec.COMMAND_HIGH[0])
+        if self.forward_vx_max > vx_high + 1e-6:
+            raise ValueError(f"EnvConfig.forward_vx_max={self.forward_vx_max!r}: must be <= {vx_high:g} m/s, the "
+                             "command box's vx limit (ScoutLocomotion-v0 refuses faster commands)")
 
 
 @dataclass(frozen=True)

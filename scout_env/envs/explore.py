@@ -216,14 +216,17 @@ class ScoutExploreEnv(gym.Env):
 
     # --- pictures --------------------------------------------------------------------------
     RENDER_MARGIN_M = 3.0  # drawn around the RoI: the approach and frontier targets just outside it
-    RENDER_SIDE_PX = 780   # about this many pixels across, whatever the RoI
+    RENDER_SIDE_PX = 780   # at most this many pixels across (whole pixels per map cell: RoI-A 780, B 720, C 460)
 
     def render(self):
-        """(H, W, 3) uint8 top-down map of the RoI (render_mode "rgb_array"), else None."""
+        """(H, W, 3) uint8 top-down map of the RoI (render_mode "rgb_array"), else None. The robot is drawn at
+        the pose the map is registered with (`info["pose_estimate"]`: ground truth unless pose noise is on)."""
         if self.render_mode is None:
             return None
-        from scout_env.envs.render import map_picture
         gm = self.global_map
+        if gm is None:
+            raise RuntimeError("ScoutExploreEnv.render() before reset(): there is no map yet")
+        from scout_env.envs.render import map_picture
         xmin, xmax, ymin, ymax = self.roi.bounds
         m = self.RENDER_MARGIN_M
         cells = (xmax - xmin + 2 * m) / gm.resolution
@@ -232,6 +235,10 @@ class ScoutExploreEnv(gym.Env):
         return map_picture(self.costmap(), gm.origin, gm.resolution, (xmin - m, xmax + m, ymin - m, ymax + m),
                            pose=self.pose(), targets=self.targets, roi_bounds=self.roi.bounds, path=path,
                            px_per_cell=max(1, int(self.RENDER_SIDE_PX // cells)))
+
+    def close(self):
+        self.base.close()  # the chase camera of a base env made with render_mode="rgb_array"
+        super().close()
 
     # --- shared state ----------------------------------------------------------------------
     @property

@@ -110,8 +110,8 @@ class VideoWriter:
 
     def write(self, frame: np.ndarray) -> None:
         import cv2
-        h, w = frame.shape[:2]
-        if (w, h) != self.size or frame.dtype != np.uint8 or frame.ndim != 3:
+        frame = np.asarray(frame)
+        if frame.shape != (self.size[1], self.size[0], 3) or frame.dtype != np.uint8:
             raise ValueError(f"frame {frame.shape} {frame.dtype}: expected ({self.size[1]}, {self.size[0]}, 3) uint8")
         self._writer.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
         self.frames += 1
@@ -146,7 +146,11 @@ class TimeLapse:
         self.config = config
         self.data = data
         self.camera = ChaseCamera(model, config.render)
-        self.video = VideoWriter(config.path, config.fps, (config.render.width, config.render.height))
+        try:
+            self.video = VideoWriter(config.path, config.fps, (config.render.width, config.render.height))
+        except Exception:
+            self.camera.close()
+            raise
         self.caption_fn = caption_fn
         self._next = -math.inf
 
@@ -154,33 +158,40 @@ class TimeLapse:
         t = float(info["sim_time"])
         if t + 1e-9 < self._next:
             return
-        self._next = t + self.config.every_s
+        # the next frame on the every_s grid (not t + every_s: that drifts by a control step per frame
+        # when every_s is not a multiple of it)
+        self._next = (math.floor(t / self.config.every_s + 1e-9) + 1) * self.config.every_s
         frame = self.camera.render(self.data)
         if self.caption_fn is not None:
             frame = caption(frame, self.caption_fn(info, stage))
         self.video.write(frame)
 
     def close(self) -> None:
-        self.video.close()
-        self.camera.close()
+        try:
+            self.video.close()
+        finally:
+            self.camera.close()
 
 
 def contact_sheet(video_path, out_path, n: int = 6, cols: int = 3) -> Path:
-    """`n` frames spread evenly over a video, tiled `cols` wide into one PNG (a look without a player)."""
+    """`n` frames spread evenly over a video, tiled `cols` wide into one image (format from `out_path`'s suffix)."""
     import cv2
     if not (isinstance(n, int) and n >= 1 and isinstance(cols, int) and cols >= 1):
         raise ValueError(f"contact_sheet n={n!r}, cols={cols!r}: need integers >= 1")
     cap = cv2.VideoCapture(str(video_path))
-    total = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
-    if not cap.isOpened() or total < 1:
-        raise ValueError(f"{video_path}: no frames to read")
     frames = []
-    for k in np.linspace(0, total - 1, min(n, total)).round().astype(int):
-        cap.set(cv2.CAP_PROP_POS_FRAMES, int(k))
-        ok, f = cap.read()
-        if ok:
-            frames.append(f)
-    cap.release()
+    try:
+        total = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+        if cap.isOpened() and total >= 1:
+            for k in np.linspace(0, total - 1, min(n, total)).round().astype(int):
+                cap.set(cv2.CAP_PROP_POS_FRAMES, int(k))
+                ok, f = cap.read()
+                if ok:
+                    frames.append(f)
+    finally:
+        cap.release()
+    if not frames:
+        raise ValueError(f"{video_path}: no frames to read")
     h, w = frames[0].shape[:2]
     rows = -(-len(frames) // cols)
     sheet = np.zeros((rows * h, min(cols, len(frames)) * w, 3), np.uint8)
@@ -198,9 +209,9 @@ def map_picture(cost_nav: np.ndarray, origin, resolution: float, bounds, pose=No
     """Top-down RGB picture of an 8-bit costmap (eq. 12) with the robot, its targets and path.
 
     cost_nav (rows = y, cols = x, origin = the (x, y) of cell [0, 0]'s corner): 0-252 coloured from light (free)
-    to dark red (dear), 255 (unknown) dark blue-grey. `bounds` (xmin, xmax, ymin, ymax) in m is the part drawn;
-    north (+y) is up. `pose` (x, y, yaw) is drawn as an arrow, `targets` (K, 2) as numbered dots, `roi_bounds`
-    as a square and `path` (P, 2) as a line.
+    to dark red (dear), 255 (unknown) dark blue-grey. `bounds` (xmin, xmax, ymin, ymax) in m is the part drawn
+    (clipped to the map); north (+y) is up. `pose` (x, y, yaw) is drawn as an arrow, `targets` (K, 2) as dots,
+    `roi_bounds` as a square and `path` (P, 2) as a line.
     """
     import cv2
     from scout_env.mapping.fusion import COST_MAX_VALID, COST_UNKNOWN
