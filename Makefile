@@ -29,6 +29,7 @@ bench: $(STAMP)
 	$(BIN)/python -m eval.bench_sensors
 	$(BIN)/python -m eval.bench_mapping
 	$(BIN)/python -m eval.bench_planning
+	$(BIN)/python -m eval.bench_render
 
 clean:
 	rm -rf $(VENV) runs
