@@ -30,6 +30,7 @@ bench: $(STAMP)
 	$(BIN)/python -m eval.bench_mapping
 	$(BIN)/python -m eval.bench_planning
 	$(BIN)/python -m eval.bench_render
+	$(BIN)/python -m eval.bench_terrain
 
 clean:
 	rm -rf $(VENV) runs

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
@@ -19,6 +18,7 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
 from eval.cli import number  # noqa: E402
+from eval.timing import best_of  # noqa: E402
 from scout_env.mapping import (ElevationConfig, ElevationMap, GlobalGridMap, ProprioSample,  # noqa: E402
                                TerrainMapper, geometric_traversability, geometric_traversability_numpy,
                                gravito_inertial_acceleration, measurement_variance, stability_margin,
@@ -26,21 +26,6 @@ from scout_env.mapping import (ElevationConfig, ElevationMap, GlobalGridMap, Pro
 from scout_env.mapping.elevation import fuse_batch_numpy  # noqa: E402
 
 cv2.setNumThreads(1)
-
-
-def best_of(fn, repeats, setup=None):
-    """Best wall time of fn(); setup() (untimed) runs before each call."""
-    if setup:
-        setup()
-    fn()  # warm-up (JIT, caches)
-    times = []
-    for _ in range(repeats):
-        if setup:
-            setup()
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def terrain_height(x, y):

@@ -17,6 +17,7 @@ from scipy.ndimage import gaussian_filter
 from skimage.graph import MCP_Geometric
 
 from eval.cli import number
+from eval.timing import wall_times
 from scout_env.exploration import ExplorationConfig, RegionOfInterest, find_candidates
 from scout_env.exploration.frontiers import cluster_frontiers, frontier_mask, subregion_mean_cost
 from scout_env.navigation import NavigationConfig, RegulatedPurePursuit, cost_to_go, rpp_command, rpp_command_numpy
@@ -47,13 +48,8 @@ def make_maps(seed=0):
 
 
 def timeit(fn, repeats):
-    fn()  # warm-up (numba compile / caches)
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
-    return float(np.median(ts))
+    """Median wall time (after one untimed warm-up call: numba compiles, caches)."""
+    return float(np.median(wall_times(fn, repeats)))
 
 
 def frontier_extraction(cost, obs, roi_mask, cfg):

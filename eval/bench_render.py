@@ -10,23 +10,13 @@ from __future__ import annotations
 
 import argparse
 import os
-import time
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported
 
 import numpy as np  # noqa: E402
 
 from eval.cli import number  # noqa: E402
-
-
-def _best(fn, repeats: int) -> float:
-    fn()  # warm-up: GL context, scene upload
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+from eval.timing import best_of  # noqa: E402
 
 
 def main(argv=None):
@@ -48,13 +38,13 @@ def main(argv=None):
                        ("640 x 480, shadows", RenderConfig(shadows=True)),
                        ("320 x 240, no shadows", RenderConfig(width=320, height=240))):
         cam = ChaseCamera(env.model, cfg)
-        rows.append((label, _best(lambda: cam.render(env.data), args.repeats)))
+        rows.append((label, best_of(lambda: cam.render(env.data), args.repeats)))
         cam.close()
     base = rows[0][1]
     rng = np.random.default_rng(0)
     cost = rng.integers(0, 253, size=(640, 640)).astype(np.uint8)
     cost[:, :200] = 255
-    t_map = _best(lambda: map_picture(cost, (-32.0, -32.0), 0.1, (-13.0, 13.0, -13.0, 13.0), pose=(0.0, 0.0, 0.3),
+    t_map = best_of(lambda: map_picture(cost, (-32.0, -32.0), 0.1, (-13.0, 13.0, -13.0, 13.0), pose=(0.0, 0.0, 0.3),
                                       targets=rng.uniform(-10, 10, (60, 2)), roi_bounds=(-10, 10, -10, 10),
                                       px_per_cell=3), args.repeats)
     print(f"chase-camera frame of the Go2 on the {h} x {h} lunar hfield (MUJOCO_GL={os.environ['MUJOCO_GL']}), "

@@ -13,19 +13,10 @@ import mujoco
 import numpy as np
 
 from eval.cli import number
+from eval.timing import best_of
 from scout_env.scene import build_model
 from scout_env.sensors import DepthSensor, DepthSensorConfig
 from scout_env.terrain import TerrainConfig, generate_terrain
-
-
-def best_of(fn, repeats=5):
-    fn()  # warm-up (JIT)
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def bench_rays(terrain, width, height):

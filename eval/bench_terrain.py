@@ -1,4 +1,4 @@
-"""Benchmark: python -m scout_env.terrain.bench [--size 64 --resolution 0.05 --repeats 3]
+"""Benchmark: python -m eval.bench_terrain [--size 64 --resolution 0.05 --repeats 3]
 
 Times generate_terrain and its stages on one core, and compares windowed crater / rock stamping with a
 full-grid baseline (every object evaluated on the whole DEM) on the same objects, in the same run.
@@ -6,23 +6,16 @@ full-grid baseline (every object evaluated on the whole DEM) on the same objects
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
 
-from .config import TerrainConfig
-from .dem import _origin, generate_terrain
-from .features import crater_profile, rock_layer, rock_profile, sample_craters, sample_rocks, stamp_craters
-from .undulation import undulation
-
-
-def _best(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+from eval.cli import number
+from eval.timing import best_of
+from scout_env.terrain.config import TerrainConfig
+from scout_env.terrain.dem import _origin, generate_terrain
+from scout_env.terrain.features import (crater_profile, rock_layer, rock_profile, sample_craters, sample_rocks,
+                                       stamp_craters)
+from scout_env.terrain.undulation import undulation
 
 
 def _full_grid_craters(heights, craters, origin, res, extent):
@@ -45,30 +38,32 @@ def _full_grid_rocks(shape, rocks, origin, res):
 
 
 def main(argv=None) -> None:
-    p = argparse.ArgumentParser(description=__doc__)
-    p.add_argument("--size", type=float, default=TerrainConfig.size)
-    p.add_argument("--resolution", type=float, default=TerrainConfig.resolution)
-    p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--baseline-objects", type=int, default=20,
+    p = argparse.ArgumentParser(prog="python -m eval.bench_terrain", description=__doc__.splitlines()[0])
+    p.add_argument("--size", type=number(float, 0.0, False, "m"), default=TerrainConfig.size)
+    p.add_argument("--resolution", type=number(float, 0.0, False, "m"), default=TerrainConfig.resolution)
+    p.add_argument("--repeats", type=number(int, 1, True, "repeats"), default=3)
+    p.add_argument("--baseline-objects", type=number(int, 1, True, "objects"), default=20,
                    help="objects of each kind stamped by the full-grid baseline (its time is per object)")
     a = p.parse_args(argv)
+    # no warm-up call: numpy only (nothing compiles), and the full-grid baseline is slow
     cfg = TerrainConfig(size=a.size, resolution=a.resolution)
     n, res = cfg.n, cfg.resolution
     origin = _origin(n, res)
     half = (n - 1) * res / 2
 
-    t_total = _best(lambda: generate_terrain(0, cfg), a.repeats)
+    t_total = best_of(lambda: generate_terrain(0, cfg), a.repeats, warmup=False)
     rng = np.random.default_rng(0)
-    t_und = _best(lambda: undulation(rng, n, res, cfg.undulation_hurst, cfg.undulation_min_wavelength,
-                                     cfg.undulation_max_wavelength, cfg.undulation_slope_p99_deg), a.repeats)
+    t_und = best_of(lambda: undulation(rng, n, res, cfg.undulation_hurst, cfg.undulation_min_wavelength,
+                                       cfg.undulation_max_wavelength, cfg.undulation_slope_p99_deg),
+                    a.repeats, warmup=False)
     craters, _ = sample_craters(np.random.default_rng(1), cfg, half)
     rocks, _ = sample_rocks(np.random.default_rng(2), cfg, half)
     h = np.zeros((n, n))
-    t_cw = _best(lambda: stamp_craters(h, craters, origin, res, cfg.crater_ejecta_extent), a.repeats)
-    t_rw = _best(lambda: rock_layer((n, n), rocks, origin, res), a.repeats)
+    t_cw = best_of(lambda: stamp_craters(h, craters, origin, res, cfg.crater_ejecta_extent), a.repeats, warmup=False)
+    t_rw = best_of(lambda: rock_layer((n, n), rocks, origin, res), a.repeats, warmup=False)
     k = a.baseline_objects
-    t_cf = _best(lambda: _full_grid_craters(h, craters[:k], origin, res, cfg.crater_ejecta_extent), 1)
-    t_rf = _best(lambda: _full_grid_rocks((n, n), rocks[:k], origin, res), 1)
+    t_cf = best_of(lambda: _full_grid_craters(h, craters[:k], origin, res, cfg.crater_ejecta_extent), 1, warmup=False)
+    t_rf = best_of(lambda: _full_grid_rocks((n, n), rocks[:k], origin, res), 1, warmup=False)
     # scale the baseline to all objects (its cost is the same for every object: the whole grid)
     t_cf_all = t_cf / min(k, len(craters)) * len(craters)
     t_rf_all = t_rf / min(k, len(rocks)) * len(rocks)
