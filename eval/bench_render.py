@@ -44,9 +44,9 @@ def main(argv=None):
     rng = np.random.default_rng(0)
     cost = rng.integers(0, 253, size=(640, 640)).astype(np.uint8)
     cost[:, :200] = 255
-    t_map = best_of(lambda: map_picture(cost, (-32.0, -32.0), 0.1, (-13.0, 13.0, -13.0, 13.0), pose=(0.0, 0.0, 0.3),
-                                      targets=rng.uniform(-10, 10, (60, 2)), roi_bounds=(-10, 10, -10, 10),
-                                      px_per_cell=3), args.repeats)
+    t_map = best_of(lambda: map_picture(cost, (-32.0, -32.0), 0.1, (-13.0, 13.0, -13.0, 13.0),
+                                        pose=(0.0, 0.0, 0.3), targets=rng.uniform(-10, 10, (60, 2)),
+                                        roi_bounds=(-10, 10, -10, 10), px_per_cell=3), args.repeats)
     print(f"chase-camera frame of the Go2 on the {h} x {h} lunar hfield (MUJOCO_GL={os.environ['MUJOCO_GL']}), "
           f"best of {args.repeats}")
     print(f"{'what':<34}{'s per frame':>12}{'vs default':>12}")
