@@ -44,8 +44,9 @@ class MissionConfig:
     # times the scout may be stood up at its last reached target when it is enclosed (decision
     # "unreachable"); each is counted in summary["rescues"] like a fall
     max_rescues: int = 3
-    # eq. 7's normaliser: "fixed" = ProprioConfig.margin_ref; "gait" = the policy's flat-ground margin for the
-    # commanded motion (the table beside the policy, `python -m eval.gait_margin`; scout_env.mapping.gait_margin)
+    # eq. 8's gamma_bar normaliser (margin of the eq. 7 GIA): "fixed" = ProprioConfig.margin_ref; "gait" = the
+    # policy's flat-ground margin for the commanded motion (the table beside the policy, `python -m
+    # eval.gait_margin`; scout_env.mapping.gait_margin)
     stability_reference: str = "fixed"
     # loose-regolith patches (low friction, invisible to geometry; scout_env.terrain.regolith) on the terrain,
     # seeded by `seed`; None = the paper's terrain

@@ -128,6 +128,17 @@ def test_nan_beyond_inpaint_radius_stays_nan():
     assert np.isfinite(big["traversability_geometric"]).all()
 
 
+def test_unknown_cell_between_known_ones_has_no_slope_without_inpainting():
+    # the interior pass differences the four neighbours only: the unknown centre must still come out NaN
+    h = np.zeros((7, 7))
+    h[3, 3] = np.nan
+    out = geometric_traversability(h, RES, config=TraversabilityConfig(max_inpaint_radius_m=0.0))
+    for key in ("slope", "traversability_geometric"):
+        assert np.isnan(out[key][3, 3])
+        assert np.isfinite(np.delete(out[key].ravel(), 3 * 7 + 3)).all()
+    assert np.isnan(out["normal"][3, 3]).all()
+
+
 @pytest.mark.parametrize("shape", [(1, 1), (2, 5), (3, 3), (7, 9), (40, 33)])
 @pytest.mark.parametrize("kernel", [1, 3, 5])
 def test_mean_filter_is_mean_over_cut_valid_window(shape, kernel):

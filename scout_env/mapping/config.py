@@ -116,7 +116,7 @@ class ProprioConfig:
     # gamma_bar = clip(margin / margin_ref, 0, 1). 0.14 m = half the shorter side of the Go2's
     # home-pose foot rectangle (0.387 m x 0.284 m), so standing still on flat ground gives ~1.
     margin_ref: float = 0.14
-    # None: eq. 7's margin over the fixed margin_ref. A GaitMarginReference (the policy's own flat-ground
+    # None: the margin of the eq. 7 GIA over the fixed margin_ref. A GaitMarginReference (the policy's own flat-ground
     # margin per commanded motion, scout_env.mapping.gait_margin): over the margin the same motion keeps on
     # flat ground, so gamma_bar reads the terrain, not the manoeuvre. Samples must then carry the command.
     gait_margin: GaitMarginReference | None = None

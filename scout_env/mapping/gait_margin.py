@@ -1,10 +1,10 @@
-"""The stability margin a policy keeps on flat ground, per commanded motion: eq. 7's gait reference.
+"""The stability margin a policy keeps on flat ground, per commanded motion: a gait reference for eq. 8's gamma_bar.
 
-Eq. 7 leaves the normalisation of the stability margin open. With one fixed `margin_ref`, the
-learned trot's own motion sets gamma_bar: on flat lunar ground the shipped policy keeps a median
-margin of 0.142 m standing, 0.124 m walking 0.3 m/s, 0.045 m at 0.6 m/s and 0.031 m turning in place
-at 1 rad/s (policies/go2_moon_gait_margin.json), so the map marks where the scout turned, not what it
-walked on.
+Eq. 8 leaves the normalisation of gamma_bar (the stability margin of the eq. 7 GIA) open. With one fixed
+`margin_ref`, the learned trot's own motion sets gamma_bar: on flat lunar ground the shipped policy
+keeps a median margin of 0.142 m standing, 0.124 m walking 0.3 m/s, 0.045 m at 0.6 m/s and 0.031 m
+turning in place at 1 rad/s (policies/go2_moon_gait_margin.json), so the map marks where the scout
+turned, not what it walked on.
 `GaitMarginReference` holds that flat-ground margin on a grid of commands (vx, |vy|, |wz|), measured
 by `python -m eval.gait_margin`, so gamma_bar = clip(margin / margin_ref(command), 0, 1) is 1 for
 the gait's nominal margin and falls where the terrain takes margin away.

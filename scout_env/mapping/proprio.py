@@ -524,7 +524,7 @@ class ProprioceptiveEstimator:
         self._mg_total = 0.0  # for cot_total with the mass/gravity in use
 
     def margin_reference(self, sample: ProprioSample) -> float:
-        """Eq. 7's normaliser for this sample: the fixed margin_ref, or the gait's flat-ground margin."""
+        """Eq. 8's gamma_bar normaliser for this sample: the fixed margin_ref, or the gait's flat-ground margin."""
         table = self.config.gait_margin
         if table is None:
             return self.config.margin_ref

@@ -349,7 +349,8 @@ def _gradient_nz(h, res, gx, gy, nz, store_gradient):
     for i in range(rows):
         border_row = i == 0 or i == rows - 1
         for j in range(cols):
-            if not (border_row or j == 0 or j == cols - 1 or math.isnan(nz[i, j])):
+            # an unknown cell with four known neighbours has a finite interior n_z: visit it too
+            if not (border_row or j == 0 or j == cols - 1 or math.isnan(nz[i, j]) or math.isnan(h[i, j])):
                 continue
             if math.isnan(h[i, j]):
                 nz[i, j] = np.nan

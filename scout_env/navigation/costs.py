@@ -10,9 +10,10 @@ Eq. (16) sums lambda_c C_nav over the cells of the path; the default weights eac
 cell by the fraction of a cell length walked through it (a Riemann sum of cost along the
 path), so a diagonal crossing of a costly region is not sqrt(2) cheaper than a straight
 one. Both agree on straight moves. The start cell is never charged. Lethal cells
-(C_nav >= lethal_cost) are never entered; cells within the footprint radius of a lethal
-cell are priced at least inflation_cost; unknown cells (255, or not observed) are entered
-at C_nav = unknown_cost, or never when unknown_cost is None.
+(C_nav >= lethal_cost) are never entered; cells within inflation_radius_m of a lethal
+cell are priced at least inflation_cost; each known cell takes the highest known cost within
+footprint_radius_m, capped at inflation_cost (the body's footprint, `padded_codes`); unknown cells
+(255, or not observed) are entered at C_nav = unknown_cost, or never when unknown_cost is None.
 """
 from __future__ import annotations
 
