@@ -51,7 +51,7 @@ def add_mission_arguments(ap: argparse.ArgumentParser, single: bool = True) -> N
     ap.add_argument("--renav-wz-max", type=turn_rate_cap, default=RENAV_WZ_MAX,
                     help=f"turn-rate cap of re-navigation [rad/s] or 'off' (default {RENAV_WZ_MAX})")
     ap.add_argument("--stability-ref", choices=STABILITY_REFERENCES, default="fixed",
-                    help="eq. 7 normaliser: fixed margin_ref, or the policy's flat-ground margin per command (gait)")
+                    help="eq. 8 gamma_bar normaliser: fixed margin_ref, or the policy's flat-ground margin per command (gait)")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,4 +1,4 @@
-"""Measure a policy's flat-ground stability margin per commanded motion (eq. 7's gait reference).
+"""Measure a policy's flat-ground stability margin per commanded motion (a gait reference for eq. 8's gamma_bar).
 
     python -m eval.gait_margin [--policy FILE] [--gravity moon] [--out FILE] [--seconds 8]
                                [--vx ...] [--vy ...] [--wz ...] [--quiet]

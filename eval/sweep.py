@@ -272,7 +272,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--renav-wz-max", type=turn_rate_cap, default=RENAV_WZ_MAX,
                     help=f"turn-rate cap of re-navigation [rad/s] or 'off' (default {RENAV_WZ_MAX})")
     ap.add_argument("--stability-ref", choices=STABILITY_REFERENCES, default="fixed",
-                    help="eq. 7 normaliser: fixed margin_ref, or the policy's flat-ground margin per command (gait)")
+                    help="eq. 8 gamma_bar normaliser: fixed margin_ref, or the policy's flat-ground margin per command (gait)")
     ap.add_argument("--pose-noise", type=number(float, 0.0, True, "m"), default=SweepConfig.pose_noise_std,
                     help="posenoise variant: pose noise std [m]")
     ap.add_argument("--pose-drift", type=number(float, 0.0, True, "m per m"), default=SweepConfig.pose_drift_per_m,
