@@ -57,6 +57,8 @@ HEADERS = {"coverage_pct": "Coverage (%)", "time_s": "Time (s)", "distance_m": "
            "targets": "Targets", "cot_explore": "CoT explore", "cot_renav": "CoT renav", "falls": "Falls",
            "rescues": "Rescues", "realtime_factor": "RT factor"}
 VARIANT_ORDER = ("paper", "geometric", "earth", "posenoise", "regolith", "regolith_geometric")
+FALL_SITE_FIELDS = ("t", "stage", "x", "y", "yaw", "command", "in_place_turn_share", "mean_abs_wz", "mean_vx",
+                    "slope_deg", "slope_body_max_deg")
 
 
 @dataclass(frozen=True)
@@ -165,6 +167,72 @@ def load_episodes(root) -> list[dict]:
     return rows
 
 
+# columns of episodes.csv / fall_sites.csv (this module's own output) read back as numbers
+_CSV_FLOAT_KEYS = METRICS + ("v_max", "pose_noise_std", "pose_drift_per_m")
+_SITE_FLOAT_KEYS = ("t", "x", "y", "yaw", "in_place_turn_share", "mean_abs_wz", "mean_vx", "slope_deg",
+                    "slope_body_max_deg")
+
+
+def _csv_value(text: str, numeric: bool):
+    """A csv cell as the summary held it: int, float, None (written empty) or the text."""
+    if not numeric:
+        return text
+    if text == "":
+        return None
+    try:
+        return int(text)
+    except ValueError:
+        return float(text)
+
+
+def load_episodes_csv(path) -> list[dict]:
+    """Rows of an earlier report's episodes.csv (e.g. eval/results/episodes.csv, whose run folders are on
+    another machine), so one report can pool seeds run in different sessions.
+
+    Fall sites come from the fall_sites.csv beside it when there is one (then every row has its list, empty
+    for an episode without a fall); without it the rows count as written before fall sites were recorded.
+    Such rows carry no trace: the coverage figure leaves them out, and their consistency checks are the
+    ones of the report that wrote the file (not stored there, so not repeated)."""
+    path = Path(path)
+    with path.open(newline="") as f:
+        reader = csv.DictReader(f)
+        missing = {"variant", "roi", "seed"} - set(reader.fieldnames or ())
+        if missing:
+            raise ValueError(f"{path}: not an episodes.csv of eval.report (no column {sorted(missing)})")
+        rows = []
+        for raw in reader:
+            row = {k: _csv_value(v, k in _CSV_FLOAT_KEYS) for k, v in raw.items()}
+            row["seed"] = int(raw["seed"])
+            row["from_csv"] = str(path)
+            rows.append(row)
+    sites_path = path.with_name("fall_sites.csv")
+    if sites_path.exists():
+        by_key = {(r["variant"], r["roi"], r["seed"]): r for r in rows}
+        for r in rows:
+            r["fall_sites"] = []
+        with sites_path.open(newline="") as f:
+            for raw in csv.DictReader(f):
+                key = (raw["variant"], raw["roi"], int(raw["seed"]))
+                if key not in by_key:
+                    raise ValueError(f"{sites_path}: a fall of {key} whose episode is not in {path.name}")
+                site = {k: _csv_value(raw[k], k in _SITE_FLOAT_KEYS) for k in FALL_SITE_FIELDS}
+                site["command"] = [float(c) for c in raw["command"].split()]  # written space-separated
+                by_key[key]["fall_sites"].append(site)
+    return rows
+
+
+def merge_episodes(rows, extra) -> list[dict]:
+    """rows plus extra; an episode (variant, RoI, seed) in both is an error, not silently one or the other."""
+    key = lambda r: (r["variant"], r["roi"], int(r["seed"]))
+    seen = {key(r): r for r in rows}
+    for r in extra:
+        if key(r) in seen:
+            raise ValueError(f"episode {key(r)} is both in {seen[key(r)].get('dir')} and in "
+                             f"{r.get('from_csv', r.get('dir'))}: remove one")
+        seen[key(r)] = r
+    return rows + list(extra)
+
+
 def load_failures(root) -> list[dict]:
     """Episode directories holding error.txt but no summary.json (failed and not yet re-run)."""
     out = []
@@ -237,6 +305,10 @@ def coverage_curves(rows, variant: str = "paper", dt: float = 1.0, skipped: list
         series = []
         for r in rows:
             if r["variant"] != variant or r["roi"] != roi:
+                continue
+            if "from_csv" in r:
+                if skipped is not None:
+                    skipped.append((r["dir"], f"from {r['from_csv']}: no trace here"))
                 continue
             try:
                 tr = load_trace(r["dir"])
@@ -480,10 +552,6 @@ def checks_md(rows) -> str:
     return "\n".join(lines)
 
 
-FALL_SITE_FIELDS = ("t", "stage", "x", "y", "yaw", "command", "in_place_turn_share", "mean_abs_wz", "mean_vx",
-                    "slope_deg", "slope_body_max_deg")
-
-
 def fall_site_rows(rows) -> list[dict]:
     """Every recorded fall (summary["fall_sites"]) with its episode's variant, RoI and seed."""
     out = []
@@ -536,14 +604,17 @@ def failures_md(failures) -> str:
 
 
 # ---------------------------------------------------------------- top level
-def write_report(root, failures=None, meta: dict | None = None, alpha: float = StatsConfig.alpha) -> dict[str, Path]:
+def write_report(root, failures=None, meta: dict | None = None, alpha: float = StatsConfig.alpha,
+                 include=()) -> dict[str, Path]:
     """results.md, results.csv, episodes.csv, fall_sites.csv, coverage_all.png, cot_bars.png (+ variants.png)
-    under root."""
+    under root; `include`: earlier episodes.csv files whose rows are pooled with root's episodes."""
     from eval import figures
     from eval.stats import paired_test
 
     root = Path(root)
     rows = load_episodes(root)
+    for path in include:
+        rows = merge_episodes(rows, load_episodes_csv(path))
     if failures is None:
         failures = load_failures(root)
     agg = aggregate(rows)
@@ -580,6 +651,9 @@ def write_report(root, failures=None, meta: dict | None = None, alpha: float = S
     md = ["# Evaluation results", ""]
     for k, v in (meta or {}).items():
         md.append(f"- {k}: {v}")
+    for path in include:
+        n = sum(r.get("from_csv") == str(Path(path)) for r in rows)
+        md.append(f"- pooled: {n} episode(s) from `{path}` (run elsewhere; no trace here, checks as reported there)")
     md += ["", f"{len(rows)} finished episode(s). Values are mean ± sample std over seeds (n per row); "
            "the paper's Table I is one trial per RoI.", "",
            results_table_md(agg) if agg else "No finished episodes.", "",
@@ -618,10 +692,19 @@ def main(argv=None) -> None:
     ap.add_argument("root", type=Path, help="sweep output directory (ROOT/<variant>/<roi>/seed<k>/)")
     ap.add_argument("--alpha", type=number(float, 0.0, False, "significance level", high=1.0, high_inclusive=False),
                     default=StatsConfig.alpha)
+    ap.add_argument("--include", type=Path, nargs="+", default=[], metavar="CSV",
+                    help="episodes.csv of earlier reports (e.g. eval/results/episodes.csv) to pool with ROOT's "
+                         "episodes; a fall_sites.csv beside each is read too")
     args = ap.parse_args(argv)
     if not args.root.is_dir():
         ap.error(f"root {str(args.root)!r} is not a directory")
-    paths = write_report(args.root, alpha=args.alpha)
+    for path in args.include:
+        if not path.is_file():
+            ap.error(f"--include {str(path)!r} is not a file")
+    try:
+        paths = write_report(args.root, alpha=args.alpha, include=args.include)
+    except ValueError as e:
+        ap.error(str(e))
     print(f"wrote {paths['md']}")
 
 

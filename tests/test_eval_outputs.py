@@ -187,3 +187,40 @@ def test_trail_figure_names_each_variants_share():
     fig = trail_figure({"on": walked, "off": away}, (-1.0, 11.0, -1.0, 3.0))
     texts = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     assert any("on: 100 %" in t for t in texts) and any("off: 0 %" in t for t in texts)
+
+
+def test_report_pools_an_earlier_episodes_csv(tmp_path):
+    from eval.report import load_episodes, load_episodes_csv, write_report
+
+    old, new = tmp_path / "old", tmp_path / "new"
+    for seed in (1, 2):
+        r = make_result(MissionConfig(roi="A", seed=seed))
+        if seed == 2:
+            r.summary["falls"] = 1
+            r.summary["fall_sites"] = [{"t": 12.5, "stage": "explore", "x": 0.25, "y": -1.0, "yaw": 0.5,
+                                        "command": [0.3, 0.0, -0.4], "in_place_turn_share": 0.0, "mean_abs_wz": 0.4,
+                                        "mean_vx": 0.3, "slope_deg": 21.0, "slope_body_max_deg": 25.5}]
+        write_outputs(r, old / "paper" / "A" / f"seed{seed}")
+    write_report(old)
+    earlier = load_episodes(old)
+    back = load_episodes_csv(old / "episodes.csv")  # round trip: numbers and fall sites as the summaries held them
+    assert len(back) == 2 and all(r["from_csv"] == str(old / "episodes.csv") for r in back)
+    by_seed = {r["seed"]: r for r in back}
+    for r in earlier:
+        assert by_seed[r["seed"]]["cot_explore"] == r["cot_explore"] and by_seed[r["seed"]]["falls"] == r["falls"]
+    assert by_seed[1]["fall_sites"] == [] and by_seed[2]["fall_sites"][0]["command"] == [0.3, 0.0, -0.4]
+    assert by_seed[2]["fall_sites"][0]["slope_body_max_deg"] == 25.5
+
+    write_outputs(make_result(MissionConfig(roi="A", seed=3)), new / "paper" / "A" / "seed3")
+    md = write_report(new, include=[old / "episodes.csv"])["md"].read_text()
+    assert "| paper | RoI-A | 3 |" in md  # seeds 1, 2 from the csv + seed 3 from the folder
+    assert "pooled: 2 episode(s)" in md and "2 episode(s) left out of coverage_all.png" in md
+    assert "| paper | A | 1 | 0 / 1 / 0 |" in md  # the csv's fall site counted by stage
+    assert (new / "episodes.csv").read_text().count("\npaper,A,") == 3
+
+    write_outputs(make_result(MissionConfig(roi="A", seed=2)), new / "paper" / "A" / "seed2")
+    with pytest.raises(ValueError, match=r"\('paper', 'A', 2\) is both in"):
+        write_report(new, include=[old / "episodes.csv"])
+    with pytest.raises(ValueError, match="not an episodes.csv"):
+        (tmp_path / "x.csv").write_text("a,b\n1,2\n")
+        load_episodes_csv(tmp_path / "x.csv")
