@@ -173,6 +173,9 @@ _SITE_FLOAT_KEYS = ("t", "x", "y", "yaw", "in_place_turn_share", "mean_abs_wz", 
                     "slope_body_max_deg")
 
 
+_NO_TRACE = "no trace here: pooled from"
+
+
 def _csv_value(text: str, numeric: bool):
     """A csv cell as the summary held it: int, float, None (written empty) or the text."""
     if not numeric:
@@ -308,7 +311,7 @@ def coverage_curves(rows, variant: str = "paper", dt: float = 1.0, skipped: list
                 continue
             if "from_csv" in r:
                 if skipped is not None:
-                    skipped.append((r["dir"], f"from {r['from_csv']}: no trace here"))
+                    skipped.append((r["dir"], f"{_NO_TRACE} {r['from_csv']}"))
                 continue
             try:
                 tr = load_trace(r["dir"])
@@ -668,7 +671,12 @@ def write_report(root, failures=None, meta: dict | None = None, alpha: float = S
            stats_md(rows, alpha), "", "## Failures", "", failures_md(failures), ""]
     if skipped:
         md += [f"{len(skipped)} episode(s) left out of coverage_all.png:", ""]
-        md += [f"- `{d}`: {why}" for d, why in skipped] + [""]
+        pooled = [r for r in rows if "from_csv" in r and r["variant"] == main_variant]
+        for path in include:  # one line per pooled file, not one per episode
+            n = sum(r["from_csv"] == str(Path(path)) for r in pooled)
+            if n:
+                md.append(f"- {n} pooled from `{path}` (no trace here)")
+        md += [f"- `{d}`: {why}" for d, why in skipped if not why.startswith(_NO_TRACE)] + [""]
     md += [
            "Figures: `coverage_all.png` (paper Fig. 4), `cot_bars.png` (paper Fig. 5)"
            + (", `variants.png` (ablations side by side)" if "variants" in paths else "")

@@ -215,6 +215,7 @@ def test_report_pools_an_earlier_episodes_csv(tmp_path):
     md = write_report(new, include=[old / "episodes.csv"])["md"].read_text()
     assert "| paper | RoI-A | 3 |" in md  # seeds 1, 2 from the csv + seed 3 from the folder
     assert "pooled: 2 episode(s)" in md and "2 episode(s) left out of coverage_all.png" in md
+    assert "- 2 pooled from" in md and "seed1`" not in md  # one line for the file, not one per episode
     assert "| paper | A | 1 | 0 / 1 / 0 |" in md  # the csv's fall site counted by stage
     assert (new / "episodes.csv").read_text().count("\npaper,A,") == 3
 
