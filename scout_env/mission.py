@@ -118,6 +118,16 @@ class MissionConfig:
         return GaitMarginReference.load(table_path_for(self.policy_path or POLICY_DIR / SHIPPED[self.gravity]))
 
 
+def renav_respawn_pose(route, reached, in_keepout, yaw: float) -> tuple[float, float, float]:
+    """Where re-navigation stands the scout up after a fall: the last waypoint of its route it reached in this
+    stage, so it walks on from there, else where the route begins; waypoints inside a fall keep-out are passed
+    over while another is left. (The exploration default, its last reached target, is the route's far end:
+    from there the scout walked back to the next waypoint and re-walked the route.)"""
+    xys = [route[i] for i in reversed(reached)] + [route[0]]
+    xy = next((p for p in xys if not in_keepout(p)), xys[0])
+    return float(xy[0]), float(xy[1]), yaw
+
+
 @dataclass
 class MissionResult:
     config: MissionConfig
@@ -330,18 +340,21 @@ def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, tim
         w = config.renav_wz_max
         renav_nav = {} if w is None else {"wz_max": w, "rotate_to_heading_wz": min(w, env.navigator.config.rotate_to_heading_wz),
                                           "recovery_rotate_wz": min(w, env.navigator.config.recovery_rotate_wz)}
+        reached: list[int] = []
         for k, goal in enumerate(route):
             # a known route: intermediate waypoints are passed through (no stop), the last one is a goal
             res = env.drive(goal, "renav", cost_source=config.renav_cost, time_limit_s=env.config.step_time_limit_s,
                             goal_tolerance=env.config.target_tolerance_m, pass_through=k < len(route) - 1,
                             nav_overrides=renav_nav)
+            if res.status == "reached":
+                reached.append(k)
             renav["reached"] += int(res.status == "reached")
             renav["status"][res.status] = renav["status"].get(res.status, 0) + 1
             if progress and res.status != "reached":
                 print(f"  renav goal {np.round(goal, 2).tolist()}: {res.status} ({res.reason})")
             if res.status == "fallen":
                 renav["falls"] += 1
-                env.respawn()
+                env.respawn(renav_respawn_pose(route, reached, env._in_fall_keepout, float(env.pose()[2])))
         renav["time"] = env._info["sim_time"] - t0
     sim_s = env._info["sim_time"]
     wall = time.perf_counter() - wall0

@@ -455,3 +455,35 @@ def test_exploration_stops_at_its_time_budget_not_a_step_later():
     s = res.summary
     assert s["stop_reason"] == "time_budget"
     assert budget - 1.0 <= s["time_s"] <= budget + 0.2  # the last step is cut at the budget (one control period)
+
+
+def test_renav_respawn_pose_is_the_last_route_waypoint_reached_outside_keepouts():
+    from scout_env.mission import renav_respawn_pose
+
+    route = [np.array([0.0, 0.0]), np.array([1.0, 0.0]), np.array([2.0, 0.0]), np.array([3.0, 0.0])]
+    never = lambda xy: False
+    assert renav_respawn_pose(route, [0, 1, 2], never, 0.5) == (2.0, 0.0, 0.5)
+    assert renav_respawn_pose(route, [], never, 0.5) == (0.0, 0.0, 0.5)  # none reached: where the route began
+    near_two = lambda xy: abs(xy[0] - 2.0) < 0.5
+    assert renav_respawn_pose(route, [0, 1, 2], near_two, 0.0)[:2] == (1.0, 0.0)  # not where it fell
+    everywhere = lambda xy: True
+    assert renav_respawn_pose(route, [1, 2], everywhere, 0.0)[:2] == (2.0, 0.0)  # none left: the last one
+
+
+def test_a_renav_fall_stands_the_scout_up_on_its_route_not_at_the_route_end():
+    cfg = MissionConfig(roi="A", seed=2, explore=ExploreConfig(roi_center=(0.0, 0.0)))
+    terrain = generate_terrain(2, TerrainConfig(size=30.0))
+    plain = run_mission(cfg, progress=False, base_env=KinematicScoutTestDouble(terrain)).summary
+    t_fall = plain["approach_time_s"] + plain["time_s"] + 25.0
+    res = run_mission(cfg, progress=False, base_env=_FallsAfter(terrain, fall_at_s=t_fall))
+    s, tr = res.summary, res.trace
+    assert s["falls"] == 1 and s["fall_sites"][0]["stage"] == "renav"
+    site = s["fall_sites"][0]
+    after = np.flatnonzero(tr["t"] > site["t"])[0]
+    respawn = np.array([tr["x"][after], tr["y"][after]])
+    route_end = res.targets[-1]
+    # exploration's last target (the old stand-up place) is the route's far end; the scout now stands up
+    # at the last waypoint it reached on the way (1 Hz trace: up to 0.6 m walked since)
+    d_fall = np.hypot(*(respawn - (site["x"], site["y"])))
+    assert d_fall < np.hypot(*(route_end - (site["x"], site["y"]))) and d_fall < 7.0, d_fall
+    assert s["renav_targets_reached"] > 0.8 * plain["renav_targets_reached"]
