@@ -224,16 +224,22 @@ def load_episodes_csv(path) -> list[dict]:
     return rows
 
 
-def merge_episodes(rows, extra) -> list[dict]:
-    """rows plus extra; an episode (variant, RoI, seed) in both is an error, not silently one or the other."""
+def merge_episodes(rows, extra, replace: bool = False) -> tuple[list[dict], list[tuple]]:
+    """rows plus extra, and the (variant, RoI, seed) keys in both. An episode in both is an error unless
+    `replace` (rows re-ran it, e.g. after a fix that changes only such episodes): then rows' version is kept."""
     key = lambda r: (r["variant"], r["roi"], int(r["seed"]))
     seen = {key(r): r for r in rows}
+    both, kept = [], []
     for r in extra:
         if key(r) in seen:
-            raise ValueError(f"episode {key(r)} is both in {seen[key(r)].get('dir')} and in "
-                             f"{r.get('from_csv', r.get('dir'))}: remove one")
+            if not replace:
+                raise ValueError(f"episode {key(r)} is both in {seen[key(r)].get('dir')} and in "
+                                 f"{r.get('from_csv', r.get('dir'))}: remove one, or pass --replace-included")
+            both.append(key(r))
+            continue
         seen[key(r)] = r
-    return rows + list(extra)
+        kept.append(r)
+    return rows + kept, both
 
 
 def load_failures(root) -> list[dict]:
@@ -608,16 +614,18 @@ def failures_md(failures) -> str:
 
 # ---------------------------------------------------------------- top level
 def write_report(root, failures=None, meta: dict | None = None, alpha: float = StatsConfig.alpha,
-                 include=()) -> dict[str, Path]:
+                 include=(), replace_included: bool = False) -> dict[str, Path]:
     """results.md, results.csv, episodes.csv, fall_sites.csv, coverage_all.png, cot_bars.png (+ variants.png)
-    under root; `include`: earlier episodes.csv files whose rows are pooled with root's episodes."""
+    under root; `include`: earlier episodes.csv files whose rows are pooled with root's episodes (an episode in
+    both is an error, or with `replace_included` root's re-run of it)."""
     from eval import figures
     from eval.stats import paired_test
 
     root = Path(root)
     rows = load_episodes(root)
+    replaced: dict[str, list] = {}
     for path in include:
-        rows = merge_episodes(rows, load_episodes_csv(path))
+        rows, replaced[str(path)] = merge_episodes(rows, load_episodes_csv(path), replace_included)
     if failures is None:
         failures = load_failures(root)
     agg = aggregate(rows)
@@ -657,6 +665,9 @@ def write_report(root, failures=None, meta: dict | None = None, alpha: float = S
     for path in include:
         n = sum(r.get("from_csv") == str(Path(path)) for r in rows)
         md.append(f"- pooled: {n} episode(s) from `{path}` (run elsewhere; no trace here, checks as reported there)")
+        if replaced.get(str(path)):
+            names = ", ".join(f"{v}/{r}/seed{k}" for v, r, k in sorted(replaced[str(path)]))
+            md.append(f"- {len(replaced[str(path)])} of that file's episode(s) replaced by this folder's re-runs: {names}")
     md += ["", f"{len(rows)} finished episode(s). Values are mean ± sample std over seeds (n per row); "
            "the paper's Table I is one trial per RoI.", "",
            results_table_md(agg) if agg else "No finished episodes.", "",
@@ -703,6 +714,8 @@ def main(argv=None) -> None:
     ap.add_argument("--include", type=Path, nargs="+", default=[], metavar="CSV",
                     help="episodes.csv of earlier reports (e.g. eval/results/episodes.csv) to pool with ROOT's "
                          "episodes; a fall_sites.csv beside each is read too")
+    ap.add_argument("--replace-included", action="store_true",
+                    help="an episode both in ROOT and in an --include file is ROOT's re-run (else an error)")
     args = ap.parse_args(argv)
     if not args.root.is_dir():
         ap.error(f"root {str(args.root)!r} is not a directory")
@@ -710,7 +723,7 @@ def main(argv=None) -> None:
         if not path.is_file():
             ap.error(f"--include {str(path)!r} is not a file")
     try:
-        paths = write_report(args.root, alpha=args.alpha, include=args.include)
+        paths = write_report(args.root, alpha=args.alpha, include=args.include, replace_included=args.replace_included)
     except ValueError as e:
         ap.error(str(e))
     print(f"wrote {paths['md']}")

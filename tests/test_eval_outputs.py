@@ -222,6 +222,9 @@ def test_report_pools_an_earlier_episodes_csv(tmp_path):
     write_outputs(make_result(MissionConfig(roi="A", seed=2)), new / "paper" / "A" / "seed2")
     with pytest.raises(ValueError, match=r"\('paper', 'A', 2\) is both in"):
         write_report(new, include=[old / "episodes.csv"])
+    md = write_report(new, include=[old / "episodes.csv"], replace_included=True)["md"].read_text()
+    assert "| paper | RoI-A | 3 |" in md and "1 of that file's episode(s) replaced by this folder's re-runs: paper/A/seed2" in md
+    assert "| paper | A | 0 | 0 / 0 / 0 |" in md  # seed 2's fall came with the replaced csv row, not the re-run
     with pytest.raises(ValueError, match="not an episodes.csv"):
         (tmp_path / "x.csv").write_text("a,b\n1,2\n")
         load_episodes_csv(tmp_path / "x.csv")
