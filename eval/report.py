@@ -171,9 +171,7 @@ def load_episodes(root) -> list[dict]:
 _CSV_FLOAT_KEYS = METRICS + ("v_max", "pose_noise_std", "pose_drift_per_m")
 _SITE_FLOAT_KEYS = ("t", "x", "y", "yaw", "in_place_turn_share", "mean_abs_wz", "mean_vx", "slope_deg",
                     "slope_body_max_deg")
-
-
-_NO_TRACE = "no trace here: pooled from"
+_NO_TRACE = "no trace here: pooled from"  # coverage_curves' reason for a pooled row, grouped in the report
 
 
 def _csv_value(text: str, numeric: bool):
@@ -226,13 +224,14 @@ def load_episodes_csv(path) -> list[dict]:
 
 def merge_episodes(rows, extra, replace: bool = False) -> tuple[list[dict], list[tuple]]:
     """rows plus extra, and the (variant, RoI, seed) keys in both. An episode in both is an error unless
-    `replace` (rows re-ran it, e.g. after a fix that changes only such episodes): then rows' version is kept."""
+    `replace` (rows re-ran it, e.g. after a fix that changes only such episodes): then rows' version is kept.
+    Between two included files a duplicate is always an error."""
     key = lambda r: (r["variant"], r["roi"], int(r["seed"]))
     seen = {key(r): r for r in rows}
     both, kept = [], []
     for r in extra:
         if key(r) in seen:
-            if not replace:
+            if not replace or "from_csv" in seen[key(r)]:  # two included files: never silently one of them
                 raise ValueError(f"episode {key(r)} is both in {seen[key(r)].get('dir')} and in "
                                  f"{r.get('from_csv', r.get('dir'))}: remove one, or pass --replace-included")
             both.append(key(r))
