@@ -24,26 +24,8 @@ STABILITY_REFERENCES = ("fixed", "gait")  # = scout_env.mission.STABILITY_REFERE
 RENAV_WZ_MAX = 0.6  # = MissionConfig.renav_wz_max (not imported here: this module loads no simulator)
 
 
-def add_mission_arguments(ap: argparse.ArgumentParser, single: bool = True) -> None:
-    """The MissionConfig options shared by eval.explore and eval.sweep."""
-    if single:
-        ap.add_argument("--roi", required=True, choices=ROIS, help="A 20x20 m, B 30x30 m, C 40x40 m")
-        ap.add_argument("--seed", required=True, type=number(int, 0, True, "terrain seed"),
-                        help="terrain seed (the DEM, its craters and rocks; 0 was used to tune the defaults)")
-        ap.add_argument("--renav-cost", default="combined", choices=RENAV_COSTS,
-                        help="costmap for re-navigation: combined (paper) or geometric (ablation)")
-        ap.add_argument("--pose-noise", type=number(float, 0.0, True, "m, pose noise std"), default=0.0,
-                        help="white noise std [m] on the pose used for map registration")
-        ap.add_argument("--pose-drift", type=number(float, 0.0, True, "m per m travelled"), default=0.0,
-                        help="registration drift [m per m travelled]")
-        ap.add_argument("--no-renav", action="store_true", help="skip the re-navigation stage")
-        ap.add_argument("--regolith", action="store_true",
-                        help="add loose-regolith patches (low friction, invisible to geometry) to the terrain")
-        ap.add_argument("--regolith-friction", type=number(float, 0.0, False, "Coulomb mu"), default=None,
-                        help="with --regolith: patch friction (default RegolithConfig.friction, 0.2)")
-    ap.add_argument("--gravity", default="moon", choices=GRAVITIES,
-                    help="scene gravity; the shipped policy of that gravity drives unless --policy")
-    ap.add_argument("--policy", type=existing_file, default=None, help="policy file (default: shipped one)")
+def add_protocol_arguments(ap: argparse.ArgumentParser) -> None:
+    """The mission-protocol options that eval.explore and eval.sweep share word for word."""
     ap.add_argument("--v-max", type=number(float, 0.0, False, "m/s"), default=0.6,
                     help="cap of the navigation commands [m/s]")
     ap.add_argument("--budget", type=number(float, 0.0, False, "s"), default=1200.0,
@@ -51,13 +33,36 @@ def add_mission_arguments(ap: argparse.ArgumentParser, single: bool = True) -> N
     ap.add_argument("--renav-wz-max", type=turn_rate_cap, default=RENAV_WZ_MAX,
                     help=f"turn-rate cap of re-navigation [rad/s] or 'off' (default {RENAV_WZ_MAX})")
     ap.add_argument("--stability-ref", choices=STABILITY_REFERENCES, default="fixed",
-                    help="eq. 8 gamma_bar normaliser: fixed margin_ref, or the policy's flat-ground margin per command (gait)")
+                    help="eq. 8 gamma_bar normaliser: fixed margin_ref, or the policy's flat-ground margin per "
+                         "command (gait)")
+
+
+def add_mission_arguments(ap: argparse.ArgumentParser) -> None:
+    """The MissionConfig options of one episode (eval.sweep takes its own RoIs, seeds and variants)."""
+    ap.add_argument("--roi", required=True, choices=ROIS, help="A 20x20 m, B 30x30 m, C 40x40 m")
+    ap.add_argument("--seed", required=True, type=number(int, 0, True, "terrain seed"),
+                    help="terrain seed (the DEM, its craters and rocks; 0 was used to tune the defaults)")
+    ap.add_argument("--renav-cost", default="combined", choices=RENAV_COSTS,
+                    help="costmap for re-navigation: combined (paper) or geometric (ablation)")
+    ap.add_argument("--pose-noise", type=number(float, 0.0, True, "m, pose noise std"), default=0.0,
+                    help="white noise std [m] on the pose used for map registration")
+    ap.add_argument("--pose-drift", type=number(float, 0.0, True, "m per m travelled"), default=0.0,
+                    help="registration drift [m per m travelled]")
+    ap.add_argument("--no-renav", action="store_true", help="skip the re-navigation stage")
+    ap.add_argument("--regolith", action="store_true",
+                    help="add loose-regolith patches (low friction, invisible to geometry) to the terrain")
+    ap.add_argument("--regolith-friction", type=number(float, 0.0, False, "Coulomb mu"), default=None,
+                    help="with --regolith: patch friction (default RegolithConfig.friction, 0.2)")
+    ap.add_argument("--gravity", default="moon", choices=GRAVITIES,
+                    help="scene gravity; the shipped policy of that gravity drives unless --policy")
+    ap.add_argument("--policy", type=existing_file, default=None, help="policy file (default: shipped one)")
+    add_protocol_arguments(ap)
 
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m eval.explore", description=__doc__.splitlines()[0],
                                  formatter_class=DefaultsFormatter)
-    add_mission_arguments(ap, single=True)
+    add_mission_arguments(ap)
     ap.add_argument("--out", required=True, type=Path, help="output directory")
     ap.add_argument("--runner", default=DEFAULT_RUNNER, help=argparse.SUPPRESS)  # tests inject a fake mission
     ap.add_argument("--video", action="store_true", help="also write OUT/video.mp4, a chase-camera time-lapse")

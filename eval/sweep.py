@@ -24,8 +24,8 @@ from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 
-from eval.cli import DefaultsFormatter, existing_file, number, policy_gravity_error, turn_rate_cap
-from eval.explore import DEFAULT_RUNNER, GRAVITIES, RENAV_WZ_MAX, ROIS, STABILITY_REFERENCES, load_runner
+from eval.cli import DefaultsFormatter, existing_file, number, policy_gravity_error
+from eval.explore import DEFAULT_RUNNER, GRAVITIES, ROIS, add_protocol_arguments, load_runner
 
 
 @dataclass(frozen=True)
@@ -265,14 +265,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--gravity", default="moon", choices=GRAVITIES, help="gravity of the non-earth variants")
     ap.add_argument("--policy", type=existing_file, default=None, help="policy of the non-earth variants")
     ap.add_argument("--earth-policy", type=existing_file, default=None, help="policy of the earth variant")
-    ap.add_argument("--v-max", type=number(float, 0.0, False, "m/s"), default=0.6,
-                    help="cap of the navigation commands [m/s]")
-    ap.add_argument("--budget", type=number(float, 0.0, False, "s"), default=1200.0,
-                    help="exploration time budget [s] (paper III-C: 1200)")
-    ap.add_argument("--renav-wz-max", type=turn_rate_cap, default=RENAV_WZ_MAX,
-                    help=f"turn-rate cap of re-navigation [rad/s] or 'off' (default {RENAV_WZ_MAX})")
-    ap.add_argument("--stability-ref", choices=STABILITY_REFERENCES, default="fixed",
-                    help="eq. 8 gamma_bar normaliser: fixed margin_ref, or the policy's flat-ground margin per command (gait)")
+    add_protocol_arguments(ap)
     ap.add_argument("--pose-noise", type=number(float, 0.0, True, "m"), default=SweepConfig.pose_noise_std,
                     help="posenoise variant: pose noise std [m]")
     ap.add_argument("--pose-drift", type=number(float, 0.0, True, "m per m"), default=SweepConfig.pose_drift_per_m,
