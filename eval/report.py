@@ -6,6 +6,7 @@ can be rebuilt at any time:  `python -m eval.report ROOT`
 from __future__ import annotations
 
 import argparse
+import collections
 import csv
 import json
 import math
@@ -666,7 +667,8 @@ def write_report(root, failures=None, meta: dict | None = None, alpha: float = S
         md.append(f"- pooled: {n} episode(s) from `{path}` (run elsewhere; no trace here, checks as reported there)")
         if replaced.get(str(path)):
             names = ", ".join(f"{v}/{r}/seed{k}" for v, r, k in sorted(replaced[str(path)]))
-            md.append(f"- {len(replaced[str(path)])} of that file's episode(s) replaced by this folder's re-runs: {names}")
+            md.append(f"- {len(replaced[str(path)])} of that file's episode(s) replaced by this folder's re-runs: "
+                      f"{names}")
     md += ["", f"{len(rows)} finished episode(s). Values are mean ± sample std over seeds (n per row); "
            "the paper's Table I is one trial per RoI.", "",
            results_table_md(agg) if agg else "No finished episodes.", "",
@@ -681,11 +683,8 @@ def write_report(root, failures=None, meta: dict | None = None, alpha: float = S
            stats_md(rows, alpha), "", "## Failures", "", failures_md(failures), ""]
     if skipped:
         md += [f"{len(skipped)} episode(s) left out of coverage_all.png:", ""]
-        pooled = [r for r in rows if "from_csv" in r and r["variant"] == main_variant]
-        for path in include:  # one line per pooled file, not one per episode
-            n = sum(r["from_csv"] == str(Path(path)) for r in pooled)
-            if n:
-                md.append(f"- {n} pooled from `{path}` (no trace here)")
+        pooled = collections.Counter(why[len(_NO_TRACE) + 1:] for _, why in skipped if why.startswith(_NO_TRACE))
+        md += [f"- {n} pooled from `{path}` (no trace here)" for path, n in pooled.items()]  # one line per file
         md += [f"- `{d}`: {why}" for d, why in skipped if not why.startswith(_NO_TRACE)] + [""]
     md += [
            "Figures: `coverage_all.png` (paper Fig. 4), `cot_bars.png` (paper Fig. 5)"

@@ -348,7 +348,6 @@ def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, tim
                             nav_overrides=renav_nav)
             if res.status == "reached":
                 reached.append(k)
-            renav["reached"] += int(res.status == "reached")
             renav["status"][res.status] = renav["status"].get(res.status, 0) + 1
             if progress and res.status != "reached":
                 print(f"  renav goal {np.round(goal, 2).tolist()}: {res.status} ({res.reason})")
@@ -356,6 +355,7 @@ def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, tim
                 renav["falls"] += 1
                 env.respawn(renav_respawn_pose(route, reached, env._in_fall_keepout, float(env.pose()[2])))
         renav["time"] = env._info["sim_time"] - t0
+        renav["reached"] = len(reached)
     sim_s = env._info["sim_time"]
     wall = time.perf_counter() - wall0
     gm = env.global_map

@@ -223,7 +223,8 @@ def test_report_pools_an_earlier_episodes_csv(tmp_path):
     with pytest.raises(ValueError, match=r"\('paper', 'A', 2\) is both in"):
         write_report(new, include=[old / "episodes.csv"])
     md = write_report(new, include=[old / "episodes.csv"], replace_included=True)["md"].read_text()
-    assert "| paper | RoI-A | 3 |" in md and "1 of that file's episode(s) replaced by this folder's re-runs: paper/A/seed2" in md
+    assert "| paper | RoI-A | 3 |" in md
+    assert "1 of that file's episode(s) replaced by this folder's re-runs: paper/A/seed2" in md
     assert "| paper | A | 0 | 0 / 0 / 0 |" in md  # seed 2's fall came with the replaced csv row, not the re-run
     with pytest.raises(ValueError, match="is both in"):  # the same file twice: no re-run decides which
         write_report(new, include=[old / "episodes.csv", old / "episodes.csv"], replace_included=True)
