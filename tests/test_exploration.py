@@ -63,6 +63,18 @@ def test_small_clusters_dropped_and_counted():
     assert (labels[20, 20:23] == 0).all() and (labels[2, 2:12] > 0).all()
 
 
+def test_cluster_sizes_match_scipy_label_on_random_mask():
+    from scipy import ndimage
+    m = np.random.default_rng(3).random((80, 90)) < 0.3
+    labels, sizes, dropped = cluster_frontiers(m, 4)
+    ref, n = ndimage.label(m, structure=np.ones((3, 3)))
+    ref_sizes = np.bincount(ref.ravel())[1:]
+    assert sorted(sizes[sizes > 0].tolist()) == sorted(ref_sizes[ref_sizes >= 4].tolist())
+    assert dropped == int(ref_sizes[ref_sizes < 4].sum())
+    assert np.array_equal(labels > 0, np.isin(ref, 1 + np.flatnonzero(ref_sizes >= 4)))
+    assert np.array_equal(np.bincount(labels[labels > 0], minlength=len(sizes))[1:], sizes[1:])
+
+
 def test_info_gain_fully_unknown_disc_is_disc_area():
     unknown = np.ones((101, 101), bool)
     I = info_gain(unknown, np.array([[50, 50]]), 3.0, R)

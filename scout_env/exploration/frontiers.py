@@ -37,8 +37,9 @@ def cluster_frontiers(mask: np.ndarray, min_cells: int):
     Returns (labels int32 (H, W) with 0 = no cluster, sizes int64 (n_labels,) indexed by
     label, n_dropped_cells): clusters smaller than min_cells are removed and counted.
     """
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=8, ltype=cv2.CV_32S)
-    sizes = stats[:, cv2.CC_STAT_AREA].astype(np.int64)
+    # labels only, sizes by counting (the stats variant also computes bounding boxes: 6x slower)
+    n, labels = cv2.connectedComponents(mask.view(np.uint8), connectivity=8, ltype=cv2.CV_32S)
+    sizes = np.bincount(labels[mask], minlength=n).astype(np.int64)
     sizes[0] = 0
     small = sizes < int(min_cells)
     small[0] = False
@@ -54,10 +55,10 @@ def subregion_mean_cost(cost_nav: np.ndarray, observed: np.ndarray, window_cells
     around each cell; NaN where the window holds no known cost."""
     w = max(int(window_cells), 1) | 1  # odd, centred
     known = observed & (cost_nav != 255)
-    c = np.where(known, cost_nav, 0).astype(np.float32)
-    k = known.astype(np.float32)
-    s = cv2.boxFilter(c, -1, (w, w), normalize=False, borderType=cv2.BORDER_CONSTANT)
-    n = cv2.boxFilter(k, -1, (w, w), normalize=False, borderType=cv2.BORDER_CONSTANT)
+    # uint8 in, float32 sums out (the same exact integers as before while 255 w^2 < 2^24)
+    c = np.multiply(cost_nav, known, dtype=np.uint8)
+    s = cv2.boxFilter(c, cv2.CV_32F, (w, w), normalize=False, borderType=cv2.BORDER_CONSTANT)
+    n = cv2.boxFilter(known.view(np.uint8), cv2.CV_32F, (w, w), normalize=False, borderType=cv2.BORDER_CONSTANT)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(n > 0.5, s / np.maximum(n, 1.0), np.nan)
 

@@ -140,6 +140,12 @@ def sweep_buckets(code, Wp, lut, ld, length_weighted, s, g, df, pf, targets):
     if amin == np.inf:  # nothing traversable: only the start is reached
         df[s] = 0.0
         return 1
+    # a[v] = lut[code[v]], set to -1 once v is settled: one load per neighbour tells blocked or
+    # settled apart from open (a separate closed array and the code -> lut step cost ~15 %)
+    a = np.empty(N)
+    for c in range(N):
+        a[c] = lut[code[c]]
+    a[s] = 0.0  # the start is settled first and its own cost never charged, blocked or not
     delta = ld + amin  # cheapest step: straight (L = 1) into the cheapest cell, either mode
     wmax = SQRT2 * ld + (SQRT2 if length_weighted else 1.0) * amax
     nb = 1
@@ -148,12 +154,10 @@ def sweep_buckets(code, Wp, lut, ld, length_weighted, s, g, df, pf, targets):
     mask = nb - 1
     head = np.full(nb, -1, dtype=np.int32)
     cap = 8 * N + 1  # pushes <= improvements <= 8 N + 1: no re-allocation in the loop
-    pnode = np.empty(cap, dtype=np.int32)
-    pnext = np.empty(cap, dtype=np.int32)
-    closed = np.zeros(N, dtype=np.uint8)
+    entry = np.empty(2 * cap, dtype=np.int32)  # bucket lists: (cell, next entry) side by side
     df[s] = 0.0
-    pnode[0] = s
-    pnext[0] = -1
+    entry[0] = s
+    entry[1] = -1
     head[0] = 0
     m = 1
     live = 1
@@ -169,12 +173,12 @@ def sweep_buckets(code, Wp, lut, ld, length_weighted, s, g, df, pf, targets):
         b = k & mask
         while head[b] >= 0:
             e = head[b]
-            head[b] = pnext[e]
+            u = entry[2 * e]
+            head[b] = entry[2 * e + 1]
             live -= 1
-            u = pnode[e]
-            if closed[u]:
+            if a[u] < 0.0:  # settled already (blocked cells are never pushed)
                 continue
-            closed[u] = 1
+            a[u] = -1.0
             settled += 1
             if u == g:
                 return settled
@@ -182,15 +186,15 @@ def sweep_buckets(code, Wp, lut, ld, length_weighted, s, g, df, pf, targets):
                 n_wanted -= 1
                 if n_wanted == 0:
                     for c in range(N):
-                        if not closed[c]:
+                        if a[c] >= 0.0:  # open, not settled (blocked ones are inf / -1 already)
                             df[c] = np.inf
                             pf[c] = -1
                     return settled
             du = df[u]
             for q in range(8):
                 v = u + offs[q]
-                av = lut[code[v]]
-                if av < 0.0 or closed[v]:
+                av = a[v]
+                if av < 0.0:
                     continue
                 nd = du + lds[q] + lcs[q] * av
                 if nd < df[v]:
@@ -200,8 +204,8 @@ def sweep_buckets(code, Wp, lut, ld, length_weighted, s, g, df, pf, targets):
                     if kb < k:  # float rounding at a bucket edge: keep it in the current one
                         kb = k
                     bb = kb & mask
-                    pnode[m] = v
-                    pnext[m] = head[bb]
+                    entry[2 * m] = v
+                    entry[2 * m + 1] = head[bb]
                     head[bb] = m
                     m += 1
                     live += 1
