@@ -324,7 +324,7 @@ def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, tim
             break
     if bar is not None:
         bar.close()
-    explore_end_t = env._info["sim_time"]
+    explore_end_t = env.sim_time
     coverage = env.coverage_pct()
     stop_reason = info["stop_reason"] or ("fall" if env.falls else "")
     targets = np.array(env.targets, dtype=np.float64).reshape(-1, 2)
@@ -335,7 +335,7 @@ def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, tim
     if renav_ran:
         # the same target sequence, from where exploration began, on the accumulated map: the
         # targets the scout actually reached (not those abandoned, or cut short once mapped en route)
-        t0 = env._info["sim_time"]
+        t0 = env.sim_time
         route = np.vstack([env.explore_start_xy, targets[visited]])
         w = config.renav_wz_max
         renav_nav = {} if w is None else {"wz_max": w, "rotate_to_heading_wz": min(w, env.navigator.config.rotate_to_heading_wz),
@@ -353,10 +353,10 @@ def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, tim
                 print(f"  renav goal {np.round(goal, 2).tolist()}: {res.status} ({res.reason})")
             if res.status == "fallen":
                 renav["falls"] += 1
-                env.respawn(renav_respawn_pose(route, reached, env._in_fall_keepout, float(env.pose()[2])))
-        renav["time"] = env._info["sim_time"] - t0
+                env.respawn(renav_respawn_pose(route, reached, env.in_fall_keepout, float(env.pose()[2])))
+        renav["time"] = env.sim_time - t0
         renav["reached"] = len(reached)
-    sim_s = env._info["sim_time"]
+    sim_s = env.sim_time
     wall = time.perf_counter() - wall0
     gm = env.global_map
     e, s = STAGES["explore"], STAGES["renav"]

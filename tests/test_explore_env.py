@@ -321,6 +321,15 @@ def test_after_a_fall_the_scout_keeps_away_from_where_it_fell():
     assert d.min() > 0.9, d.min()  # keep-out 1 m; the planner's inflation keeps the path off its edge
 
 
+def test_fall_keepout_query_and_sim_time_are_public(terrain):
+    env = make(terrain)
+    _, info = env.reset(seed=0)
+    assert env.sim_time == info["sim_time"] and not env.in_fall_keepout((0.0, 0.0))
+    env.fall_keepouts.append((1.0, -2.0))
+    rad = env.config.fall_keepout_radius_m
+    assert env.in_fall_keepout((1.0 + 0.99 * rad, -2.0)) and not env.in_fall_keepout((1.0, -2.0 - 1.01 * rad))
+
+
 def test_an_approach_fall_is_counted_and_the_approach_retried():
     base = _FallsAfter(generate_terrain(2, TerrainConfig(size=30.0)), fall_at_s=2.0)
     res = run_mission(MissionConfig(roi="A", seed=2, explore=ExploreConfig(roi_center=(0.0, 0.0)), renavigate=False),

@@ -253,6 +253,11 @@ class ScoutExploreEnv(gym.Env):
         gm = self.global_map
         return 100.0 * self.explorer.coverage(gm.observed, gm.origin, gm.resolution)
 
+    @property
+    def sim_time(self) -> float:
+        """Simulated time [s] since reset (the locomotion env's clock)."""
+        return float(self._info["sim_time"])
+
     def pose(self):
         pos, rot = self._info["pose_estimate"]
         return np.array([pos[0], pos[1], np.arctan2(rot[1, 0], rot[0, 0])])
@@ -336,7 +341,8 @@ class ScoutExploreEnv(gym.Env):
         slope = gm["slope"][sl][seen]
         return float(np.nanmax(slope)) if np.isfinite(slope).any() else None
 
-    def _in_fall_keepout(self, xy) -> bool:
+    def in_fall_keepout(self, xy) -> bool:
+        """True if `xy` lies within fall_keepout_radius_m of a place where the scout fell."""
         rad = self.config.fall_keepout_radius_m
         return any(np.hypot(xy[0] - x, xy[1] - y) <= rad for x, y in self.fall_keepouts)
 
@@ -517,7 +523,7 @@ class ScoutExploreEnv(gym.Env):
         then where exploration began, then the start."""
         reached = [t for t, st in zip(self.targets, self.target_status) if st == "reached"]
         xys = reached[::-1] + ([self.explore_start_xy] if hasattr(self, "explore_start_xy") else [])
-        xys = [xy for xy in xys if not self._in_fall_keepout(xy)] or xys  # not where it fell (if any is left)
+        xys = [xy for xy in xys if not self.in_fall_keepout(xy)] or xys  # not where it fell (if any is left)
         xys = xys or [np.array(self.start_pose[:2])]
         yaw = float(self.pose()[2])
         return [(float(xy[0]), float(xy[1]), yaw) for xy in xys]
