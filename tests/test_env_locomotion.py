@@ -187,3 +187,11 @@ def test_locomotion_config_names_the_field_for_non_numbers():
         LocomotionConfig(fall_tilt_deg="60")
     with pytest.raises(ValueError, match="control_dt=0.03"):
         LocomotionConfig(control_dt=0.03)  # 5 Hz depth is not every k-th step of 0.03 s
+
+
+def test_a_policy_of_the_other_gravity_warns_and_ignored_terrain_arguments_raise(terrain):
+    from scout_env.locomotion.policy import load_policy
+    with pytest.warns(UserWarning, match="trained for gravity='moon'.*9.81"):
+        ScoutLocomotionEnv(terrain=terrain, gravity="earth", controller=load_policy(gravity="moon"))
+    with pytest.raises(ValueError, match="terrain_seed=5"):
+        ScoutLocomotionEnv(terrain=terrain, terrain_seed=5, controller="stance")

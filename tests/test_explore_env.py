@@ -409,7 +409,8 @@ def test_action_must_be_one_integer(terrain, action):
                                      (dict(safe_pose_max_cost=999), "safe_pose_max_cost=999"),
                                      (dict(start_offset_m=-50.0), "start_offset_m"),
                                      (dict(roi_center=(float("nan"), 0.0)), "roi_center"),
-                                     (dict(roi=True), "roi=True")])
+                                     (dict(roi=True), "roi=True"),
+                                     (dict(slope_lethal_deg=95.0), "slope_lethal_deg=95.0")])
 def test_explore_config_rejects_bad_values(kw, msg):
     with pytest.raises(ValueError, match=msg):
         ExploreConfig(**kw)
@@ -496,3 +497,25 @@ def test_a_renav_fall_stands_the_scout_up_on_its_route_not_at_the_route_end():
     d_fall = np.hypot(*(respawn - (site["x"], site["y"])))
     assert d_fall < np.hypot(*(route_end - (site["x"], site["y"]))) and d_fall < 7.0, d_fall
     assert s["renav_targets_reached"] > 0.8 * plain["renav_targets_reached"]
+
+
+def test_arguments_a_given_base_env_or_config_would_override_raise(terrain):
+    base = KinematicScoutTestDouble(terrain)
+    with pytest.raises(ValueError, match=r"\['gravity', 'terrain_seed'\] would be ignored"):
+        ScoutExploreEnv(ExploreConfig(roi=6.0), base_env=base, terrain_seed=3, gravity="earth")
+    with pytest.raises(ValueError, match="roi='A' and config.roi=6.0 disagree"):
+        ScoutExploreEnv(ExploreConfig(roi=6.0), base_env=base, roi="A")
+    assert ScoutExploreEnv(ExploreConfig(roi=6.0), base_env=base, roi=6.0).config.roi == 6.0
+
+
+def test_slope_lethal_marks_steep_mapped_cells_lethal_and_leaves_unknown_alone(terrain):
+    env = make(terrain, slope_lethal_deg=20.0)
+    env.reset(seed=0)
+    gm = env.global_map
+    steep = gm.observed & (gm["slope"] > np.radians(20.0))
+    assert steep.any()
+    cost = env.costmap()
+    assert (cost[steep] == 252).all() and (cost[~gm.observed] == 255).all()
+    plain = make(terrain)
+    plain.reset(seed=0)
+    assert (plain.costmap()[steep] < 252).any()  # the same map without the rule

@@ -109,6 +109,11 @@ class ExploreConfig:
     # RoI-C run along a crater rim into a pit. 0 = off.
     hard_going_radius_m: float = 0.6
     hard_going_cost: int = 189
+    # mapped cells steeper than this are lethal (C_nav 252) for planning and frontier choice. 59 % of
+    # falls come where the map's steepest slope under the body exceeds 30 deg, against 5.8 % of walking
+    # (sweep 40), but 30 on RoI-A seeds 1-40 fell 10 times against 12 (p 0.62) with 4 rescues against 0
+    # and 0.1 points less coverage (session 20, eval/NOTES.md): off (None) by default.
+    slope_lethal_deg: float | None = None
     # a target whose surroundings got mapped on the way is not worth finishing the walk to: the
     # step ends once less than exploration.min_info_gain_m2 of RoI unknown remains in its sensor disc
     en_route_check_s: float = 1.0     # how often that is checked
@@ -132,6 +137,10 @@ class ExploreConfig:
                       non_negative=("approach_margin_m", "trap_blacklist_radius_m", "trap_rescue_min_distance_m",
                                     "fall_keepout_radius_m", "hard_going_radius_m", "reward_cost_per_s"))
         check_roi("ExploreConfig", self.roi)
+        if self.slope_lethal_deg is not None and not (isinstance(self.slope_lethal_deg, numbers.Real)
+                                                      and 0 < self.slope_lethal_deg < 90):
+            raise ValueError(f"ExploreConfig.slope_lethal_deg={self.slope_lethal_deg!r}: expected None (off) or an "
+                             f"angle in (0, 90) deg")
         c = np.asarray(self.roi_center, dtype=float)
         if c.shape != (2,) or not np.all(np.isfinite(c)):
             raise ValueError(f"ExploreConfig.roi_center={self.roi_center!r}: expected two finite numbers (x, y) in m")
@@ -182,8 +191,17 @@ class ScoutExploreEnv(gym.Env):
             raise ValueError(f"render_mode={render_mode!r}: expected None or one of {self.metadata['render_modes']}")
         self.render_mode = render_mode
         if roi is not None:
+            if config.roi != ExploreConfig.roi and config.roi != roi:
+                raise ValueError(f"roi={roi!r} and config.roi={config.roi!r} disagree; give the RoI once")
             config = dataclasses.replace(config, roi=roi)
         self.config = config
+        if base_env is not None:
+            given = {k: v for k, v, default in (("terrain_seed", terrain_seed, 0), ("terrain", terrain, None),
+                                                ("terrain_config", terrain_config, None), ("gravity", gravity, "moon"),
+                                                ("controller", controller, "policy")) if v is not default and v != default}
+            if given:
+                raise ValueError(f"base_env= was given, so {sorted(given)} would be ignored; build the base env "
+                                 f"with them instead")
         if base_env is None:
             base_env = ScoutLocomotionEnv(terrain=terrain, terrain_seed=terrain_seed, terrain_config=terrain_config,
                                           gravity=gravity, controller=controller, regolith_patches=regolith_patches)
@@ -271,6 +289,9 @@ class ScoutExploreEnv(gym.Env):
             plain = cost_from_traversability(gm["traversability_geometric"])
         else:
             raise ValueError(f"cost source {source!r}: expected 'combined' or 'geometric'")
+        if self.config.slope_lethal_deg is not None:
+            steep = gm.observed & (gm["slope"] > np.radians(self.config.slope_lethal_deg))  # NaN: not steep
+            plain = np.where(steep, np.uint8(252), plain)
         cost = plain
         if self._cost_floor is not None:  # falls, hard going (unknown cells stay 255)
             cost = np.maximum(cost, self._cost_floor)

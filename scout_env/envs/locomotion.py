@@ -9,6 +9,7 @@ point cloud (on sensor frames) travel in `info`.
 from __future__ import annotations
 
 import functools
+import warnings
 from dataclasses import dataclass, field
 
 import gymnasium as gym
@@ -17,7 +18,7 @@ import numpy as np
 
 # Command limits of the learned policy (issue #3): one source of truth with the trainer.
 from scout_env.locomotion.spec import COMMAND_HIGH, COMMAND_LOW, as_written
-from scout_env.scene import build_model, resolve_gravity
+from scout_env.scene import GRAVITY, build_model, resolve_gravity
 from scout_env.sensors import DepthSensor, DepthSensorConfig, ProprioSensors
 from scout_env.sensors.proprio import LEGS
 from scout_env.validation import check_numbers
@@ -166,6 +167,9 @@ class ScoutLocomotionEnv(gym.Env):
         self._chase_camera = None  # made at the first render(): the GL context costs seconds
         self.config = config
         self.gravity = resolve_gravity(gravity)
+        if terrain is not None and (terrain_seed != 0 or terrain_config is not None):
+            raise ValueError(f"terrain= was given, so terrain_seed={terrain_seed!r} / terrain_config would be ignored; "
+                             f"pass either a Terrain or the seed and config to generate one")
         self.terrain = terrain if terrain is not None else generate_terrain(terrain_seed, terrain_config or TerrainConfig())
         self.model = build_model(self.terrain, self.gravity, regolith_patches=regolith_patches)  # checks them
         self.regolith_patches = tuple(regolith_patches)
@@ -175,7 +179,13 @@ class ScoutLocomotionEnv(gym.Env):
             raise ValueError(f"control_dt={config.control_dt} is not a multiple of the physics dt {self.model.opt.timestep}")
         self.n_substeps = int(round(n_sub))
         self.controller = make_controller(controller, self.gravity)
-        trained_dt = (getattr(self.controller, "card", None) or {}).get("control_dt")
+        card = getattr(self.controller, "card", None) or {}
+        trained_g = card.get("gravity")
+        if trained_g in GRAVITY and abs(GRAVITY[trained_g] - self.gravity) > 1e-9:
+            # a warning, not an error: load_policy(gravity=None) runs a policy under the other gravity on purpose
+            warnings.warn(f"the controller's policy was trained for gravity={trained_g!r} ({GRAVITY[trained_g]} m/s^2) "
+                          f"but this env simulates {self.gravity} m/s^2", stacklevel=2)
+        trained_dt = card.get("control_dt")
         if trained_dt is not None and abs(float(trained_dt) - config.control_dt) > 1e-9:
             raise ValueError(f"LocomotionConfig.control_dt={config.control_dt} but the policy was trained at "
                              f"control_dt={trained_dt} s; a policy runs at the rate it was trained for")
