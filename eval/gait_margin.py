@@ -33,21 +33,36 @@ DEFAULT_WZ = (0.0, 0.5, 1.0)  # |wz| up to 1.0 rad/s
 def parse_args(argv=None):
     ap = argparse.ArgumentParser(prog="python -m eval.gait_margin", description=__doc__.split("\n")[0])
     ap.add_argument("--policy", type=existing_file, default=None, help="policy file (default: the shipped one)")
-    ap.add_argument("--gravity", choices=("moon", "earth"), default="moon")
-    ap.add_argument("--out", type=Path, default=None, help="table JSON (default: beside the policy)")
+    ap.add_argument("--gravity", choices=("moon", "earth"), default="moon",
+                    help="gravity of the flat-ground runs (and of the shipped policy when --policy is not given)")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="table JSON (default: beside the policy, where --stability-ref gait reads it)")
+    ap.add_argument("--force", action="store_true",
+                    help="replace an existing table at the default --out (refused otherwise: it may be a shipped one)")
     ap.add_argument("--seconds", type=number(float, SETTLE_S, False, "s per command; the first second is left out"),
-                    default=8.0)
-    lo, hi = spec.COMMAND_LOW.astype(float), spec.COMMAND_HIGH.astype(float)
-    ap.add_argument("--vx", type=number(float, lo[0], True, "m/s", high=hi[0]), nargs="+", default=list(DEFAULT_VX))
-    ap.add_argument("--vy", type=number(float, 0.0, True, "|vy| m/s", high=hi[1]), nargs="+", default=list(DEFAULT_VY))
+                    default=8.0, help="simulated seconds per command (default: %(default)s)")
+    # float32 limits printed as the policy's box says them (0.8, not 0.800000011920929)
+    lo, hi = ([float(f"{x:.6g}") for x in b] for b in (spec.COMMAND_LOW, spec.COMMAND_HIGH))
+    ap.add_argument("--vx", type=number(float, lo[0], True, "m/s", high=hi[0]), nargs="+", default=list(DEFAULT_VX),
+                    help="forward speeds of the grid, strictly increasing (default: %(default)s)")
+    ap.add_argument("--vy", type=number(float, 0.0, True, "|vy| m/s", high=hi[1]), nargs="+", default=list(DEFAULT_VY),
+                    help="|lateral speeds| of the grid, both signs pooled (default: %(default)s)")
     ap.add_argument("--wz", type=number(float, 0.0, True, "|wz| rad/s", high=hi[2]), nargs="+",
-                    default=list(DEFAULT_WZ))
+                    default=list(DEFAULT_WZ), help="|yaw rates| of the grid, both signs pooled (default: %(default)s)")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     a = ap.parse_args(argv)
     for name in ("vx", "vy", "wz"):
         g = getattr(a, name)
         if any(b <= x for x, b in zip(g, g[1:])):
             ap.error(f"--{name} {' '.join(map(str, g))}: must be strictly increasing")
+    if a.out is None and not a.force:
+        from scout_env.locomotion.policy import POLICY_DIR, SHIPPED
+        from scout_env.mapping.gait_margin import table_path_for
+
+        default = table_path_for(Path(a.policy) if a.policy else POLICY_DIR / SHIPPED[a.gravity])
+        if default.exists():
+            ap.error(f"{default} exists (the table --stability-ref gait reads for this policy); pass --force to "
+                     f"replace it, or --out to write elsewhere")
     return a
 
 
@@ -120,7 +135,7 @@ def main(argv=None) -> dict:
               "gravity": a.gravity, "seconds_per_command": a.seconds, "settle_s": SETTLE_S,
               "com_acc_filter_s": cfg.com_acc_filter_s, "support_window_s": cfg.support_window_s,
               "code": _git_state(), "command": "python -m eval.gait_margin --gravity " + a.gravity +
-              (f" --policy {a.policy}" if a.policy else "")}
+              (f" --policy {a.policy}" if a.policy else "") + (" --force" if a.force else "")}
     ref = GaitMarginReference(vx=tuple(a.vx), vy_abs=tuple(a.vy), wz_abs=tuple(a.wz),
                               margin=tuple(tuple(tuple(float(v) for v in r) for r in p) for p in table),
                               source=json.dumps(source, sort_keys=True))

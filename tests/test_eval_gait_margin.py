@@ -18,6 +18,7 @@ def test_signed_variants_pool_both_signs():
     (["--vx", "1.0"], "'1.0' must be <= 0.8"),
     (["--wz", "-0.5"], "'-0.5' must be >= 0.0 (|wz| rad/s)"),
     (["--seconds", "1"], "'1' must be > 1.0"),
+    ([], "go2_moon_gait_margin.json exists (the table --stability-ref gait reads for this policy); pass --force"),
 ])
 def test_bad_arguments_name_the_value(argv, message, capsys):
     with pytest.raises(SystemExit) as e:
