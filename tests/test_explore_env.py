@@ -519,3 +519,10 @@ def test_slope_lethal_marks_steep_mapped_cells_lethal_and_leaves_unknown_alone(t
     plain = make(terrain)
     plain.reset(seed=0)
     assert (plain.costmap()[steep] < 252).any()  # the same map without the rule
+
+
+def test_a_pose_estimate_drifted_off_the_map_stops_with_a_clear_error(terrain):
+    from scout_env.mapping.wrappers import PoseNoiseConfig
+    env = make(terrain, pose_noise=PoseNoiseConfig(drift_per_m=20.0))
+    with pytest.raises(RuntimeError, match=r"pose estimate \(.*\) m left the global map .*drift 20 m per m"):
+        env.reset(seed=0)

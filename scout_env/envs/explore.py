@@ -280,6 +280,20 @@ class ScoutExploreEnv(gym.Env):
         pos, rot = self._info["pose_estimate"]
         return np.array([pos[0], pos[1], np.arctan2(rot[1, 0], rot[0, 0])])
 
+    def _check_pose_on_map(self) -> np.ndarray:
+        """The pose estimate, or RuntimeError once it has left the global map (nothing can be planned from
+        there: a registration drift, --pose-drift, large enough for the distance walked)."""
+        pose = self.pose()
+        x0, x1, y0, y1 = self.global_map.extent
+        if not (x0 <= pose[0] < x1 and y0 <= pose[1] < y1):
+            err = self._info.get("pose_error", np.zeros(3))
+            raise RuntimeError(
+                f"the pose estimate ({pose[0]:.2f}, {pose[1]:.2f}) m left the global map "
+                f"(x {x0:g}..{x1:g}, y {y0:g}..{y1:g} m) at t = {self.sim_time:.1f} s, registration error "
+                f"{float(np.hypot(err[0], err[1])):.2f} m (pose_noise: std {self.config.pose_noise.std_m:g} m, "
+                f"drift {self.config.pose_noise.drift_per_m:g} m per m travelled); use less drift or a smaller RoI")
+        return pose
+
     def costmap(self, source: str = "combined") -> np.ndarray:
         """8-bit C_nav for planning: 'combined' (eq. 12 of T_c) or 'geometric' (T_g only, ablation)."""
         gm = self.global_map
@@ -383,6 +397,7 @@ class ScoutExploreEnv(gym.Env):
         cov0 = self.coverage_pct()
         cost = self.costmap(cost_source)
         observed = gm.observed
+        self._check_pose_on_map()
         st = self.navigator.set_goal(goal_xy, cost, observed, gm.origin, gm.resolution, self.pose(), t=t0,
                                      goal_tolerance=goal_tolerance, **(nav_overrides or {}),
                                      **({"approach_dist": 1e-3} if pass_through else {}))
@@ -407,7 +422,7 @@ class ScoutExploreEnv(gym.Env):
                     break
             if k % hold == 0:
                 v = float(np.hypot(*info["base_vel_yaw_frame"][:2])) if "base_vel_yaw_frame" in info else 0.0
-                pose = self.pose()
+                pose = self._check_pose_on_map()
                 slope = self._slope_under(pose[:2]) if self.navigator.config.steep_slope_deg is not None else None
                 cmd, st = self.navigator.step(pose, v, cost, t, observed, slope_rad=slope)
                 if st.state != "active":
