@@ -68,6 +68,36 @@ def existing_file(text: str) -> str:
     return text
 
 
+def output_dir(text: str) -> Path:
+    """argparse type of an output folder: not '', and neither it nor an existing parent is a file (mkdir would fail)."""
+    if not text:
+        raise argparse.ArgumentTypeError("'' is not a folder name: give the output folder")
+    path = Path(text)
+    for p in (path, *path.parents):
+        if p.exists():
+            if not p.is_dir():
+                where = "" if p == path else f" (in {text!r})"
+                raise argparse.ArgumentTypeError(f"{str(p)!r}{where} is an existing file, not a folder; "
+                                                 f"give a new or existing folder")
+            break
+    return path
+
+
+def output_file(text: str) -> Path:
+    """argparse type of an output file (the --json of eval.tracking, slope_envelope, gia_filter): not '' nor a folder,
+    and no existing parent is a file, so the write after a long run cannot fail on the path."""
+    path = Path(text)
+    if not text or path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is {'empty' if not text else 'a folder'}: give a file name, "
+                                         f"e.g. {str(path / 'out.json') if text else 'out.json'!r}")
+    for parent in path.parents:  # the nearest existing one must be a folder (the missing ones are created)
+        if parent.exists():
+            if not parent.is_dir():
+                raise argparse.ArgumentTypeError(f"{text!r}: {str(parent)!r} is a file, not a folder")
+            break
+    return path
+
+
 def command(text: str) -> tuple[float, float, float]:
     """'vx,vy,wz' inside the policy's command ranges (eval.slope_envelope.parse_command)."""
     from eval.slope_envelope import parse_command

@@ -29,11 +29,12 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from eval.cli import DefaultsFormatter, existing_file, number, policy_gravity_error
+from eval.cli import DefaultsFormatter, existing_file, number, output_dir, policy_gravity_error
 from eval.tracking import COMMAND_SETS, COMMANDS_HELP, TrackingConfig
 
 METRICS = ("mean_abs_err_v", "mean_abs_err_wz", "cot")  # per-seed values compared by paired tests
 METRIC_LABELS = {"mean_abs_err_v": "err_v [m/s]", "mean_abs_err_wz": "err_wz [rad/s]", "cot": "CoT"}
+MIN_SEEDS = 5  # fewer paired seeds: the tests' p-values and CIs say next to nothing (warned, not refused)
 
 
 @dataclass(frozen=True)
@@ -58,7 +59,8 @@ def seed_list(text: str) -> list[int]:
             lo, _, hi = part.partition("-")
             a, b = int(lo), int(hi) if hi else int(lo)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"seeds {text!r}: {part!r} is not N or N-M") from None
+            raise argparse.ArgumentTypeError(f"seeds {text!r}: {part!r} is not N or N-M: a seed N or a range N-M "
+                                             f"(inclusive) of integers >= 0, e.g. 1001-1100") from None
         if a < 0 or b < a:
             raise argparse.ArgumentTypeError(f"seeds {text!r}: {part!r} needs 0 <= N <= M")
         seeds.extend(range(a, b + 1))
@@ -337,9 +339,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--policies", nargs="+", required=True, metavar="POLICY",
                    help="TorchScript policies or train.locomotion checkpoints; the first is the baseline; "
                         "'shipped' = the shipped policy for --gravity")
-    p.add_argument("--labels", nargs="+", default=None, help="one name per policy (default: the file names)")
+    p.add_argument("--labels", nargs="+", default=None,
+                   help="one name per policy (default: each file's stem, 'shipped' for the shipped policy; "
+                        "where two stems agree, <parent folder>_<stem>)")
     p.add_argument("--seeds", type=seed_list, default="1001-1100",
-                   help="terrain seeds, e.g. 1001-1100 or 3,7,9-12 (every seed is unseen in training)")
+                   help="terrain seeds: a seed N or a range N-M (inclusive), e.g. 1001-1100, or a comma list such "
+                        "as 3,7,9-12; seeds are >= 0 (every seed is unseen in training). Unlike eval.sweep's "
+                        "--seeds this is not a count: '--seeds 5' is the single seed 5 (default 1001-1100)")
     p.add_argument("--duration", type=number(float, 0.02, True, "s of random commands per seed"), default=300.0,
                    help="s of random commands per seed")
     p.add_argument("--hold", type=number(float, 0.02, True, "s each random command is held"),
@@ -349,7 +355,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gravity", choices=("moon", "earth"), default="moon", help="scene gravity")
     p.add_argument("--workers", type=number(int, 1, True, "worker processes"), default=os.cpu_count() or 1,
                    help="worker processes (one core each)")
-    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--out", type=output_dir, required=True, help="output folder (new, or one to resume)")
     return p
 
 
@@ -375,6 +381,10 @@ def main(argv=None) -> dict:
     if bad := [lb for lb in labels if not lb or "/" in lb or "|" in lb or lb.startswith(".")]:
         ap.error(f"{flag} {bad}: a label is a folder name and a table cell (no '/' or '|', not empty, "
                  f"no leading '.')")
+    if len(a.seeds) < MIN_SEEDS:
+        print(f"warning: --seeds {','.join(map(str, a.seeds))} is {len(a.seeds)} seed(s); the statistics on "
+              f"n < {MIN_SEEDS} are not meaningful (--seeds is a seed N or a range N-M, e.g. 1001-1100, not a count)",
+              file=sys.stderr)
     runs = plan_runs(policies, labels, a.seeds, a.gravity, a.duration, a.hold, a.commands, a.out)
     from eval.sweep import _interrupt
     t0 = time.perf_counter()

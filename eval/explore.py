@@ -12,9 +12,8 @@ import importlib
 import json
 import os
 import time
-from pathlib import Path
 
-from eval.cli import DefaultsFormatter, existing_file, number, policy_gravity_error, turn_rate_cap
+from eval.cli import DefaultsFormatter, existing_file, number, output_dir, policy_gravity_error, turn_rate_cap
 
 DEFAULT_RUNNER = "scout_env.mission:run_mission"
 ROIS = ("A", "B", "C")
@@ -63,7 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m eval.explore", description=__doc__.splitlines()[0],
                                  formatter_class=DefaultsFormatter)
     add_mission_arguments(ap)
-    ap.add_argument("--out", required=True, type=Path, help="output directory")
+    ap.add_argument("--out", required=True, type=output_dir, help="output directory (checked before the mission runs)")
     ap.add_argument("--runner", default=DEFAULT_RUNNER, help=argparse.SUPPRESS)  # tests inject a fake mission
     ap.add_argument("--video", action="store_true", help="also write OUT/video.mp4, a chase-camera time-lapse")
     ap.add_argument("--video-every", type=number(float, 0.0, False, "s simulated"), default=None,
@@ -136,6 +135,11 @@ def main(argv=None) -> dict:
         config = MissionConfig(**mission_kwargs(args))
     except ValueError as e:  # the mission's own limits (e.g. v_max within the policy's range)
         ap.error(str(e))
+    if getattr(config, "stability_reference", "fixed") == "gait":
+        try:
+            config.gait_margin_table()  # the policy's table must exist before the mission, not after it
+        except (ValueError, FileNotFoundError) as e:
+            ap.error(str(e))
     video = {}
     if args.video:
         from scout_env.envs.render import VideoConfig

@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 
-from eval.cli import command, number
+from eval.cli import command, number, output_file
 
 SETTLE_S = 1.0  # s left out at the start (the robot settles from its spawn pose)
 
@@ -35,7 +35,8 @@ def parse_args(argv=None):
     ap.add_argument("--seconds", type=number(float, SETTLE_S, False, "s; the first second is left out"), default=10.0,
                     help="walk per plane and heading, s")
     ap.add_argument("--gravity", default="moon", choices=("moon", "earth"))
-    ap.add_argument("--json", default=None, help="write the table as JSON here")
+    ap.add_argument("--json", type=output_file, default=None,
+                    help="write the table as JSON here (checked now: the write comes after the runs)")
     args = ap.parse_args(argv)
     return args
 
@@ -123,6 +124,7 @@ def main(argv=None) -> list:
           f"after the first {SETTLE_S:g} s; wall {time.time() - t0:.0f} s")
     print("\n".join(table_lines(rows, args.taus)))
     if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
         with open(args.json, "w") as f:
             json.dump({"command": list(args.command), "seconds": args.seconds, "gravity": args.gravity,
                        "rows": rows}, f, indent=1)

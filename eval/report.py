@@ -708,7 +708,8 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(prog="python -m eval.report", description=__doc__.splitlines()[0])
     ap.add_argument("root", type=Path, help="sweep output directory (ROOT/<variant>/<roi>/seed<k>/)")
     ap.add_argument("--alpha", type=number(float, 0.0, False, "significance level", high=1.0, high_inclusive=False),
-                    default=StatsConfig.alpha)
+                    default=StatsConfig.alpha,
+                    help="significance level of the statistics' tests, in (0, 1) (default %(default)s)")
     ap.add_argument("--include", type=Path, nargs="+", default=[], metavar="CSV",
                     help="episodes.csv of earlier reports (e.g. eval/results/episodes.csv) to pool with ROOT's "
                          "episodes; a fall_sites.csv beside each is read too")
@@ -720,6 +721,15 @@ def main(argv=None) -> None:
     for path in args.include:
         if not path.is_file():
             ap.error(f"--include {str(path)!r} is not a file")
+    if args.replace_included and not args.include:
+        ap.error("--replace-included needs --include CSV (it says which of ROOT's episodes replace an included one)")
+    # a failed episode (error.txt only) still counts: the report lists it; with --include, ROOT may hold none
+    layout = ("*/*/seed*/summary.json", "*/*/seed*/error.txt")
+    if not args.include and not any(next(args.root.glob(g), None) for g in layout):
+        hint = (" (it holds a summary.json itself: one eval.explore episode, not a sweep)"
+                if (args.root / "summary.json").is_file() else "")
+        ap.error(f"root {str(args.root)!r} holds no episodes{hint}: expected ROOT/<variant>/<roi>/seed<k>/summary.json "
+                 f"(an eval.sweep --out folder), or pool earlier ones with --include CSV")
     try:
         paths = write_report(args.root, alpha=args.alpha, include=args.include, replace_included=args.replace_included)
     except ValueError as e:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from eval.cli import command, number
+from eval.cli import command, existing_file, number, output_file
 from scout_env.locomotion import spec
 
 DEFAULT_SLOPES = (10.0, 20.0, 25.0, 30.0, 35.0)
@@ -163,7 +163,8 @@ def figure(cells, slopes, commands, path: Path) -> None:
 
 def parse_args(argv=None):
     p = argparse.ArgumentParser(prog="python -m eval.slope_envelope", description=__doc__.split("\n")[0])
-    p.add_argument("--json", type=Path, required=True)
+    p.add_argument("--json", type=output_file, required=True,
+                   help="output file: falls / runs and achieved velocity per slope and command, the settings")
     p.add_argument("--figure", type=Path, default=None, help="fall-rate heat map (PNG)")
     p.add_argument("--slopes", type=number(float, 0.0, True, "plane slope, deg", high=60.0, high_inclusive=False),
                    nargs="+", default=list(DEFAULT_SLOPES), help="plane slopes [deg]")
@@ -173,7 +174,8 @@ def parse_args(argv=None):
                    help="start yaws per cell, evenly spread")
     p.add_argument("--seconds", type=number(float, 0.0, False, "s"), default=15.0, help="s each command is held")
     p.add_argument("--gravity", choices=("moon", "earth"), default="moon")
-    p.add_argument("--policy", type=Path, default=None)
+    p.add_argument("--policy", type=existing_file, default=None,
+                   help="TorchScript policy or train.locomotion checkpoint (default: the shipped one for --gravity)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p.parse_args(argv)
 

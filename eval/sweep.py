@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 
-from eval.cli import DefaultsFormatter, existing_file, number, policy_gravity_error
+from eval.cli import DefaultsFormatter, existing_file, number, output_dir, policy_gravity_error
 from eval.explore import DEFAULT_RUNNER, GRAVITIES, ROIS, add_protocol_arguments, load_runner
 
 
@@ -255,7 +255,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="number of terrain seeds per RoI and variant (a count): --seed-start .. --seed-start + N - 1")
     ap.add_argument("--seed-start", type=number(int, 0, True, "first terrain seed"), default=0,
                     help="first terrain seed")
-    ap.add_argument("--out", required=True, type=Path,
+    ap.add_argument("--out", required=True, type=output_dir,
                     help="sweep folder: one subfolder per episode (resumed when present), the report beside them")
     ap.add_argument("--workers", type=number(int, 1, True, "worker processes"), default=os.cpu_count() or 1,
                     help="episodes run at once, one process each (default: the machine's cores)")
@@ -266,10 +266,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--policy", type=existing_file, default=None, help="policy of the non-earth variants")
     ap.add_argument("--earth-policy", type=existing_file, default=None, help="policy of the earth variant")
     add_protocol_arguments(ap)
-    ap.add_argument("--pose-noise", type=number(float, 0.0, True, "m"), default=SweepConfig.pose_noise_std,
-                    help="posenoise variant: pose noise std [m]")
-    ap.add_argument("--pose-drift", type=number(float, 0.0, True, "m per m"), default=SweepConfig.pose_drift_per_m,
-                    help="posenoise variant: registration drift [m per m travelled]")
+    # default None, so main can tell a value given without the posenoise variant (then an error)
+    ap.add_argument("--pose-noise", type=number(float, 0.0, True, "m"), default=None,
+                    help=f"posenoise variant: pose noise std [m] (default {SweepConfig.pose_noise_std})")
+    ap.add_argument("--pose-drift", type=number(float, 0.0, True, "m per m"), default=None,
+                    help=f"posenoise variant: registration drift [m per m travelled] "
+                         f"(default {SweepConfig.pose_drift_per_m})")
     ap.add_argument("--regolith-friction", type=number(float, 0.0, False, "Coulomb mu"), default=None,
                     help="regolith variants: patch friction (default RegolithConfig.friction, 0.2)")
     ap.add_argument("--regolith-fraction", type=number(float, 0.0, False, "share of the area", high=1.0), default=None,
@@ -290,7 +292,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> dict:
     args = build_parser().parse_args(argv)
-    cfg = SweepConfig(pose_noise_std=args.pose_noise, pose_drift_per_m=args.pose_drift,
+    cfg = SweepConfig(pose_noise_std=SweepConfig.pose_noise_std if args.pose_noise is None else args.pose_noise,
+                      pose_drift_per_m=SweepConfig.pose_drift_per_m if args.pose_drift is None else args.pose_drift,
                       regolith_friction=args.regolith_friction, regolith_area_fraction=args.regolith_fraction)
     base = dict(gravity=args.gravity, policy_path=args.policy, v_max=args.v_max, time_budget_s=args.budget,
                 renav_cost="combined", pose_noise_std=0.0, pose_drift_per_m=0.0, renavigate=True,
@@ -302,15 +305,20 @@ def main(argv=None) -> dict:
             build_parser().error(str(e))
     seeds = range(args.seed_start, args.seed_start + args.seeds)
     variants = list(dict.fromkeys(args.variants))
+    rois = list(dict.fromkeys(args.rois))  # '--rois A A' would plan (and list) every episode twice
     given = [f for f, v in (("--regolith-friction", args.regolith_friction), ("--regolith-fraction", args.regolith_fraction))
              if v is not None]
     if given and not any(v.startswith("regolith") for v in variants):
         build_parser().error(f"{' and '.join(given)} {'applies' if len(given) == 1 else 'apply'} only to the regolith "
                              f"variants; add --variants regolith "
                              f"regolith_geometric (got {' '.join(variants)})")
+    given = [f for f, v in (("--pose-noise", args.pose_noise), ("--pose-drift", args.pose_drift)) if v is not None]
+    if given and "posenoise" not in variants:
+        build_parser().error(f"{' and '.join(given)} {'applies' if len(given) == 1 else 'apply'} only to the posenoise "
+                             f"variant; add --variants posenoise (got {' '.join(variants)})")
     if args.policy is not None and all(v == "earth" for v in variants):
         build_parser().error("--policy drives the lunar variants; the earth variant takes --earth-policy")
-    episodes = plan_episodes(args.rois, seeds, variants, base, args.out, cfg, args.earth_policy)
+    episodes = plan_episodes(rois, seeds, variants, base, args.out, cfg, args.earth_policy)
     _, MissionConfig = load_runner(args.runner)
     policies = {(ep.kwargs.get("policy_path"), ep.kwargs.get("gravity", "moon"), ep.variant == "earth")
                 for ep in episodes if ep.kwargs.get("policy_path")}

@@ -17,12 +17,11 @@ import argparse
 import json
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
 import mujoco
 import numpy as np
 
-from eval.cli import DefaultsFormatter, existing_file, number, policy_gravity_error
+from eval.cli import DefaultsFormatter, existing_file, number, output_file, policy_gravity_error
 from scout_env.envs.locomotion import fall_geom_ids, fall_reason
 from scout_env.locomotion import spec
 from scout_env.scene import build_model, resolve_gravity
@@ -322,7 +321,8 @@ def parse_args(argv=None):
                    help="terrain seed of the random-command run (101-112 are the reported unseen seeds)")
     p.add_argument("--duration", type=number(float, 0.02, True, "s of random commands"), required=True,
                    help="s of random commands (>= one 0.02 s control step)")
-    p.add_argument("--json", type=Path, required=True, help="output file (the metrics, fall sites, settings)")
+    p.add_argument("--json", type=output_file, required=True,
+                   help="output file (the metrics, fall sites, settings); missing folders are created")
     p.add_argument("--gravity", choices=("moon", "earth"), default="moon",
                    help="scene gravity; the shipped policy of that gravity drives unless --policy")
     p.add_argument("--policy", type=existing_file, default=None,

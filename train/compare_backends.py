@@ -21,10 +21,12 @@ from pathlib import Path
 def parse_args(argv=None):
     p = argparse.ArgumentParser(prog="python -m train.compare_backends", description=__doc__.split("\n")[0])
     p.add_argument("--policy", type=Path, action="append", required=True, help="train.locomotion checkpoint (repeatable)")
-    p.add_argument("--num-envs", type=int, default=64)
+    p.add_argument("--num-envs", type=int, default=64,
+                   help="robots per backend and policy (MJX compiles and runs on the CPU here: keep it small)")
     p.add_argument("--steps", type=int, default=750, help="control steps (50 Hz)")
     p.add_argument("--level", type=int, default=4, help="curriculum level of every env")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of both backends' domain randomisation, commands, noise and pushes (the terrain is fixed)")
     p.add_argument("--backends", nargs="+", choices=("mjx", "mujoco"), default=["mjx", "mujoco"])
     a = p.parse_args(argv)
     for name in ("num_envs", "steps"):
@@ -33,7 +35,17 @@ def parse_args(argv=None):
     for path in a.policy:
         if not path.is_file():
             p.error(f"--policy {path}: no such checkpoint")
+    a.checkpoints = _load_checkpoints(p, a.policy)  # main uses them
     return a
+
+
+def _load_checkpoints(p: argparse.ArgumentParser, paths: list[Path]) -> dict[str, dict]:
+    """path -> train.locomotion checkpoint; a usage error naming a file that is not one (e.g. an exported policy)."""
+    from train.export import load_checkpoint  # imports torch
+    try:
+        return {str(path): load_checkpoint(path) for path in paths}
+    except ValueError as e:
+        p.error(f"--policy {e}")
 
 
 def rollout(venv, actor, steps: int) -> dict:
@@ -54,14 +66,13 @@ def rollout(venv, actor, steps: int) -> dict:
 def main(argv=None) -> int:
     a = parse_args(argv)
     os.environ.setdefault("JAX_PLATFORMS", "cpu")
-    import torch
     from train.config import GRAVITY, EnvConfig, TrainConfig
     from train.export import actor_from_checkpoint
     cfg = TrainConfig(env=EnvConfig(gravity=GRAVITY["moon"]))
     levels = [a.level] * a.num_envs
     if not 0 <= a.level < cfg.terrain.levels:
         raise SystemExit(f"--level {a.level}: must be in [0, {cfg.terrain.levels - 1}]")
-    actors = {str(p): actor_from_checkpoint(torch.load(p, map_location="cpu", weights_only=False)) for p in a.policy}
+    actors = {name: actor_from_checkpoint(ckpt) for name, ckpt in a.checkpoints.items()}
     results: dict[tuple[str, str], dict] = {}
     for backend in a.backends:
         for name, actor in actors.items():

@@ -12,6 +12,7 @@ import argparse
 import json
 import pickle
 import subprocess
+import zipfile
 from pathlib import Path
 
 import torch
@@ -93,16 +94,40 @@ def export_paths(out_stem: Path) -> dict[str, Path]:
     return {ext: out_stem.with_name(out_stem.name + ext) for ext in (".pt", ".onnx", ".json")}
 
 
-def export_policy(ckpt_path: Path, out_stem: Path, extra: dict | None = None) -> dict:
-    """Write out_stem.pt (TorchScript, card embedded), out_stem.onnx and out_stem.json; return the card."""
-    not_a_checkpoint = ValueError(f"{ckpt_path}: not a train.locomotion checkpoint (model.pt with an "
-                                  f"actor_state_dict); an exported policy cannot be exported again")
+def _is_torchscript(path: Path) -> bool:
+    """Whether `path` is a TorchScript archive (train.export's .pt): torch.jit.save writes constants.pkl,
+    torch.save does not. Read from the zip, so torch.load neither loads the actor nor warns."""
     try:
-        ckpt = torch.load(str(ckpt_path), map_location="cpu", weights_only=False)
-    except (RuntimeError, pickle.UnpicklingError, EOFError) as e:  # not a torch file / a TorchScript archive
+        with zipfile.ZipFile(path) as z:
+            return any(n.endswith("/constants.pkl") for n in z.namelist())
+    except (zipfile.BadZipFile, OSError):
+        return False
+
+
+def load_checkpoint(path: Path) -> dict:
+    """The train.locomotion checkpoint at `path` (rsl-rl state dicts + `infos`), on the CPU.
+
+    ValueError naming the file when it is something else, e.g. an exported policy (policies/go2_moon.pt)."""
+    use = "use a training checkpoint such as policies/ckpt/*.pt or a run's DIR/model.pt"
+    if _is_torchscript(path):
+        raise ValueError(f"{path}: an exported policy (TorchScript actor of train.export), not a train.locomotion "
+                         f"checkpoint; {use}")
+    not_a_checkpoint = ValueError(f"{path}: not a train.locomotion checkpoint (model.pt with an actor_state_dict); {use}")
+    try:
+        ckpt = torch.load(str(path), map_location="cpu", weights_only=False)
+    except (RuntimeError, pickle.UnpicklingError, EOFError) as e:  # not a torch file
         raise not_a_checkpoint from e
     if not isinstance(ckpt, dict) or "actor_state_dict" not in ckpt:
         raise not_a_checkpoint
+    return ckpt
+
+
+def export_policy(ckpt_path: Path, out_stem: Path, extra: dict | None = None) -> dict:
+    """Write out_stem.pt (TorchScript, card embedded), out_stem.onnx and out_stem.json; return the card."""
+    try:
+        ckpt = load_checkpoint(ckpt_path)
+    except ValueError as e:
+        raise ValueError(f"{e} (an exported policy cannot be exported again)") from e
     actor = actor_from_checkpoint(ckpt)
     card = model_card(ckpt, extra)
     out_stem.parent.mkdir(parents=True, exist_ok=True)

@@ -33,8 +33,12 @@ class _BudgetReached(Exception):
     """Raised from the iteration callback when --max-minutes is used up."""
 
 
-def _float_field_override(config_name: str):
-    """argparse type for 'name=value' -> (name, value), for a float field of train.config's `config_name` class."""
+def _float_field_override(config_name: str, refused: dict[str, str] | None = None):
+    """argparse type for 'name=value' -> (name, value), for a float field of train.config's `config_name` class.
+
+    `refused`: field -> why it may not be overridden here (e.g. another option sets it)."""
+    refused = refused or {}
+
     def parse(text: str) -> tuple[str, float]:
         import train.config
         cls = getattr(train.config, config_name)
@@ -43,8 +47,11 @@ def _float_field_override(config_name: str):
         name = name.strip()
         if not sep:
             raise argparse.ArgumentTypeError(f"{text!r}: expected NAME=VALUE")
+        if name in refused:
+            raise argparse.ArgumentTypeError(f"{name}={value}: {refused[name]}")
         if name not in fields:
-            raise argparse.ArgumentTypeError(f"{name!r} is not a float field of {config_name}; one of {', '.join(fields)}")
+            allowed = [f for f in fields if f not in refused]
+            raise argparse.ArgumentTypeError(f"{name!r} is not a float field of {config_name}; one of {', '.join(allowed)}")
         try:
             v = float(value)
         except ValueError:
@@ -101,8 +108,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--reward", action="append", default=[], metavar="NAME=VALUE", type=_float_field_override("RewardConfig"),
                    help="override one RewardConfig weight or target (repeatable), e.g. --reward energy=-6e-3; "
                         "applied after --recipe and stored in the checkpoint's config")
-    p.add_argument("--env", action="append", default=[], metavar="NAME=VALUE", type=_float_field_override("EnvConfig"),
-                   help="override one float field of EnvConfig (repeatable), e.g. --env forward_command_prob=0.5; "
+    # the checkpoint and the model card name the gravity by --gravity's value: an --env gravity would make them lie
+    env_field = _float_field_override("EnvConfig", refused={"gravity": "use --gravity {moon,earth} (the checkpoint "
+                                                            "and the model card record --gravity's name)"})
+    p.add_argument("--env", action="append", default=[], metavar="NAME=VALUE", type=env_field,
+                   help="override one float field of EnvConfig (repeatable), e.g. --env forward_command_prob=0.5 "
+                        "(not gravity: --gravity sets it); "
                         "applied after --recipe and stored in the checkpoint's config")
     p.add_argument("--quiet", action="store_true", help="no per-iteration progress bar")
     p.add_argument("--distributed", action="store_true",
@@ -142,15 +153,37 @@ def parse_args(argv=None) -> argparse.Namespace:
         args.config = make_config(args)  # the configs' own checks, e.g. --reward tracking_sigma=0; main uses it
     except ValueError as e:
         p.error(str(e))
+    args.resume_infos = _resume_infos(p, args.resume)  # read once, before main creates --out; main uses it
     return args
 
 
-def _setup_jax_env(device: str, out: Path) -> None:
-    """Must run before jax is imported: platform, no GPU pre-allocation (torch shares the card)."""
+def _resume_infos(p: argparse.ArgumentParser, resume: Path | None) -> dict:
+    """The `infos` of the --resume checkpoint ({} without one); a usage error for a file that is not one."""
+    if resume is None:
+        return {}
+    from train.export import load_checkpoint  # imports torch: only when resuming
+    try:
+        return load_checkpoint(resume).get("infos") or {}
+    except ValueError as e:
+        p.error(f"--resume {e}")
+
+
+def default_jax_cache_dir() -> Path | None:
+    """The checkout's .ckpt/jax_cache (git-ignored; kept between training slices on one machine), whatever the
+    working directory; None for an installed package (no cache written into site-packages)."""
+    repo = Path(__file__).resolve().parent.parent
+    return repo / ".ckpt" / "jax_cache" if (repo / "pyproject.toml").is_file() else None
+
+
+def _setup_jax_env(device: str) -> None:
+    """Must run before jax is imported: platform, no GPU pre-allocation (torch shares the card), compile cache
+    (a JAX_COMPILATION_CACHE_DIR set by the user wins)."""
     if device == "cpu":
         os.environ["JAX_PLATFORMS"] = "cpu"
     os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
-    os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(Path(".ckpt") / "jax_cache"))
+    cache = default_jax_cache_dir()
+    if cache is not None:
+        os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(cache))
 
 
 def freeze_actor(actor, frozen: bool) -> None:
@@ -193,7 +226,7 @@ def make_config(args):
 def main(argv=None) -> int:
     args = parse_args(argv)
     if args.backend == "mjx":
-        _setup_jax_env(args.device, args.out)
+        _setup_jax_env(args.device)
     t_start = time.time()
 
     import numpy as np
@@ -220,9 +253,8 @@ def main(argv=None) -> int:
     torch.manual_seed(args.seed + rank_offset)  # initial weights: rank 0's, broadcast by rsl-rl's learn()
 
     cfg = args.config
-    prev = {}
-    if args.resume is not None:
-        prev = torch.load(args.resume, weights_only=False, map_location="cpu").get("infos") or {}
+    prev = args.resume_infos
+    if prev:
         # fields added since the checkpoint was written count at their defaults (each new field's default
         # leaves the earlier recipes unchanged)
         from train.config import TrainConfig
