@@ -271,7 +271,8 @@ def test_roi_validation_names_the_value():
         RegionOfInterest.from_bounds(0.0, 0.0, 0.0, 0.0)
     with pytest.raises(ValueError, match=r"-3\.0"):
         RegionOfInterest((0.0, 0.0), -3.0)
-    with pytest.raises(ValueError, match=r"terrain extent \(-20\.0, 20\.0"):
+    with pytest.raises(ValueError, match=r"terrain extent \(-20\.0, 20\.0.*largest side that fits around this "
+                                         r"centre is 10 m"):
         RegionOfInterest((15.0, 0.0), 20.0).check_inside((-20.0, 20.0, -20.0, 20.0))
     with pytest.raises(ValueError, match="not inside"):
         FrontierExplorer(RegionOfInterest((15.0, 0.0), 20.0), terrain_extent=(-20, 20, -20, 20))

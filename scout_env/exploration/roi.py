@@ -60,8 +60,12 @@ class RegionOfInterest:
         ex0, ex1, ey0, ey1 = (float(v) for v in extent)
         x0, x1, y0, y1 = self.bounds
         if x0 < ex0 or x1 > ex1 or y0 < ey0 or y1 > ey1:
+            cx, cy = self.center_xy
+            largest = 2 * min(cx - ex0, ex1 - cx, cy - ey0, ey1 - cy)
+            fits = f"the largest side that fits around this centre is {largest:g} m" if largest > 0 else \
+                "the centre itself is outside it"
             raise ValueError(f"RoI bounds {tuple(round(v, 6) for v in self.bounds)} (center {self.center_xy}, side "
-                             f"{self.side}) are not inside the terrain extent {(ex0, ex1, ey0, ey1)}")
+                             f"{self.side}) are not inside the terrain extent {(ex0, ex1, ey0, ey1)}; {fits}")
 
     def mask(self, shape, origin, resolution) -> np.ndarray:
         """Bool (H, W): cells whose centre lies in the RoI. The RoI must lie inside the map."""
