@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from eval.cli import command, existing_file, number, output_file
+from eval.cli import command, existing_file, number, output_file, policy_gravity_error
 from scout_env.locomotion import spec
 
 DEFAULT_SLOPES = (10.0, 20.0, 25.0, 30.0, 35.0)
@@ -177,7 +177,10 @@ def parse_args(argv=None):
     p.add_argument("--policy", type=existing_file, default=None,
                    help="TorchScript policy or train.locomotion checkpoint (default: the shipped one for --gravity)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    return p.parse_args(argv)
+    a = p.parse_args(argv)
+    if a.policy is not None and (why := policy_gravity_error(a.policy, a.gravity)):
+        p.error(why)
+    return a
 
 
 def main(argv=None) -> int:

@@ -5,7 +5,7 @@ import time
 
 import pytest
 
-from eval import explore, report, sweep
+from eval import explore, report, slope_envelope, sweep
 from test_eval_helpers import FAIL_SEED, fake_metrics, MissionConfig
 
 FAKE = "test_eval_helpers:run_mission"
@@ -185,7 +185,8 @@ def test_a_policy_of_the_other_gravity_is_a_usage_error_naming_the_fix(tmp_path,
              (sweep.main, ["--out", str(tmp_path / "s"), "--variants", "paper", "earth", "--earth-policy", moon,
                            "--list"], "--earth-policy"),
              (sweep.main, ["--out", str(tmp_path / "s"), "--variants", "earth", "--policy", moon, "--list"],
-              "--earth-policy")]
+              "--earth-policy"),
+             (slope_envelope.main, ["--json", str(tmp_path / "t.json"), "--policy", earth], "--gravity earth")]
     for main, argv, hint in cases:
         with pytest.raises(SystemExit) as e:
             main(argv)
