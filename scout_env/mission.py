@@ -289,6 +289,18 @@ def _mission_timelapse(base, config: MissionConfig, video, coverage):
     return TimeLapse(base.model, base.data, video, caption_fn=lines)
 
 
+def _rescue_while_enclosed(env, config, info, rescues: int):
+    """Enclosed (no frontier reachable): stand the scout up at the last safe reached target, counted, until a
+    frontier is reachable or max_rescues is spent. Returns (info, rescues, whether a rescue was tried)."""
+    tried = False
+    while env.decision.done and env.decision.reason == "unreachable" and rescues < config.max_rescues:
+        info, tried = env.recover_from_trap(), True
+        if not info["rescued"]:
+            break  # no safe pose to stand it up at: the mission ends "unreachable"
+        rescues += 1
+    return info, rescues, tried
+
+
 def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, timelapse) -> MissionResult:
     """Approach, exploration and re-navigation (run_mission's body once the envs exist)."""
     from scout_env.agents import FrontierAgent
@@ -300,8 +312,9 @@ def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, tim
         bar = tqdm(total=100.0, desc=f"RoI-{config.roi} seed {config.seed} coverage %", unit="%",
                    bar_format="{desc}: {n:.1f}/{total:.0f} {bar} [{elapsed} wall{postfix}]")
     obs, info = env.reset(seed=config.seed)
-    rescues = 0
-    # the episode can end in reset (the approach failed and nothing is reachable, or the goal is met)
+    # the episode can end in reset (the approach failed and nothing is reachable, or the goal is met);
+    # enclosed at once, the scout gets the same rescues as after a step
+    info, rescues, _ = _rescue_while_enclosed(env, config, info, 0)
     while not env.decision.done:
         obs, r, term, trunc, info = env.step(agent(obs, info))
         if bar is not None:
@@ -311,12 +324,8 @@ def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, tim
         if recovered:  # counted in env.falls
             # a fall is reported and counted; the scout is stood up at its last reached target and goes on
             info = env.recover_from_fall()
-        while env.decision.done and env.decision.reason == "unreachable" and rescues < config.max_rescues:
-            # enclosed (no frontier reachable): stood up at the last safe reached target, counted
-            info, recovered = env.recover_from_trap(), True
-            if not info["rescued"]:
-                break  # no safe pose to stand it up at: the mission ends "unreachable"
-            rescues += 1
+        info, rescues, tried = _rescue_while_enclosed(env, config, info, rescues)
+        recovered = recovered or tried
         if recovered:
             term = env.decision.done and env.decision.reason != "time_budget"
             trunc = env.decision.done and env.decision.reason == "time_budget"

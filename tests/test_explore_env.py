@@ -526,3 +526,34 @@ def test_a_pose_estimate_drifted_off_the_map_stops_with_a_clear_error(terrain):
     env = make(terrain, pose_noise=PoseNoiseConfig(drift_per_m=20.0))
     with pytest.raises(RuntimeError, match=r"pose estimate \(.*\) m left the global map .*drift 20 m per m"):
         env.reset(seed=0)
+
+
+class _RespawnLog(_FallsAfter):
+    """_FallsAfter that logs every stand-up pose."""
+
+    def __init__(self, terrain, fall_at_s):
+        super().__init__(terrain, fall_at_s)
+        self.respawns = []
+
+    def respawn(self, pose):
+        self.respawns.append(tuple(float(v) for v in pose))
+        return super().respawn(pose)
+
+
+def test_an_approach_retry_starts_from_the_reset_pose_given():
+    terrain = generate_terrain(2, TerrainConfig(size=30.0))
+    base = _RespawnLog(terrain, fall_at_s=2.0)
+    env = ScoutExploreEnv(ExploreConfig(roi="A"), base_env=base)
+    start = (-12.0, 1.5, 0.3)
+    env.reset(seed=2, options={"pose": start})
+    assert env.approach_falls == 1 and base.respawns == [start]  # not the default start, 3 m west of the RoI
+
+
+def test_a_fall_keepout_at_the_map_edge_stays_inside_the_map(terrain):
+    env = make(terrain)
+    env.reset(seed=0)
+    x0, x1, y0, y1 = env.global_map.extent
+    for xy in ((x1 - 0.05, y1 - 0.05), (x0 + 0.05, y1 - 0.05), (x1 - 0.05, y0 + 0.05)):
+        env._remember_fall(xy)  # the disc's window used to run past the high edges: IndexError
+        assert env.in_fall_keepout(xy)
+    assert (env._cost_floor[-3:, -3:] == 252).all() and (env._cost_floor[:3, -3:] == 252).all()

@@ -135,6 +135,29 @@ def test_estimator_windowed_cot():
     assert est.cot_total == pytest.approx(36.0 * 3.0 / (mass * 1.62 * v * 2.99), rel=1e-9)
 
 
+def test_a_stand_up_elsewhere_is_not_read_as_slip_or_as_a_walked_jump():
+    _, d, feet = _home_state()
+    est = ProprioceptiveEstimator(ProprioConfig(cot_window_s=1.0))
+    qpos = d.qpos.copy()
+    work = dict(torque=np.full(12, 1.5), joint_vel=np.full(12, 2.0))  # 36 W
+    for k in range(50):  # walking at 0.4 m/s, all feet in stance
+        qpos[0] = 0.4 * k * 0.02
+        est.update(_sample(d, feet, [True] * 4, qpos=qpos.copy(), **work))
+    energy, dist = est.energy_total, est.distance_total
+    # stood up 5 m away, feet in contact again: the same contacts seen without the break read as 5 m slides
+    moved, qpos2 = feet + [5.0, 0.0, 0.0], qpos.copy()
+    qpos2[0] += 5.0
+    est.break_continuity()
+    step = est.update(_sample(d, moved, [True] * 4, qpos=qpos2, **work))
+    assert not step.slip.any() and (step.delta_p == 0.0).all()
+    assert math.isnan(step.cot)  # a new window: no distance walked yet, none jumped
+    assert est.distance_total == dist and est.energy_total == pytest.approx(energy + 36.0 * 0.02)
+    for k in range(1, 51):  # the window refills with what is walked from the new place
+        qpos2[0] += 0.4 * 0.02
+        step = est.update(_sample(d, moved, [True] * 4, qpos=qpos2.copy(), **work))
+    assert step.cot == pytest.approx(36.0 / (est.model_mass * 1.62 * 0.4), rel=1e-9)
+
+
 # --- GIA and stability (eq. 7) ---------------------------------------------------------------
 
 

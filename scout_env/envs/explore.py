@@ -362,7 +362,8 @@ class ScoutExploreEnv(gym.Env):
         r = gm.resolution
         i, j = world_to_cell(np.asarray(xy, float), gm.origin, r)
         k = int(np.ceil(radius / r))
-        sl = (slice(max(i - k, 0), i + k + 1), slice(max(j - k, 0), j + k + 1))
+        H, W = gm.shape
+        sl = (slice(max(i - k, 0), min(i + k + 1, H)), slice(max(j - k, 0), min(j + k + 1, W)))
         rows, cols = np.mgrid[sl]
         return sl, (rows - i) ** 2 + (cols - j) ** 2 <= (radius / r) ** 2
 
@@ -474,7 +475,8 @@ class ScoutExploreEnv(gym.Env):
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         pose = reset_pose_option(options)  # ValueError for anything but {"pose": (x, y, yaw)}
-        self._obs_low, self._info = self.stack.reset(seed=seed, options={"pose": pose if pose is not None else self.start_pose})
+        self._episode_start = tuple(pose) if pose is not None else self.start_pose  # approach retries start here
+        self._obs_low, self._info = self.stack.reset(seed=seed, options={"pose": self._episode_start})
         if self.recorder is not None:
             self.recorder(self._info, STAGES["approach"])
         self.n_clipped_commands = 0
@@ -491,7 +493,7 @@ class ScoutExploreEnv(gym.Env):
             self.approach = self._approach()
             if self.approach.status != "fallen":
                 break
-            self.respawn(self.start_pose)
+            self.respawn(self._episode_start)
         self.explorer.start(self._info["sim_time"])
         self.explore_start_xy = self.pose()[:2].copy()
         self.explore_t0 = self._info["sim_time"]
@@ -560,7 +562,7 @@ class ScoutExploreEnv(gym.Env):
         reached = [t for t, st in zip(self.targets, self.target_status) if st == "reached"]
         xys = reached[::-1] + ([self.explore_start_xy] if hasattr(self, "explore_start_xy") else [])
         xys = [xy for xy in xys if not self.in_fall_keepout(xy)] or xys  # not where it fell (if any is left)
-        xys = xys or [np.array(self.start_pose[:2])]
+        xys = xys or [np.array(self._episode_start[:2])]
         yaw = float(self.pose()[2])
         return [(float(xy[0]), float(xy[1]), yaw) for xy in xys]
 
@@ -609,6 +611,7 @@ class ScoutExploreEnv(gym.Env):
     def respawn(self, pose=None) -> None:
         """Stand the scout up at `pose` (x, y, yaw), by default `safe_pose()`."""
         info = self.base.respawn(self.safe_pose() if pose is None else pose)
+        self.stack.get_wrapper_attr("mapper").proprio.break_continuity()  # not the fall site's contacts and path
         self._recent_commands.clear()  # a later fall's context starts at the respawn
         err = self._info.get("pose_error", np.zeros(3))
         info["pose_estimate"] = (info["base_pos"] + err, quat_wxyz_to_matrix(info["base_quat"]))

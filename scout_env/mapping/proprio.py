@@ -523,6 +523,20 @@ class ProprioceptiveEstimator:
         self.distance_total = 0.0  # m, horizontal base path
         self._mg_total = 0.0  # for cot_total with the mass/gravity in use
 
+    def break_continuity(self) -> None:
+        """Forget the history that assumes the robot moved continuously (touchdowns, recent contacts, the last base
+        position, the CoM filter, the CoT window), keeping the totals: the robot was stood up elsewhere after a
+        fall, and its first steps there must not be read against the fall site's contacts and path."""
+        self._prev_contact = np.zeros(N_FEET, dtype=bool)
+        self._touchdown = np.full((N_FEET, 3), np.nan)
+        self._last_contact_pos = np.full((N_FEET, 3), np.nan)
+        self._last_contact_time = np.full(N_FEET, -np.inf)
+        self._prev_base_xy = None
+        self._com_acc_filtered = None
+        self._window = collections.deque()
+        self._win_energy = 0.0
+        self._win_dist = 0.0
+
     def margin_reference(self, sample: ProprioSample) -> float:
         """Eq. 8's gamma_bar normaliser for this sample: the fixed margin_ref, or the gait's flat-ground margin."""
         table = self.config.gait_margin
