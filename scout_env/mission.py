@@ -166,7 +166,9 @@ class _Recorder:
     def __call__(self, info, stage):
         t = info["sim_time"]
         e, d = info.get("energy_abs_J", 0.0), info.get("distance_m", 0.0)
-        if self._fed:  # reset info carries no step
+        if not self._fed:  # reset info carries no step (its energy and distance are not a step's)
+            e = d = 0.0
+        else:
             self.energy[stage] += e
             self.distance[stage] += d
             self.time[stage] += self.control_dt

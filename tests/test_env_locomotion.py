@@ -44,8 +44,14 @@ def test_bad_command_names_value_and_limits(terrain, bad, msg):
 
 
 def test_limits_are_the_policy_limits():
-    np.testing.assert_allclose(COMMAND_LOW, [-0.6, -0.4, -1.0])
+    import json
+    from scout_env.locomotion.policy import POLICY_DIR
+    np.testing.assert_allclose(COMMAND_LOW, [-0.6, -0.4, -1.0])  # issue #3's command box
     np.testing.assert_allclose(COMMAND_HIGH, [0.8, 0.4, 1.0])
+    for card in ("go2_moon.json", "go2_earth.json"):  # what the shipped policies were trained on
+        c = json.loads((POLICY_DIR / card).read_text())
+        np.testing.assert_array_equal(np.float32(c["command_low"]), COMMAND_LOW)
+        np.testing.assert_array_equal(np.float32(c["command_high"]), COMMAND_HIGH)
 
 
 def test_stance_controller_stands_five_seconds_on_the_moon(terrain):

@@ -17,13 +17,15 @@ def test_wall_times_without_warmup():
     assert len(calls) == 2
 
 
-def test_best_of_is_the_shortest_call():
-    import time
-    delays = iter([0.0, 0.03, 0.0, 0.03])  # warm-up, then 0.03 / 0.0 / 0.03 s
+def test_best_of_is_the_shortest_call(monkeypatch):
+    import eval.timing
+    clock = [0.0]
+    monkeypatch.setattr(eval.timing.time, "perf_counter", lambda: clock[0])  # a fake clock: no sleeps, no load
+    durations = iter([5.0, 3.0, 1.0, 2.0])  # warm-up, then 3 / 1 / 2 s
 
     def fn():
-        time.sleep(next(delays))
-    assert best_of(fn, 3) < 0.02
+        clock[0] += next(durations)
+    assert best_of(fn, 3) == 1.0
 
 
 @pytest.mark.parametrize("bad", [0, -1, 2.0, True])

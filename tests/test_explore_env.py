@@ -557,3 +557,32 @@ def test_a_fall_keepout_at_the_map_edge_stays_inside_the_map(terrain):
         env._remember_fall(xy)  # the disc's window used to run past the high edges: IndexError
         assert env.in_fall_keepout(xy)
     assert (env._cost_floor[-3:, -3:] == 252).all() and (env._cost_floor[:3, -3:] == 252).all()
+
+
+def test_mission_recorder_cot_per_stage_and_over_its_10_s_window():
+    from scout_env.mission import STAGES, _Recorder
+    dt, mg = 0.02, 15.2 * 1.62
+    rec = _Recorder(dt)
+    rec.cot_mg = mg
+
+    def info(t, e, d):
+        return {"sim_time": t, "energy_abs_J": e, "distance_m": d, "base_pos": np.zeros(3)}
+
+    rec(info(0.0, 99.0, 9.0), STAGES["approach"])  # the reset info: no step, not counted
+    t = 0.0
+    for _ in range(1000):  # 20 s exploring: 2 J and 1 cm per step
+        t += dt
+        rec(info(t, 2.0, 0.01), STAGES["explore"])
+    for _ in range(1000):  # 20 s re-navigating at half the energy
+        t += dt
+        rec(info(t, 1.0, 0.01), STAGES["renav"])
+    assert rec.energy[STAGES["approach"]] == 0.0 and rec.distance[STAGES["approach"]] == 0.0
+    assert rec.cot(STAGES["explore"]) == pytest.approx(2000.0 / (mg * 10.0))
+    assert rec.cot(STAGES["renav"]) == pytest.approx(1000.0 / (mg * 10.0))
+    assert np.isnan(rec.cot(STAGES["approach"]))  # no distance: NaN, not 0 or inf
+    tr = rec.trace()
+    cw = tr["cot_window"]
+    # the 1 Hz trace: 10 s windows of one stage only, NaN while a window holds <= 0.5 m
+    assert np.isnan(cw[tr["t"] < 0.5]).all()
+    assert cw[(tr["t"] > 10.5) & (tr["t"] < 20.0)] == pytest.approx(2.0 / (mg * 0.01))
+    assert cw[tr["t"] > 30.5] == pytest.approx(1.0 / (mg * 0.01))

@@ -12,17 +12,18 @@ def test_mapper_on_env_info_stream():
     env = ScoutLocomotionEnv(terrain=terrain, controller="stance")
     env.reset(seed=0, options={"pose": (0.0, 0.0, 0.0)})
     mapper = TerrainMapper(extent=(-10.0, 10.0, -10.0, 10.0))
-    frames, steps = 0, []
-    for _ in range(50):
+    frames, steps = [], []
+    for k in range(1, 51):
         _, _, term, trunc, info = env.step(np.zeros(3, np.float32))
         assert not (term or trunc)
         step, upd = mapper.update_from_info(info, env.config.control_dt)
         steps.append(step)
         if upd is not None:
-            frames += 1
+            frames.append(k)
             st = upd.elevation
             assert st.n_nonfinite + st.n_off_map + st.n_outliers + st.n_new + st.n_fused == st.n_points
-    assert frames >= 4
+    every = round(1.0 / (env.config.depth.rate_hz * env.config.control_dt))  # depth frames at rate_hz, not 50 Hz
+    assert every > 1 and frames == list(range(every, 51, every))
     g = mapper.global_map
     xs, ys = g.cell_centers()
     X, Y = np.meshgrid(xs, ys)
