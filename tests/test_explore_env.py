@@ -43,8 +43,13 @@ def test_frontier_agent_explores_until_done_with_growing_coverage(terrain):
     agent = FrontierAgent()
     coverage = [info["coverage_pct"]]
     for _ in range(40):
-        obs, r, term, trunc, info = env.step(agent(obs, info))
+        action, before = agent(obs, info), info
+        obs, r, term, trunc, info = env.step(action)
         coverage.append(info["coverage_pct"])
+        # the reward: coverage gained (% points) minus the time cost, and the target is the candidate chosen
+        assert r == pytest.approx(coverage[-1] - coverage[-2] - env.config.reward_cost_per_s
+                                  * (info["sim_time"] - before["sim_time"]), abs=1e-9)
+        np.testing.assert_array_equal(env.targets[-1], before["candidate_xy"][action])
         if term or trunc:
             break
     assert term and info["stop_reason"] in ("coverage", "no_frontier")
@@ -586,3 +591,20 @@ def test_mission_recorder_cot_per_stage_and_over_its_10_s_window():
     assert np.isnan(cw[tr["t"] < 0.5]).all()
     assert cw[(tr["t"] > 10.5) & (tr["t"] < 20.0)] == pytest.approx(2.0 / (mg * 0.01))
     assert cw[tr["t"] > 30.5] == pytest.approx(1.0 / (mg * 0.01))
+
+
+def test_re_navigation_plans_on_the_costmap_the_mission_names(monkeypatch):
+    seen = []
+    drive = ScoutExploreEnv.drive
+
+    def logged(self, goal_xy, stage, cost_source="combined", **kw):
+        seen.append((stage, cost_source))
+        return drive(self, goal_xy, stage, cost_source=cost_source, **kw)
+
+    monkeypatch.setattr(ScoutExploreEnv, "drive", logged)
+    terrain = generate_terrain(2, TerrainConfig(size=30.0))
+    cfg = MissionConfig(roi=6.0, seed=2, renav_cost="geometric", explore=ExploreConfig(roi_center=(0.0, 0.0)))
+    s = run_mission(cfg, progress=False, base_env=KinematicScoutTestDouble(terrain)).summary
+    renav = [c for st, c in seen if st == "renav"]
+    assert s["renav_cost"] == "geometric" and len(renav) == s["renav_targets"] > 0
+    assert set(renav) == {"geometric"} and {c for st, c in seen if st != "renav"} == {"combined"}
