@@ -363,3 +363,18 @@ def test_a_reached_target_blacklists_its_surroundings():
     off = FrontierExplorer(roi, dataclasses.replace(cfg, reached_blacklist_radius_m=0.0))
     off.report_reached(first)
     assert off.blacklist == []
+
+
+def test_explorer_coverage_is_the_observed_share_of_the_roi_and_follows_the_grid():
+    ex = FrontierExplorer(RegionOfInterest((2.0, 2.0), 20.0))  # x, y in [-8, 12)
+    obs = np.zeros((400, 400), bool)  # origin (-20, -20), 0.1 m: column j is x = -20 + 0.1 (j + 0.5)
+    obs[:, :220] = True  # x < 2: the RoI's west half
+    assert ex.coverage(obs, (-20.0, -20.0), R) == pytest.approx(0.5)
+    outside = np.zeros_like(obs)
+    outside[:, :110] = True  # x < -9: nothing of the RoI
+    assert ex.coverage(outside, (-20.0, -20.0), R) == 0.0
+    # another grid (shape and origin): the cached mask and its box are rebuilt, not reused
+    small = np.zeros((300, 300), bool)  # origin (-15, -15): x < 2 is columns < 170
+    small[:, :170] = True
+    assert ex.coverage(small, (-15.0, -15.0), R) == pytest.approx(0.5)
+    assert ex.coverage(np.ones((300, 300), bool), (-15.0, -15.0), R) == 1.0

@@ -114,7 +114,7 @@ def test_cot_sinusoid_trace():
 
 
 def test_estimator_windowed_cot():
-    _, d, feet = _home_state()
+    m, d, feet = _home_state()
     cfg = ProprioConfig(cot_window_s=1.0)
     est = ProprioceptiveEstimator(cfg)
     dt, v = 0.01, 0.4  # base moves at 0.4 m/s with 12 joints at 1.5 N m x 2 rad/s = 36 W
@@ -127,7 +127,7 @@ def test_estimator_windowed_cot():
         cots.append(step.cot)
         assert step.power == pytest.approx(36.0)
     mass = est.model_mass
-    assert mass == pytest.approx(15.2064, abs=1e-4)
+    assert mass == pytest.approx(float(m.body_subtreemass[1]), rel=1e-9)  # Pinocchio's model = MuJoCo's
     # the first sample has no previous position; a full window covers 1 s of power and
     # 0.4 m of path: CoT = 36 / (m g v)
     assert cots[-1] == pytest.approx(36.0 / (mass * 1.62 * v), rel=1e-9)
