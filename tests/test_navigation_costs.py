@@ -231,32 +231,38 @@ def test_footprint_prices_a_cell_at_the_dearest_known_cell_under_the_body():
 
 
 def test_padded_codes_match_a_plain_masked_reference_on_random_grids():
-    """The array-maxima implementation against the plain rule: unobserved -> 255; known cells within the
-    inflation radius of a lethal cell raised to inflation_cost; known cells raised to the dearest known
-    C_nav (capped at inflation_cost) within the footprint radius."""
-    import cv2
-    from scout_env.navigation.costs import _disc_kernel, near_lethal, padded_codes
+    """The array-maxima implementation against the plain rule, cell by cell: unobserved -> 255; known cells within
+    the inflation radius of a known lethal cell raised to inflation_cost; known cells raised to the dearest known
+    C_nav (capped at inflation_cost) within the footprint radius (no OpenCV, no helper of the module)."""
+    import math
+    from scout_env.navigation.costs import padded_codes
+
+    def within(i, j, radius_m, shape):
+        k = math.floor(radius_m / 0.1 + 1e-9)  # whole cells, as the module's disc
+        return [(a, b) for a in range(i - k, i + k + 1) for b in range(j - k, j + k + 1)
+                if 0 <= a < shape[0] and 0 <= b < shape[1] and (a - i) ** 2 + (b - j) ** 2 <= k * k]
 
     def reference(cost, observed, pc):
-        inner = cost.copy()
-        if observed is not None:
-            inner[~observed] = 255
-        ic = pc.inflation_cost
-        near = near_lethal(inner, 0.1, pc)
-        if near is not None:
-            inner[near & (inner < ic)] = ic
-        disc = _disc_kernel(pc.footprint_radius_m, 0.1)
-        if disc is not None:
-            known = inner != 255
-            body = cv2.dilate(np.where(known, np.minimum(inner, ic), 0).astype(np.uint8), disc,
-                              borderType=cv2.BORDER_CONSTANT, borderValue=0)
-            zone = known & (inner < ic)
-            inner[zone] = np.maximum(inner[zone], body[zone])
-        return inner
+        known = np.ones(cost.shape, bool) if observed is None else observed.copy()
+        known &= cost != 255
+        ic, H, W = pc.inflation_cost, *cost.shape
+        inflated = np.where(known, cost, 255).astype(np.uint8)
+        for i in range(H):
+            for j in range(W):
+                if known[i, j] and cost[i, j] < ic and pc.inflation_radius_m >= 0.1 and any(
+                        known[a, b] and cost[a, b] >= pc.lethal_cost for a, b in within(i, j, pc.inflation_radius_m, (H, W))):
+                    inflated[i, j] = ic
+        out = inflated.copy()
+        for i in range(H):
+            for j in range(W):
+                if known[i, j] and inflated[i, j] < ic and pc.footprint_radius_m >= 0.1:
+                    out[i, j] = max([inflated[i, j]] + [min(inflated[a, b], ic) for a, b in
+                                                        within(i, j, pc.footprint_radius_m, (H, W)) if known[a, b]])
+        return out
 
     rng = np.random.default_rng(0)
     for t in range(40):
-        H, W = rng.integers(5, 60, 2)
+        H, W = rng.integers(5, 30, 2)
         cost = rng.choice([0, 20, 120, 188, 189, 190, 252, 255], size=(H, W)).astype(np.uint8)
         observed = rng.random((H, W)) > 0.2 if t % 2 else None
         pc = PathCost(footprint_radius_m=float(rng.choice([0.0, 0.1, 0.35])),
