@@ -99,6 +99,26 @@ def test_navigator_reaches_goal_and_replans_when_obstacle_appears():
     assert np.linalg.norm(pose[:2] - (8.55, 3.05)) <= CFG.goal_tolerance
 
 
+@pytest.mark.parametrize("period", [2.0, 1e6])
+def test_periodic_replanning_takes_a_shortcut_that_opened_without_blocking_the_path(period):
+    cost, obs = free_map()
+    cost[0:50, 50:53] = 252  # a wall with a gap at its south end (rows 50-59): the first path detours
+    nav = Navigator(dataclasses.replace(CFG, replan_period_s=period))
+    pose = np.array([1.05, 1.05, 0.0])
+    nav.set_goal((8.55, 1.05), cost, obs, ORIGIN, R, pose)
+    detour = nav.plan.length_m
+    assert detour > 9.0  # 7.5 m straight, around the wall's end and back
+
+    def open_wall(k, pose):
+        if k == 20:  # t = 1 s: the wall turns out to be no wall (re-mapped); the old path is not blocked by it
+            cost[0:50, 50:53] = 20
+    drive(nav, pose, cost, obs, steps=60, on_step=open_wall)  # to t = 3 s
+    if period == 2.0:  # the replan at t >= 2 s sees the shortcut
+        assert nav.plan.length_m < detour - 2.0
+    else:  # without the period nothing made it replan
+        assert nav.plan.length_m == detour
+
+
 def test_point_ahead_walks_the_path_from_the_tracked_point():
     cost, obs = free_map()
     nav = Navigator(CFG)
