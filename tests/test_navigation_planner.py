@@ -239,6 +239,11 @@ def test_navigator_no_path_and_timeout():
     nav.set_goal((8.05, 3.05), cost, obs, ORIGIN, R, (1.05, 3.05, 0.0))
     pose, st, t = drive(nav, np.array([1.05, 3.05, 0.0]), cost, obs)
     assert st.state == "failed" and "timeout" in st.reason and t == pytest.approx(1.0 + 0.01 * 7.0 / CFG.v_max, abs=0.06)
+    # a goal with no path after one with a path: no stale plan (length, picture) of the previous goal
+    assert nav.plan is not None
+    cost[:, 50] = 252
+    st = nav.set_goal((8.05, 3.05), cost, obs, ORIGIN, R, (1.05, 3.05, 0.0))
+    assert st.state == "failed" and nav.plan is None and st.path_length_m == 0.0
 
 
 def test_check_start_names_the_value():

@@ -69,6 +69,7 @@ class Navigator:
     def __init__(self, config: NavigationConfig = NavigationConfig()):
         self.config = config
         self._goal = None
+        self._plan_obj = None  # the current goal's plan (None until one succeeds)
         self._status = NavStatus("failed", "no goal set")
 
     # ----------------------------------------------------------------- goal / planning
@@ -98,6 +99,7 @@ class Navigator:
         self._no_progress = 0
         self._recovery_t0 = None
         self._t_start = float(t)
+        self._plan_obj = None  # not the previous goal's path (its length, its picture) if this one finds none
         plan = self._plan(cost_nav, observed, robot_pose, t)
         if not plan.ok:
             return self._finish("failed", plan.reason)
@@ -119,7 +121,7 @@ class Navigator:
 
     def _finish(self, state, reason):
         self._status = NavStatus(state, reason, max(self._replans, 0), self._recoveries,
-                                 getattr(getattr(self, "_plan_obj", None), "length_m", 0.0), self._no_progress)
+                                 self._plan_obj.length_m if self._plan_obj is not None else 0.0, self._no_progress)
         self._goal = None
         return self._status
 
@@ -135,7 +137,7 @@ class Navigator:
 
     @property
     def plan(self) -> Plan | None:
-        return getattr(self, "_plan_obj", None)
+        return self._plan_obj
 
     def point_ahead(self, distance_m: float) -> np.ndarray | None:
         """World xy `distance_m` along the current path past the point the robot last tracked (the
