@@ -608,3 +608,18 @@ def test_re_navigation_plans_on_the_costmap_the_mission_names(monkeypatch):
     renav = [c for st, c in seen if st == "renav"]
     assert s["renav_cost"] == "geometric" and len(renav) == s["renav_targets"] > 0
     assert set(renav) == {"geometric"} and {c for st, c in seen if st != "renav"} == {"combined"}
+
+
+def test_a_fall_ends_the_gym_episode_until_the_mission_stands_the_scout_up():
+    base = _FallsAfter(generate_terrain(2, TerrainConfig(size=30.0)), fall_at_s=20.0)
+    env = ScoutExploreEnv(ExploreConfig(roi="A"), base_env=base)
+    obs, info = env.reset(seed=2)
+    agent = FrontierAgent()
+    term = False
+    while not term:
+        obs, r, term, trunc, info = env.step(agent(obs, info))
+    assert info["nav_status"] == "fallen" and info["stop_reason"] == "fall" and env.falls == 1
+    with pytest.raises(RuntimeError, match="episode is over"):
+        env.step(0)
+    info = env.recover_from_fall()  # the mission's protocol: stood up, decided anew
+    assert info["stop_reason"] == "" and info["action_mask"].any()

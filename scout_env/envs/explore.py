@@ -549,7 +549,9 @@ class ScoutExploreEnv(gym.Env):
                 self.explorer.report_failed(target)
         fallen = result.status == "fallen"
         self.falls += int(fallen)
-        if not fallen:
+        if fallen:  # the episode ends here (info and step() say so) unless recover_from_fall() decides anew
+            self.decision = dataclasses.replace(self.decision, done=True, reason="fall")
+        else:
             self._decide()
         reward = (self.coverage_pct() - cov0) - self.config.reward_cost_per_s * result.sim_s
         terminated = fallen or (self.decision.done and self.decision.reason != "time_budget")
