@@ -1,0 +1,29 @@
+"""eval.rerun: which episodes of a report a stand-up fix re-runs, planned as eval.sweep plans them."""
+from eval import rerun, sweep
+
+HEADER = "variant,roi,seed,falls,rescues,wall_s\n"
+
+
+def test_only_episodes_with_a_fall_or_a_rescue_are_listed_longest_first(tmp_path, capsys):
+    csv_path = tmp_path / "episodes.csv"
+    csv_path.write_text(HEADER + "paper,A,1,0,0,40\npaper,C,2,3,0,120\nearth,A,3,0,1,45\nposenoise,A,4,1,0,50\n")
+    res = rerun.main(["--episodes", str(csv_path), "--out", str(tmp_path / "fix"), "--list"])
+    assert res["planned"] == 3
+    assert capsys.readouterr().out.split() == ["paper/C/seed2", "posenoise/A/seed4", "earth/A/seed3"]
+
+
+def test_the_re_runs_are_planned_with_the_sweeps_default_protocol(tmp_path, monkeypatch):
+    import pytest
+    ours = sweep.plan_episodes(["B"], [7], ["posenoise"], rerun.SWEEP_DEFAULTS, tmp_path)[0]
+    planned = {}
+    real_plan = sweep.plan_episodes
+
+    def capture(*args, **kwargs):  # eval.sweep.main's own plan for a command line without options
+        planned["eps"] = real_plan(*args, **kwargs)
+        raise SystemExit(0)
+
+    monkeypatch.setattr(sweep, "plan_episodes", capture)
+    with pytest.raises(SystemExit):
+        sweep.main(["--rois", "B", "--seeds", "1", "--seed-start", "7", "--variants", "posenoise", "--out",
+                    str(tmp_path), "--list"])
+    assert planned["eps"][0].kwargs == ours.kwargs
