@@ -67,3 +67,34 @@ def test_pose_drift_and_noise_of_the_registration_pose():
     bound = 0.02 * 4 / np.sqrt(2 * n)  # 4 sigma of a sample std
     np.testing.assert_allclose(e.std(axis=0), 0.02, atol=bound)
     np.testing.assert_allclose(e.mean(axis=0), 0.0, atol=4 * 0.02 / np.sqrt(n))
+
+
+def test_depth_points_are_registered_with_the_pose_estimate_not_the_true_pose(monkeypatch):
+    """Ablation 3c's mechanism: with a constant registration error e, the map holds the terrain shifted by e
+    (elevation at p + e_xy = DEM(p) + e_z)."""
+    from scout_env.envs.kinematic import KinematicScoutTestDouble
+    from scout_env.mapping.wrappers import PoseEstimateWrapper, mapping_stack
+
+    err = np.array([0.3, -0.2, 0.05])
+    real = PoseEstimateWrapper._estimate
+
+    def wrapped(self, info):
+        info = real(self, info)  # no noise configured: the true pose and its rotation
+        info["pose_estimate"] = (info["base_pos"] + err, info["pose_estimate"][1])
+        info["pose_error"] = err.copy()
+        return info
+
+    monkeypatch.setattr(PoseEstimateWrapper, "_estimate", wrapped)
+    terrain = generate_terrain(0, TerrainConfig(size=20.0))
+    env = mapping_stack(KinematicScoutTestDouble(terrain))
+    env.reset(seed=0, options={"pose": (-3.0, 0.0, 0.0)})
+    for _ in range(50):
+        env.step(np.array([0.3, 0.0, 0.0]))
+    g = env.get_wrapper_attr("global_map")
+    xs, ys = g.cell_centers()
+    X, Y = np.meshgrid(xs, ys)
+    obs = g.observed
+    assert obs.sum() > 500
+    shifted = g["elevation"][obs] - (terrain.height_at(X[obs] - err[0], Y[obs] - err[1]) + err[2])
+    unshifted = g["elevation"][obs] - terrain.height_at(X[obs], Y[obs])
+    assert np.median(np.abs(shifted)) < 0.01 < np.median(np.abs(unshifted))
