@@ -143,10 +143,9 @@ class MissionResult:
 
 
 class _Recorder:
-    """Per-stage energy / distance / time and a ~1 Hz trace, fed every control step."""
+    """Per-stage energy / distance and a ~1 Hz trace, fed every control step."""
 
-    def __init__(self, control_dt: float, period_s: float = 1.0, regolith_patches=()):
-        self.control_dt = control_dt
+    def __init__(self, period_s: float = 1.0, regolith_patches=()):
         self.regolith = tuple(regolith_patches)
         self.regolith_distance = [0.0] * 3  # m of each stage's path on regolith patches
         self.period = period_s
@@ -154,8 +153,6 @@ class _Recorder:
         # per stage; Python numbers: the per-step += on numpy elements cost more than the sums
         self.energy = [0.0] * 3
         self.distance = [0.0] * 3
-        self.time = [0.0] * 3
-        self.steps = [0] * 3
         self.v_max_seen = 0.0
         self._next = 0.0
         self._window = collections.deque()  # (t, energy, distance) over the last 10 s
@@ -171,13 +168,11 @@ class _Recorder:
         else:
             self.energy[stage] += e
             self.distance[stage] += d
-            self.time[stage] += self.control_dt
             if self.regolith and d:  # on_regolith's disc test on one point, in Python floats (every control step)
                 x, y = info["base_pos"][:2].tolist()
                 if any((x - p.x) ** 2 + (y - p.y) ** 2 <= p.radius ** 2 for p in self.regolith):
                     self.regolith_distance[stage] += d
         self._fed = True
-        self.steps[stage] += 1
         if "command" in info:
             vx, vy = info["command"][:2].tolist()
             self.v_max_seen = max(self.v_max_seen, abs(vx), abs(vy))
@@ -253,7 +248,7 @@ def run_mission(config: MissionConfig = MissionConfig(), progress: bool = True, 
             raise ValueError("MissionConfig.regolith with a base_env: build the base env with its patches instead")
         base, terrain = base_env, base_env.terrain
     patches = tuple(getattr(base, "regolith_patches", ()))
-    rec = _Recorder(control_dt=base.config.control_dt, regolith_patches=patches)
+    rec = _Recorder(regolith_patches=patches)
     rec.cot_mg = base.mass * base.gravity
     timelapse = None
     if video is not None:

@@ -567,7 +567,7 @@ def test_a_fall_keepout_at_the_map_edge_stays_inside_the_map(terrain):
 def test_mission_recorder_cot_per_stage_and_over_its_10_s_window():
     from scout_env.mission import STAGES, _Recorder
     dt, mg = 0.02, 15.2 * 1.62
-    rec = _Recorder(dt)
+    rec = _Recorder()
     rec.cot_mg = mg
 
     def info(t, e, d):

@@ -185,7 +185,7 @@ def test_regolith_summary_means_the_layers_over_walked_cells_inside_and_outside(
     slip = np.where(np.isfinite(t_p), 0.0, np.nan)
     slip[5, 1:4] = 0.3
     layers = {"traversability_proprio": t_p, "slip": slip, "traversability_combined": np.where(np.isfinite(t_p), 0.9, 0.95)}
-    rec = _Recorder(control_dt=0.02, regolith_patches=(patch,))
+    rec = _Recorder(regolith_patches=(patch,))
     out = regolith_summary((patch,), layers, xc, yc, rec)
     assert out["regolith_walked_cells_on"] == 3
     assert out["regolith_t_p_on"] == pytest.approx(0.5) and out["regolith_t_p_off"] == pytest.approx(0.8)
