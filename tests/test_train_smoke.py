@@ -31,6 +31,12 @@ def test_train_two_iterations_then_resume(tmp_path):
     infos = ck["infos"]
     assert ck["iter"] == 1 and len(infos["levels"]) == ENVS and infos["gravity"] == "moon"
     assert any(p.name.startswith("events.out.tfevents") for p in tmp_path.iterdir())
+    assert ck["optimizer_state_dict"]["state"]  # PPO stepped the optimiser (not only the counters moved)
+    actor1 = {k: v.clone() for k, v in ck["actor_state_dict"].items()}
+    assert all(torch.isfinite(v).all() for v in actor1.values())
     s2 = _train(tmp_path, "--iterations", "3", "--resume", str(tmp_path / "model.pt"))
     assert s2["iteration"] == 2 and s2["iterations_this_run"] == 1
     assert s2["env_steps_total"] == 3 * 4 * ENVS
+    actor2 = torch.load(tmp_path / "model.pt", weights_only=False, map_location="cpu")["actor_state_dict"]
+    assert actor2.keys() == actor1.keys() and all(torch.isfinite(v).all() for v in actor2.values())
+    assert any(not torch.equal(actor1[k], actor2[k]) for k in actor1)  # the resumed iteration updated the actor
