@@ -219,15 +219,20 @@ def test_estimator_home_pose_margin_and_trot_window():
     _, d, feet = _home_state()
     est = ProprioceptiveEstimator()
     step = est.update(_sample(d, feet, [True] * 4))
-    # CoM (-0.00217, 0) over the home foot rectangle (y = +-0.142): half the shorter side
-    assert step.margin == pytest.approx(0.142, abs=1e-4)
+    # the home feet form an axis-aligned rectangle (front / rear x, left / right y pairwise equal), so with gravity
+    # straight down the margin is the CoM's distance to its nearest side (CoM from MuJoCo, not Pinocchio)
+    fx, fy = np.sort(feet[:, 0]), np.sort(feet[:, 1])
+    assert fx[1] - fx[0] < 1e-6 and fx[3] - fx[2] < 1e-6 and fy[1] - fy[0] < 1e-6 and fy[3] - fy[2] < 1e-6
+    cx, cy = d.subtree_com[1][:2]
+    rect = min(fx[3] - cx, cx - fx[0], fy[3] - cy, cy - fy[0])
+    assert step.margin == pytest.approx(rect, abs=1e-6) and rect == pytest.approx(0.142, abs=1e-3)
     assert step.gamma_bar == 1.0 and step.t_p == 1.0 and step.n_support == 4
     np.testing.assert_allclose(step.gia, G_MOON, atol=1e-12)
     # trot: diagonal pairs alternate every 0.25 s; the 0.5 s window keeps all four feet
     est = ProprioceptiveEstimator()
     pairs = ([True, False, False, True], [False, True, True, False])
     steps = [est.update(_sample(d, feet, pairs[(k // 25) % 2], dt=0.01)) for k in range(100)]
-    assert all(s.n_support == 4 and s.margin == pytest.approx(0.142, abs=1e-4) for s in steps[25:])
+    assert all(s.n_support == 4 and s.margin == pytest.approx(rect, abs=1e-6) for s in steps[25:])
     assert all(s.n_support == 2 and math.isnan(s.margin) and math.isnan(s.t_p) for s in steps[:25])
     # three feet down: their triangle only, even right after the fourth lifted
     step = est.update(_sample(d, feet, [True, True, True, False], dt=0.01))
