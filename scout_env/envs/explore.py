@@ -434,8 +434,8 @@ class ScoutExploreEnv(gym.Env):
                 recoveries = st.recoveries
                 action, clipped = self._clip_command(cmd)  # held until the next navigator tick
             k += 1
-            if clipped:
-                self.n_clipped_commands += 1  # the navigator is built to stay inside; counted, never hidden
+            if clipped:  # counted per control step (a held navigator command counts once a step); never hidden
+                self.n_clipped_commands += 1
             recent.append(action)
             self._obs_low, _, fallen, _, info = self.stack.step(action)
             self._info = info
