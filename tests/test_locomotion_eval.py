@@ -46,6 +46,14 @@ def test_random_command_sets():
     for _ in range(50):
         want = np.zeros(3) if ref.uniform() < 0.15 else ref.uniform(spec.COMMAND_LOW, spec.COMMAND_HIGH)
         np.testing.assert_array_equal(random_commands(rng, TrackingConfig()), want)
+    # ... and what that stream is: 15 % zero, the rest uniform in the box (mean at its centre, std width / sqrt 12)
+    c = np.array([random_commands(rng, TrackingConfig()) for _ in range(8000)])
+    moving = ~np.all(c == 0.0, axis=1)
+    lo, hi = spec.COMMAND_LOW.astype(float), spec.COMMAND_HIGH.astype(float)
+    assert (1 - moving.mean()) == pytest.approx(0.15, abs=0.015)
+    assert np.all((c[moving] >= lo) & (c[moving] <= hi))
+    np.testing.assert_allclose(c[moving].mean(axis=0), (lo + hi) / 2, atol=0.03)
+    np.testing.assert_allclose(c[moving].std(axis=0), (hi - lo) / np.sqrt(12), rtol=0.05)
     # "navigation": the RPP's own commands: no sideways walking, in-place turns at rotate_to_heading_wz, walking
     # arcs within the speed law (curvature regulation below regulated_min_radius caps |wz| at v_max / R_min
     # whenever the speed is above the regulated minimum), or zero
