@@ -68,18 +68,22 @@ def existing_file(text: str) -> str:
     return text
 
 
+def _nearest_existing_file(paths) -> Path | None:
+    """The nearest existing one of `paths` (a path, then its parents) if it is a file, not a folder: mkdir would
+    fail there."""
+    p = next((p for p in paths if p.exists()), None)
+    return p if p is not None and not p.is_dir() else None
+
+
 def output_dir(text: str) -> Path:
     """argparse type of an output folder: not '', and neither it nor an existing parent is a file (mkdir would fail)."""
     if not text:
         raise argparse.ArgumentTypeError("'' is not a folder name: give the output folder")
     path = Path(text)
-    for p in (path, *path.parents):
-        if p.exists():
-            if not p.is_dir():
-                where = "" if p == path else f" (in {text!r})"
-                raise argparse.ArgumentTypeError(f"{str(p)!r}{where} is an existing file, not a folder; "
-                                                 f"give a new or existing folder")
-            break
+    if (p := _nearest_existing_file((path, *path.parents))) is not None:
+        where = "" if p == path else f" (in {text!r})"
+        raise argparse.ArgumentTypeError(f"{str(p)!r}{where} is an existing file, not a folder; "
+                                         f"give a new or existing folder")
     return path
 
 
@@ -90,11 +94,9 @@ def output_file(text: str) -> Path:
     if not text or path.is_dir():
         raise argparse.ArgumentTypeError(f"{text!r} is {'empty' if not text else 'a folder'}: give a file name, "
                                          f"e.g. {str(path / 'out.json') if text else 'out.json'!r}")
-    for parent in path.parents:  # the nearest existing one must be a folder (the missing ones are created)
-        if parent.exists():
-            if not parent.is_dir():
-                raise argparse.ArgumentTypeError(f"{text!r}: {str(parent)!r} is a file, not a folder")
-            break
+    # the nearest existing parent must be a folder (the missing ones are created)
+    if (parent := _nearest_existing_file(path.parents)) is not None:
+        raise argparse.ArgumentTypeError(f"{text!r}: {str(parent)!r} is a file, not a folder")
     return path
 
 

@@ -58,6 +58,18 @@ def add_mission_arguments(ap: argparse.ArgumentParser) -> None:
     add_protocol_arguments(ap)
 
 
+def gait_table_error(config) -> str | None:
+    """Why a MissionConfig with --stability-ref gait cannot run (its policy's gait table is missing or bad), else
+    None: checked before any mission starts, not when the first one reads the table."""
+    if getattr(config, "stability_reference", "fixed") != "gait":
+        return None
+    try:
+        config.gait_margin_table()
+    except (ValueError, FileNotFoundError) as e:
+        return str(e)
+    return None
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m eval.explore", description=__doc__.splitlines()[0],
                                  formatter_class=DefaultsFormatter)
@@ -135,11 +147,8 @@ def main(argv=None) -> dict:
         config = MissionConfig(**mission_kwargs(args))
     except ValueError as e:  # the mission's own limits (e.g. v_max within the policy's range)
         ap.error(str(e))
-    if getattr(config, "stability_reference", "fixed") == "gait":
-        try:
-            config.gait_margin_table()  # the policy's table must exist before the mission, not after it
-        except (ValueError, FileNotFoundError) as e:
-            ap.error(str(e))
+    if why := gait_table_error(config):
+        ap.error(why)
     video = {}
     if args.video:
         from scout_env.envs.render import VideoConfig

@@ -14,10 +14,12 @@ import csv
 
 from eval.cli import existing_file, number, output_dir
 
-# the protocol of eval.sweep's defaults (sweeps 27 and 40): eval.sweep.main's `base` for no options
-SWEEP_DEFAULTS = dict(gravity="moon", policy_path=None, v_max=0.6, time_budget_s=1200.0, renav_cost="combined",
-                      pose_noise_std=0.0, pose_drift_per_m=0.0, renavigate=True, renav_wz_max=0.6,
-                      stability_reference="fixed")
+def sweep_defaults() -> dict:
+    """The protocol of eval.sweep's defaults (sweeps 27 and 40): what eval.sweep.main starts every variant from
+    when no option is given, read from the sweep's own parser (no copy to drift)."""
+    from eval import sweep
+
+    return sweep.protocol_base(sweep.build_parser().parse_args(["--out", "."]))
 
 
 def with_standups(rows) -> list[dict]:
@@ -38,8 +40,9 @@ def main(argv=None) -> dict:
         rows = with_standups(list(csv.DictReader(f)))
     # longest first (the CSV's wall time), so the workers end together
     rows.sort(key=lambda r: -float(r.get("wall_s") or 0.0))
+    base = sweep_defaults()
     eps = [ep for r in rows for ep in sweep.plan_episodes([r["roi"]], [int(r["seed"])], [r["variant"]],
-                                                          SWEEP_DEFAULTS, a.out)]
+                                                          base, a.out)]
     if a.list:
         for ep in eps:
             print(ep.name)

@@ -25,7 +25,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from eval.cli import DefaultsFormatter, existing_file, number, output_dir, policy_gravity_error
-from eval.explore import DEFAULT_RUNNER, GRAVITIES, ROIS, add_protocol_arguments, load_runner
+from eval.explore import DEFAULT_RUNNER, GRAVITIES, ROIS, add_protocol_arguments, gait_table_error, load_runner
 
 
 @dataclass(frozen=True)
@@ -290,14 +290,28 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def protocol_base(args) -> dict:
+    """MissionConfig kwargs every variant starts from (variant_kwargs adds its own), from parsed sweep options."""
+    return dict(gravity=args.gravity, policy_path=args.policy, v_max=args.v_max, time_budget_s=args.budget,
+                renav_cost="combined", pose_noise_std=0.0, pose_drift_per_m=0.0, renavigate=True,
+                renav_wz_max=args.renav_wz_max, stability_reference=args.stability_ref)
+
+
+def _only_with_variants(given: dict, wanted: str, variants, noun: str, add: str) -> None:
+    """Usage error when options of `given` (flag -> value, None = not given) are set but no variant starting with
+    `wanted` runs: they would be silently ignored."""
+    flags = [f for f, v in given.items() if v is not None]
+    if flags and not any(v.startswith(wanted) for v in variants):
+        build_parser().error(f"{' and '.join(flags)} {'applies' if len(flags) == 1 else 'apply'} only to the {noun}; "
+                             f"add --variants {add} (got {' '.join(variants)})")
+
+
 def main(argv=None) -> dict:
     args = build_parser().parse_args(argv)
     cfg = SweepConfig(pose_noise_std=SweepConfig.pose_noise_std if args.pose_noise is None else args.pose_noise,
                       pose_drift_per_m=SweepConfig.pose_drift_per_m if args.pose_drift is None else args.pose_drift,
                       regolith_friction=args.regolith_friction, regolith_area_fraction=args.regolith_fraction)
-    base = dict(gravity=args.gravity, policy_path=args.policy, v_max=args.v_max, time_budget_s=args.budget,
-                renav_cost="combined", pose_noise_std=0.0, pose_drift_per_m=0.0, renavigate=True,
-                renav_wz_max=args.renav_wz_max, stability_reference=args.stability_ref)
+    base = protocol_base(args)
     if args.proprio_weights is not None or args.t_p0 is not None or args.proprio_spread is not None:
         try:
             base["explore"] = _fusion_explore_config(args.proprio_weights, args.t_p0, args.proprio_spread)
@@ -306,16 +320,10 @@ def main(argv=None) -> dict:
     seeds = range(args.seed_start, args.seed_start + args.seeds)
     variants = list(dict.fromkeys(args.variants))
     rois = list(dict.fromkeys(args.rois))  # '--rois A A' would plan (and list) every episode twice
-    given = [f for f, v in (("--regolith-friction", args.regolith_friction), ("--regolith-fraction", args.regolith_fraction))
-             if v is not None]
-    if given and not any(v.startswith("regolith") for v in variants):
-        build_parser().error(f"{' and '.join(given)} {'applies' if len(given) == 1 else 'apply'} only to the regolith "
-                             f"variants; add --variants regolith "
-                             f"regolith_geometric (got {' '.join(variants)})")
-    given = [f for f, v in (("--pose-noise", args.pose_noise), ("--pose-drift", args.pose_drift)) if v is not None]
-    if given and "posenoise" not in variants:
-        build_parser().error(f"{' and '.join(given)} {'applies' if len(given) == 1 else 'apply'} only to the posenoise "
-                             f"variant; add --variants posenoise (got {' '.join(variants)})")
+    _only_with_variants({"--regolith-friction": args.regolith_friction, "--regolith-fraction": args.regolith_fraction},
+                        "regolith", variants, "regolith variants", "regolith regolith_geometric")
+    _only_with_variants({"--pose-noise": args.pose_noise, "--pose-drift": args.pose_drift}, "posenoise", variants,
+                        "posenoise variant", "posenoise")
     if args.policy is not None and all(v == "earth" for v in variants):
         build_parser().error("--policy drives the lunar variants; the earth variant takes --earth-policy")
     episodes = plan_episodes(rois, seeds, variants, base, args.out, cfg, args.earth_policy)
@@ -327,11 +335,11 @@ def main(argv=None) -> dict:
             build_parser().error(why)
     for ep in episodes:  # fail now, in the parent, rather than once per worker
         try:
-            mc = MissionConfig(**ep.kwargs)
-            if getattr(mc, "stability_reference", "fixed") == "gait":
-                mc.gait_margin_table()  # the policy's table must exist before workers start
-        except (ValueError, FileNotFoundError) as e:
-            build_parser().error(f"{ep.name}: {e}")
+            why = gait_table_error(MissionConfig(**ep.kwargs))  # the table must exist before workers start
+        except ValueError as e:
+            why = str(e)
+        if why:
+            build_parser().error(f"{ep.name}: {why}")
     try:
         done = {ep.name: finished(ep, args.runner) for ep in episodes}  # an episode run with other settings: say so now
     except ValueError as e:

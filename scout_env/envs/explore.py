@@ -398,9 +398,8 @@ class ScoutExploreEnv(gym.Env):
         cov0 = self.coverage_pct()
         cost = self.costmap(cost_source)
         observed = gm.observed
-        self._check_pose_on_map()
-        st = self.navigator.set_goal(goal_xy, cost, observed, gm.origin, gm.resolution, self.pose(), t=t0,
-                                     goal_tolerance=goal_tolerance, **(nav_overrides or {}),
+        st = self.navigator.set_goal(goal_xy, cost, observed, gm.origin, gm.resolution, self._check_pose_on_map(),
+                                     t=t0, goal_tolerance=goal_tolerance, **(nav_overrides or {}),
                                      **({"approach_dist": 1e-3} if pass_through else {}))
         dist = energy = 0.0
         status, reason = st.state, st.reason
