@@ -58,7 +58,7 @@ HEADERS = {"coverage_pct": "Coverage (%)", "time_s": "Time (s)", "distance_m": "
            "targets": "Targets", "cot_explore": "CoT explore", "cot_renav": "CoT renav", "falls": "Falls",
            "rescues": "Rescues", "realtime_factor": "RT factor"}
 VARIANT_ORDER = ("paper", "geometric", "earth", "posenoise", "regolith", "regolith_geometric")
-FALL_SITE_FIELDS = ("t", "stage", "x", "y", "yaw", "command", "in_place_turn_share", "mean_abs_wz", "mean_vx",
+FALL_SITE_FIELDS = ("t", "stage", "reason", "x", "y", "yaw", "command", "in_place_turn_share", "mean_abs_wz", "mean_vx",
                     "slope_deg", "slope_body_max_deg")
 
 
@@ -217,7 +217,9 @@ def load_episodes_csv(path) -> list[dict]:
                 key = (raw["variant"], raw["roi"], int(raw["seed"]))
                 if key not in by_key:
                     raise ValueError(f"{sites_path}: a fall of {key} whose episode is not in {path.name}")
-                site = {k: _csv_value(raw[k], k in _SITE_FLOAT_KEYS) for k in FALL_SITE_FIELDS}
+                # a column this file predates (e.g. "reason", added in session 21) reads as None
+                site = {k: None if raw.get(k) is None else _csv_value(raw[k], k in _SITE_FLOAT_KEYS)
+                        for k in FALL_SITE_FIELDS}
                 site["command"] = [float(c) for c in raw["command"].split()]  # written space-separated
                 by_key[key]["fall_sites"].append(site)
     return rows

@@ -121,7 +121,7 @@ def test_consistency_checks_catch_bookkeeping_errors(tmp_path):
 
 def test_falls_table_and_csv_from_fall_sites(tmp_path):
     from eval.report import fall_site_rows, falls_md, write_fall_sites_csv
-    site = lambda stage, turn, slope: {"t": 1.0, "stage": stage, "x": 0.0, "y": 0.0, "yaw": 0.0,
+    site = lambda stage, turn, slope: {"t": 1.0, "stage": stage, "reason": "tilt", "x": 0.0, "y": 0.0, "yaw": 0.0,
                                        "command": [0.0, 0.0, 1.0], "in_place_turn_share": turn, "mean_abs_wz": 1.0,
                                        "mean_vx": 0.0, "slope_deg": 20.0, "slope_body_max_deg": slope}
     rows = [{"variant": "paper", "roi": "A", "seed": 1, "falls": 2,
@@ -133,7 +133,7 @@ def test_falls_table_and_csv_from_fall_sites(tmp_path):
     assert "| paper | A | 3 | 0 / 1 / 1 | 1 of 2 | 35 | 1 |" in md
     write_fall_sites_csv(tmp_path / "f.csv", rows)
     lines = (tmp_path / "f.csv").read_text().splitlines()
-    assert len(lines) == 3 and lines[1].startswith("paper,A,1,1.0,explore") and "0 0 1" in lines[1]
+    assert len(lines) == 3 and lines[1].startswith("paper,A,1,1.0,explore,tilt") and "0 0 1" in lines[1]
 
 
 def test_variants_figure_leaves_a_gap_where_a_variant_did_not_run():
@@ -197,7 +197,7 @@ def test_report_pools_an_earlier_episodes_csv(tmp_path):
         r = make_result(MissionConfig(roi="A", seed=seed))
         if seed == 2:
             r.summary["falls"] = 1
-            r.summary["fall_sites"] = [{"t": 12.5, "stage": "explore", "x": 0.25, "y": -1.0, "yaw": 0.5,
+            r.summary["fall_sites"] = [{"t": 12.5, "stage": "explore", "reason": "off terrain", "x": 0.25, "y": -1.0, "yaw": 0.5,
                                         "command": [0.3, 0.0, -0.4], "in_place_turn_share": 0.0, "mean_abs_wz": 0.4,
                                         "mean_vx": 0.3, "slope_deg": 21.0, "slope_body_max_deg": 25.5}]
         write_outputs(r, old / "paper" / "A" / f"seed{seed}")
@@ -210,6 +210,13 @@ def test_report_pools_an_earlier_episodes_csv(tmp_path):
         assert by_seed[r["seed"]]["cot_explore"] == r["cot_explore"] and by_seed[r["seed"]]["falls"] == r["falls"]
     assert by_seed[1]["fall_sites"] == [] and by_seed[2]["fall_sites"][0]["command"] == [0.3, 0.0, -0.4]
     assert by_seed[2]["fall_sites"][0]["slope_body_max_deg"] == 25.5
+    assert by_seed[2]["fall_sites"][0]["reason"] == "off terrain"
+    sites_csv = old / "fall_sites.csv"  # a file written before fall records had a reason: None, not an error
+    lines = sites_csv.read_text().splitlines()
+    col = lines[0].split(",").index("reason")
+    sites_csv.write_text("\n".join(",".join(c for i, c in enumerate(ln.split(",")) if i != col) for ln in lines) + "\n")
+    assert load_episodes_csv(old / "episodes.csv")[1]["fall_sites"][0]["reason"] is None
+    write_report(old)  # re-written with the column
 
     write_outputs(make_result(MissionConfig(roi="A", seed=3)), new / "paper" / "A" / "seed3")
     md = write_report(new, include=[old / "episodes.csv"])["md"].read_text()

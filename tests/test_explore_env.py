@@ -193,8 +193,8 @@ def test_fall_record_on_an_inclined_plane():
     from scout_env.envs.explore import fall_record
     plane = inclined_plane(25.0, size=8.0)
     commands = [[0.0, 0.0, 1.0]] * 30 + [[0.4, 0.0, 0.2]] * 20  # 1 s: 0.6 s turning in place, then walking
-    r = fall_record(12.345, "explore", (0.5, -1.0, 0.3), commands, plane)
-    assert (r["t"], r["stage"], r["x"], r["y"], r["yaw"]) == (12.35, "explore", 0.5, -1.0, 0.3)
+    r = fall_record(12.345, "explore", (0.5, -1.0, 0.3), commands, plane, reason="tilt")
+    assert (r["t"], r["stage"], r["reason"], r["x"], r["y"], r["yaw"]) == (12.35, "explore", "tilt", 0.5, -1.0, 0.3)
     assert r["command"] == [0.4, 0.0, 0.2]
     assert r["in_place_turn_share"] == pytest.approx(0.6)
     assert r["mean_abs_wz"] == pytest.approx(0.68) and r["mean_vx"] == pytest.approx(0.16)
@@ -214,6 +214,7 @@ class _FallsAfter(KinematicScoutTestDouble):
         obs, r, term, trunc, info = super().step(action)
         if not self.fell and info["sim_time"] >= self.fall_at_s:
             self.fell = term = True
+            info = {**info, "fallen": True, "fall_reason": "trunk contact (test double)"}
         return obs, r, term, trunc, info
 
 
@@ -225,6 +226,7 @@ def test_mission_reports_every_fall_with_its_context():
     assert s["falls"] == 1 and len(s["fall_sites"]) == 1
     site = s["fall_sites"][0]
     assert site["stage"] == "explore" and 40.0 <= site["t"] < 40.1
+    assert site["reason"] == "trunk contact (test double)"  # why it ended, e.g. "off terrain" apart from a fall
     assert set(site) >= {"x", "y", "yaw", "command", "in_place_turn_share", "mean_abs_wz", "slope_deg"}
     assert s["coverage_pct"] > 90  # stood up at its last reached target and went on
 

@@ -37,14 +37,15 @@ FALL_BODY_RADIUS_M = 0.35
 IN_PLACE_VX, IN_PLACE_WZ = 0.05, 0.3  # |vx| below, |wz| above: a command that turns in place
 
 
-def fall_record(t: float, stage: str, pose, commands, terrain=None) -> dict:
-    """One fall, for summary["fall_sites"]: time, stage, base pose, the commands of the context window
-    (`commands` (K, 3) vx, vy, wz, oldest first) and, given the terrain, its slope at and around the base."""
+def fall_record(t: float, stage: str, pose, commands, terrain=None, reason: str | None = None) -> dict:
+    """One fall, for summary["fall_sites"]: time, stage, why (`info["fall_reason"]`: a body contact, the tilt,
+    "off terrain", ...), base pose, the commands of the context window (`commands` (K, 3) vx, vy, wz, oldest
+    first) and, given the terrain, its slope at and around the base."""
     c = np.asarray(commands, dtype=np.float64).reshape(-1, 3)
     if not len(c):
         c = np.zeros((1, 3))  # no command yet: the robot stood still
     x, y, yaw = (float(v) for v in pose)
-    rec = {"t": round(float(t), 2), "stage": stage, "x": round(x, 3), "y": round(y, 3), "yaw": round(yaw, 3),
+    rec = {"t": round(float(t), 2), "stage": stage, "reason": reason, "x": round(x, 3), "y": round(y, 3), "yaw": round(yaw, 3),
            "command": np.round(c[-1], 3).tolist(),
            "in_place_turn_share": float(np.mean((np.abs(c[:, 0]) < IN_PLACE_VX) & (np.abs(c[:, 2]) > IN_PLACE_WZ))),
            "mean_abs_wz": float(np.mean(np.abs(c[:, 2]))), "mean_vx": float(np.mean(c[:, 0]))}
@@ -446,7 +447,8 @@ class ScoutExploreEnv(gym.Env):
                 status, reason = "fallen", f"fall at t={info['sim_time']:.1f} s, base {np.round(info['base_pos'], 2).tolist()}"
                 pos = info["base_pos"]
                 self.fall_sites.append(fall_record(info["sim_time"], stage, (pos[0], pos[1], info.get("base_yaw", 0.0)),
-                                                   list(recent), getattr(self.base, "terrain", None)))
+                                                   list(recent), getattr(self.base, "terrain", None),
+                                                   reason=info.get("fall_reason")))
                 self._remember_fall(self.pose()[:2])
                 break
             if info.get("sensor_frame"):
