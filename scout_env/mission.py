@@ -258,7 +258,7 @@ def run_mission(config: MissionConfig = MissionConfig(), progress: bool = True, 
     try:
         env = ScoutExploreEnv(config.explore_config(), base_env=base,
                               recorder=rec if timelapse is None else _feed_both(rec, timelapse))
-        rec.coverage_fn = lambda: env.coverage_pct() if hasattr(env, "explorer") else 0.0
+        rec.coverage_fn = env.coverage_pct
         return _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, timelapse)
     finally:
         if timelapse is not None:

@@ -98,6 +98,10 @@ def test_mission_plumbing_writes_all_stages(terrain):
     s = res.summary
     assert s["coverage_pct"] > 90 and s["targets"] >= 1 and s["falls"] == 0
     assert set(np.unique(res.trace["stage"]).astype(int)) == {0, 1, 2}
+    cov = res.trace["coverage_pct"]
+    assert 0.0 < cov[0] < 50.0  # the reset's depth frame already sees into the RoI (0 before session 21)
+    explore = cov[res.trace["stage"] == 1]  # a ~1 Hz trace: its last exploration row is at most the final coverage
+    assert np.all(np.diff(cov) >= 0.0) and s["coverage_pct"] - 2.0 < explore[-1] <= s["coverage_pct"]
     assert res.layers["elevation"].shape == res.roi_mask.shape
     assert res.roi_mask.sum() * res.resolution ** 2 == pytest.approx(400.0)
 

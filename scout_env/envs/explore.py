@@ -477,6 +477,8 @@ class ScoutExploreEnv(gym.Env):
         super().reset(seed=seed)
         pose = reset_pose_option(options)  # ValueError for anything but {"pose": (x, y, yaw)}
         self._episode_start = tuple(pose) if pose is not None else self.start_pose  # approach retries start here
+        # the explorer first: the recorder's first row (the reset's depth frame) reads its coverage
+        self.explorer = FrontierExplorer(self.roi, self.config.exploration, self.base.terrain.extent)
         self._obs_low, self._info = self.stack.reset(seed=seed, options={"pose": self._episode_start})
         if self.recorder is not None:
             self.recorder(self._info, STAGES["approach"])
@@ -487,7 +489,6 @@ class ScoutExploreEnv(gym.Env):
         self.hard_going_sites = []  # (x, y) path points just ahead of where a recovery started (hard_going_radius_m)
         self._cost_floor = None  # uint8 floor of costmap(): 252 near falls, hard_going_cost where it laboured
         self._recent_commands = collections.deque(maxlen=max(1, int(round(FALL_CONTEXT_S / self.base.config.control_dt))))
-        self.explorer = FrontierExplorer(self.roi, self.config.exploration, self.base.terrain.extent)
         self.targets, self.target_times, self.target_status = [], [], []
         self.falls = 0  # exploration steps that ended in a fall (approach falls: approach_falls)
         for _ in range(1 + self.config.approach_retries):
