@@ -93,7 +93,8 @@ def test_on_regolith_is_the_union_of_discs():
 
 @pytest.mark.parametrize("kw, match", [
     ({"area_fraction": 0.0}, "area_fraction"), ({"area_fraction": 1.5}, "area_fraction"),
-    ({"friction": float("nan")}, "friction"), ({"radius_range": (2.0, 1.0)}, "radius_range"),
+    ({"friction": float("nan")}, "friction"), ({"friction": 0.81}, r"friction=0.81: must be in \(0, 0.8\]"),
+    ({"radius_range": (2.0, 1.0)}, "radius_range"),
     ({"half_extent": -1.0}, "half_extent"), ({"seed_offset": 1.5}, "seed_offset"),
 ])
 def test_regolith_config_names_the_bad_field(kw, match):
@@ -127,6 +128,9 @@ def test_scene_rejects_patches_it_cannot_hold():
         build_spec(t, regolith_patches=[RegolithPatch(3.5, 0.0, 1.0, 0.2)])
     with pytest.raises(ValueError, match="does not fit"):
         regolith_patches(t, RegolithConfig(radius_range=(5.0, 6.0)))
+    with pytest.raises(ValueError, match="friction 0.5 above the ground's 0.4"):
+        build_spec(t, friction=0.4, regolith_patches=[RegolithPatch(0.0, 0.0, 1.0, 0.5)])
+    build_spec(t, regolith_patches=[RegolithPatch(0.0, 0.0, 1.0, 0.8)])  # the ground's own mu: the control
 
 
 def test_mission_reports_the_path_on_patches_and_the_layers_inside_them():

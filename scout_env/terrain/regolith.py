@@ -14,6 +14,10 @@ import numpy as np
 
 from scout_env.validation import check_integers, check_numbers
 
+# Coulomb mu of the scene's ground (scout_env.scene.build_spec's default): loose regolith is slipperier than
+# this, and a patch at it is the control (same grip, only the geometry of the patch geoms)
+GROUND_FRICTION = 0.8
+
 
 @dataclass(frozen=True)
 class RegolithPatch:
@@ -44,6 +48,9 @@ class RegolithConfig:
 
     def __post_init__(self):
         check_numbers(self, positive=("area_fraction", "friction", "half_extent"))
+        if self.friction > GROUND_FRICTION:
+            raise ValueError(f"RegolithConfig.friction={self.friction!r}: must be in (0, {GROUND_FRICTION}] (loose "
+                             f"regolith is no grippier than the scene's ground, mu {GROUND_FRICTION})")
         check_integers(self, {"seed_offset": 0})
         r = self.radius_range
         if not (isinstance(r, (tuple, list)) and len(r) == 2):
