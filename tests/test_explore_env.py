@@ -76,7 +76,9 @@ def test_invalid_action_is_reported_not_hidden(terrain):
 
 
 @pytest.mark.parametrize("kw,msg", [(dict(roi="D"), "roi='D'"), (dict(roi=-4.0), "side"),
-                                    (dict(roi=30.0), "inside|outside|extent")])
+                                    (dict(roi=30.0), "inside|outside|extent"),
+                                    (dict(roi=2.0), r"side of 2 m has no point approach_margin_m=1 m deep inside"),
+                                    (dict(roi=3.0, approach_margin_m=1.5), r"use a side > 3 m")])
 def test_bad_roi_names_the_value(terrain, kw, msg):
     with pytest.raises(ValueError, match=msg):
         ScoutExploreEnv(ExploreConfig(**kw), base_env=KinematicScoutTestDouble(terrain))

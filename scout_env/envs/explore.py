@@ -138,6 +138,10 @@ class ExploreConfig:
                       non_negative=("approach_margin_m", "trap_blacklist_radius_m", "trap_rescue_min_distance_m",
                                     "fall_keepout_radius_m", "hard_going_radius_m", "reward_cost_per_s"))
         check_roi("ExploreConfig", self.roi)
+        if self.roi_side <= 2 * self.approach_margin_m:  # else no pose is that deep inside: the approach never ends so
+            raise ValueError(f"ExploreConfig.roi={self.roi!r}: a side of {self.roi_side:g} m has no point "
+                             f"approach_margin_m={self.approach_margin_m:g} m deep inside; use a side "
+                             f"> {2 * self.approach_margin_m:g} m or a smaller margin")
         if self.slope_lethal_deg is not None and not (isinstance(self.slope_lethal_deg, numbers.Real)
                                                       and 0 < self.slope_lethal_deg < 90):
             raise ValueError(f"ExploreConfig.slope_lethal_deg={self.slope_lethal_deg!r}: expected None (off) or an "
