@@ -201,3 +201,29 @@ def test_a_policy_of_the_other_gravity_warns_and_ignored_terrain_arguments_raise
         ScoutLocomotionEnv(terrain=terrain, gravity="earth", controller=load_policy(gravity="moon"))
     with pytest.raises(ValueError, match="terrain_seed=5"):
         ScoutLocomotionEnv(terrain=terrain, terrain_seed=5, controller="stance")
+
+
+def test_energy_read_out_is_eq6_integrand_replayed_from_joint_space_forces(terrain):
+    """info["energy_abs_J"] (what the mission's CoT sums) = sum_k sum_j |tau_j qdot_j| dt over the physics
+    steps of one control step, replayed here from a copy of the state with MuJoCo's joint-space actuator
+    forces (qfrc_actuator), not the env's actuator_force read-out: an actuator-joint mix-up fails it."""
+    import mujoco
+    env = ScoutLocomotionEnv(terrain=terrain)  # the shipped policy, full physics
+    env.reset(seed=4)
+    m, d = env.model, env.data
+    replay = mujoco.MjData(m)
+    total_env = 0.0
+    for k in range(60):
+        cmd = np.array([0.5, 0.0, 0.3 if k > 30 else 0.0], np.float32)
+        mujoco.mj_copyData(replay, m, d)
+        _, _, term, _, info = env.step(cmd)
+        assert not term
+        replay.ctrl[:] = d.ctrl  # the policy's targets of this step, held over its physics steps
+        e = 0.0
+        for _ in range(env.n_substeps):
+            mujoco.mj_step(m, replay)
+            e += float(np.abs(replay.qfrc_actuator[6:] * replay.qvel[6:]).sum()) * m.opt.timestep
+        np.testing.assert_allclose(replay.qpos, d.qpos, atol=1e-12)  # the same trajectory, replayed
+        assert info["energy_abs_J"] == pytest.approx(e, rel=1e-9, abs=1e-12)
+        total_env += info["energy_abs_J"]
+    assert total_env > 1.0  # 1.2 s of walking costs energy (both zero would pass the per-step check)
