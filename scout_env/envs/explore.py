@@ -399,7 +399,7 @@ class ScoutExploreEnv(gym.Env):
         `nav_overrides`: NavigationConfig fields for this goal only (e.g. a lower wz_max).
         """
         gm = self.global_map
-        t0 = self._info["sim_time"]
+        t0 = self.sim_time
         cov0 = self.coverage_pct()
         cost = self.costmap(cost_source)
         observed = gm.observed
@@ -461,7 +461,7 @@ class ScoutExploreEnv(gym.Env):
         nav = self.navigator.status  # this goal's recoveries (also after a fall, when the goal stays open)
         self.n_recoveries += nav.recoveries
         self.n_recoveries_no_progress += nav.no_progress
-        return DriveResult(status, reason, self._info["sim_time"] - t0, dist, energy, self.coverage_pct() - cov0)
+        return DriveResult(status, reason, self.sim_time - t0, dist, energy, self.coverage_pct() - cov0)
 
     def _clip_command(self, cmd) -> tuple[np.ndarray, bool]:
         """(cmd clipped to the action space as float32, whether clipping changed it by > 1e-6)."""
@@ -500,9 +500,9 @@ class ScoutExploreEnv(gym.Env):
             if self.approach.status != "fallen":
                 break
             self.respawn(self._episode_start)
-        self.explorer.start(self._info["sim_time"])
+        self.explorer.start(self.sim_time)
         self.explore_start_xy = self.pose()[:2].copy()
-        self.explore_t0 = self._info["sim_time"]
+        self.explore_t0 = self.sim_time
         self._decide()
         return self._observation(), self._step_info(None)
 
@@ -522,7 +522,7 @@ class ScoutExploreEnv(gym.Env):
     def _decide(self):
         gm = self.global_map
         self.decision = self.explorer.decide(self.costmap(), gm.observed, gm.origin, gm.resolution, self.pose()[:2],
-                                             self._info["sim_time"])
+                                             self.sim_time)
 
     def step(self, action):
         if self.decision.done:
@@ -543,11 +543,11 @@ class ScoutExploreEnv(gym.Env):
             target = cand.xy[k].copy()
             # a step never runs past the exploration budget (paper III-C: 1200 s); before session 13 the last
             # step could overrun it by up to step_time_limit_s
-            left = self.config.exploration.time_budget_s - (self._info["sim_time"] - self.explorer.t_start)
+            left = self.config.exploration.time_budget_s - (self.sim_time - self.explorer.t_start)
             result = self.drive(target, "explore", time_limit_s=min(self.config.step_time_limit_s, max(left, 0.0)),
                                 goal_tolerance=self.config.target_tolerance_m, until=lambda info: self._unknown_near(target) < self.config.exploration.min_info_gain_m2)
             self.targets.append(target)
-            self.target_times.append(self._info["sim_time"])
+            self.target_times.append(self.sim_time)
             self.target_status.append(result.status)
             if result.status in ("reached", "explored"):
                 self.explorer.report_reached(target)
@@ -646,7 +646,7 @@ class ScoutExploreEnv(gym.Env):
         crop = np.stack([obs_mask.astype(np.float32), np.where(cost == 255, 1.0, cost / 252.0),
                          np.clip(np.nan_to_num(elev, nan=0.0), -2.0, 2.0)]).astype(np.float32)
         side = self.roi.side
-        used = (self._info["sim_time"] - self.explore_t0) / cfg.exploration.time_budget_s
+        used = (self.sim_time - self.explore_t0) / cfg.exploration.time_budget_s
         robot = np.array([(pose[0] - self.roi.center_xy[0]) / side, (pose[1] - self.roi.center_xy[1]) / side,
                           np.cos(pose[2]), np.sin(pose[2]), self.coverage_pct() / 100.0, used], dtype=np.float32)
         K = self.action_space.n
@@ -667,8 +667,8 @@ class ScoutExploreEnv(gym.Env):
             # padded (invalid) rows: score +inf, xy 0; the mask says which rows are real
             "candidate_score": np.where(c.mask, c.score, np.inf) if c is not None else np.full(K, np.inf),
             "candidate_xy": np.where(c.mask[:, None], c.xy, 0.0) if c is not None else np.zeros((K, 2)),
-            "coverage_pct": self.coverage_pct(), "sim_time": float(self._info["sim_time"]),
-            "explore_time_s": float(self._info["sim_time"] - self.explore_t0),
+            "coverage_pct": self.coverage_pct(), "sim_time": self.sim_time,
+            "explore_time_s": self.sim_time - self.explore_t0,
             "stop_reason": self.decision.reason, "falls": self.falls, "targets": len(self.targets),
             "nav_status": None if result is None else result.status,
             "nav_reason": None if result is None else result.reason,
