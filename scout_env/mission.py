@@ -300,68 +300,19 @@ def _rescue_while_enclosed(env, config, info, rescues: int):
 
 def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, timelapse) -> MissionResult:
     """Approach, exploration and re-navigation (run_mission's body once the envs exist)."""
-    from scout_env.agents import FrontierAgent
     from scout_env.terrain import hillshade
-    agent = FrontierAgent()
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=100.0, desc=f"RoI-{config.roi} seed {config.seed} coverage %", unit="%",
-                   bar_format="{desc}: {n:.1f}/{total:.0f} {bar} [{elapsed} wall{postfix}]")
-    obs, info = env.reset(seed=config.seed)
-    # the episode can end in reset (the approach failed and nothing is reachable, or the goal is met);
-    # enclosed at once, the scout gets the same rescues as after a step
-    info, rescues, _ = _rescue_while_enclosed(env, config, info, 0)
-    while not env.decision.done:
-        obs, r, term, trunc, info = env.step(agent(obs, info))
-        if bar is not None:
-            bar.n = info["coverage_pct"]
-            bar.set_postfix_str(f"sim {info['explore_time_s']:.0f} s, {info['targets']} targets")
-        recovered = info["nav_status"] == "fallen"
-        if recovered:  # counted in env.falls
-            # a fall is reported and counted; the scout is stood up at its last reached target and goes on
-            info = env.recover_from_fall()
-        info, rescues, tried = _rescue_while_enclosed(env, config, info, rescues)
-        recovered = recovered or tried
-        if recovered:
-            term = env.decision.done and env.decision.reason != "time_budget"
-            trunc = env.decision.done and env.decision.reason == "time_budget"
-        if term or trunc:
-            break
-    if bar is not None:
-        bar.close()
+    info, rescues = _explore(env, config, progress)
     explore_end_t = env.sim_time
     coverage = env.coverage_pct()
     stop_reason = info["stop_reason"] or ("fall" if env.falls else "")
     targets = np.array(env.targets, dtype=np.float64).reshape(-1, 2)
 
-    renav = {"time": 0.0, "distance": 0.0, "reached": 0, "falls": 0, "status": {}}
     visited = np.array([s_ == "reached" for s_ in env.target_status], bool)
     renav_ran = bool(config.renavigate and visited.any())
-    if renav_ran:
-        # the same target sequence, from where exploration began, on the accumulated map: the
-        # targets the scout actually reached (not those abandoned, or cut short once mapped en route)
-        t0 = env.sim_time
-        route = np.vstack([env.explore_start_xy, targets[visited]])
-        w = config.renav_wz_max
-        renav_nav = {} if w is None else {"wz_max": w, "rotate_to_heading_wz": min(w, env.navigator.config.rotate_to_heading_wz),
-                                          "recovery_rotate_wz": min(w, env.navigator.config.recovery_rotate_wz)}
-        reached: list[int] = []
-        for k, goal in enumerate(route):
-            # a known route: intermediate waypoints are passed through (no stop), the last one is a goal
-            res = env.drive(goal, "renav", cost_source=config.renav_cost, time_limit_s=env.config.step_time_limit_s,
-                            goal_tolerance=env.config.target_tolerance_m, pass_through=k < len(route) - 1,
-                            nav_overrides=renav_nav)
-            if res.status == "reached":
-                reached.append(k)
-            renav["status"][res.status] = renav["status"].get(res.status, 0) + 1
-            if progress and res.status != "reached":
-                print(f"  renav goal {np.round(goal, 2).tolist()}: {res.status} ({res.reason})")
-            if res.status == "fallen":
-                renav["falls"] += 1
-                env.respawn(renav_respawn_pose(route, reached, env.in_fall_keepout, float(env.pose()[2])))
-        renav["time"] = env.sim_time - t0
-        renav["reached"] = len(reached)
+    # the same target sequence, from where exploration began, on the accumulated map: the
+    # targets the scout actually reached (not those abandoned, or cut short once mapped en route)
+    renav = (_renavigate(env, config, np.vstack([env.explore_start_xy, targets[visited]]), progress) if renav_ran
+             else {"time": 0.0, "reached": 0, "falls": 0, "status": {}})
     sim_s = env.sim_time
     wall = time.perf_counter() - wall0
     gm = env.global_map
@@ -410,3 +361,65 @@ def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, tim
     return MissionResult(config=config, summary=summary, layers=layers, roi_mask=env.roi_mask().copy(),
                          resolution=gm.resolution, origin=tuple(gm.origin), hillshade=shade,
                          trace=rec.trace(), targets=targets, target_times=np.array(env.target_times))
+
+
+def _explore(env, config, progress) -> tuple[dict, int]:
+    """Reset (the approach) and the paper's frontier agent until the episode ends; falls and enclosures are
+    met with their stand-ups. Returns the last info and the number of rescues."""
+    from scout_env.agents import FrontierAgent
+    agent = FrontierAgent()
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=100.0, desc=f"RoI-{config.roi} seed {config.seed} coverage %", unit="%",
+                   bar_format="{desc}: {n:.1f}/{total:.0f} {bar} [{elapsed} wall{postfix}]")
+    obs, info = env.reset(seed=config.seed)
+    # the episode can end in reset (the approach failed and nothing is reachable, or the goal is met);
+    # enclosed at once, the scout gets the same rescues as after a step
+    info, rescues, _ = _rescue_while_enclosed(env, config, info, 0)
+    while not env.decision.done:
+        obs, r, term, trunc, info = env.step(agent(obs, info))
+        if bar is not None:
+            bar.n = info["coverage_pct"]
+            bar.set_postfix_str(f"sim {info['explore_time_s']:.0f} s, {info['targets']} targets")
+        recovered = info["nav_status"] == "fallen"
+        if recovered:  # counted in env.falls
+            # a fall is reported and counted; the scout is stood up at its last reached target and goes on
+            info = env.recover_from_fall()
+        info, rescues, tried = _rescue_while_enclosed(env, config, info, rescues)
+        recovered = recovered or tried
+        if recovered:
+            term = env.decision.done and env.decision.reason != "time_budget"
+            trunc = env.decision.done and env.decision.reason == "time_budget"
+        if term or trunc:
+            break
+    if bar is not None:
+        bar.close()
+    return info, rescues
+
+
+def _renavigate(env, config, route, progress) -> dict:
+    """Drive `route` ((K, 2) goals) on config.renav_cost's costmap: the re-navigation stage (paper III-C).
+    Returns its time, the goals reached, falls and a count per drive status."""
+    renav = {"time": 0.0, "reached": 0, "falls": 0, "status": {}}
+    t0 = env.sim_time
+    w = config.renav_wz_max
+    renav_nav = {} if w is None else {"wz_max": w, "rotate_to_heading_wz": min(w, env.navigator.config.rotate_to_heading_wz),
+                                      "recovery_rotate_wz": min(w, env.navigator.config.recovery_rotate_wz)}
+    reached: list[int] = []
+    for k, goal in enumerate(route):
+        # a known route: intermediate waypoints are passed through (no stop), the last one is a goal
+        res = env.drive(goal, "renav", cost_source=config.renav_cost, time_limit_s=env.config.step_time_limit_s,
+                        goal_tolerance=env.config.target_tolerance_m, pass_through=k < len(route) - 1,
+                        nav_overrides=renav_nav)
+        if res.status == "reached":
+            reached.append(k)
+        renav["status"][res.status] = renav["status"].get(res.status, 0) + 1
+        if progress and res.status != "reached":
+            print(f"  renav goal {np.round(goal, 2).tolist()}: {res.status} ({res.reason})")
+        if res.status == "fallen":
+            renav["falls"] += 1
+            env.respawn(renav_respawn_pose(route, reached, env.in_fall_keepout, float(env.pose()[2])))
+    renav["time"] = env.sim_time - t0
+    renav["reached"] = len(reached)
+    return renav
