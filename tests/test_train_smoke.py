@@ -40,3 +40,12 @@ def test_train_two_iterations_then_resume(tmp_path):
     actor2 = torch.load(tmp_path / "model.pt", weights_only=False, map_location="cpu")["actor_state_dict"]
     assert actor2.keys() == actor1.keys() and all(torch.isfinite(v).all() for v in actor2.values())
     assert any(not torch.equal(actor1[k], actor2[k]) for k in actor1)  # the resumed iteration updated the actor
+    # ... starting from the saved one: one PPO update moves the weights by a few per cent, a fresh
+    # initialisation (a resume that ignored the checkpoint) would differ by about their whole size
+    # (the MLP here: 0.2 of 15 after one iteration), and the observation normaliser counts on from its samples
+    mlp = [k for k in actor1 if k.startswith("mlp.")]
+    moved = torch.linalg.vector_norm(torch.cat([(actor2[k] - actor1[k]).ravel() for k in mlp]))
+    size = torch.linalg.vector_norm(torch.cat([actor1[k].ravel() for k in mlp]))
+    assert mlp and moved < 0.1 * size, (float(moved), float(size))
+    count = "obs_normalizer.count"
+    assert count in actor1 and actor2[count] == actor1[count] + 4 * ENVS
