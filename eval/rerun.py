@@ -1,25 +1,45 @@
 """Re-run, with the current code, the episodes of a report that a fix changes: those with a stand-up.
 
     python -m eval.rerun --episodes eval/results/pooled40/episodes.csv --out runs/fix20 [--workers 2] [--list]
+    python -m eval.rerun --episodes eval/results/regolith_mu01/episodes.csv --out runs/fix21_mu01 -- --regolith-friction 0.1
 
 A stand-up (after a fall, or a rescue from a trap) is where the mission's state is rebuilt by hand, so fixes
 there change only the episodes that had one; the others stay bit-identical and need no re-run. Each episode
-is planned as `eval.sweep` plans it (the sweep's default protocol, the row's variant, RoI and seed) into
-OUT/<variant>/<roi>/seed<k>/; then lay OUT over the sweep folders and run `eval.report` (README, Results).
+is planned as `eval.sweep` plans it (the row's variant, RoI and seed) into OUT/<variant>/<roi>/seed<k>/, with the
+sweep's protocol options after `--` (those of the command that made the report: --regolith-friction,
+--proprio-weights, ...; none = the sweep's defaults); then lay OUT over the sweep folders and run `eval.report`
+(README, Results).
 """
 from __future__ import annotations
 
 import argparse
 import csv
+import sys
 
 from eval.cli import existing_file, number, output_dir
 
-def sweep_defaults() -> dict:
-    """The protocol of eval.sweep's defaults (sweeps 27 and 40): what eval.sweep.main starts every variant from
-    when no option is given, read from the sweep's own parser (no copy to drift)."""
+# sweep options that say where and how the episodes run, not what they are: rerun has its own
+_NOT_PROTOCOL = ("--out", "--rois", "--seeds", "--seed-start", "--variants", "--workers", "--list", "--no-progress")
+
+
+def sweep_protocol(options=()) -> tuple:
+    """(MissionConfig kwargs, SweepConfig) of eval.sweep given `options` (its protocol flags, e.g.
+    ["--regolith-friction", "0.1"]; none: the defaults of sweeps 27 and 40), read from the sweep's own parser
+    (no copy to drift). ValueError for a flag that is not a protocol option or a value that does not hold."""
     from eval import sweep
 
-    return sweep.protocol_base(sweep.build_parser().parse_args(["--out", "."]))
+    options = list(options)
+    bad = [o for o in options if o.split("=")[0] in _NOT_PROTOCOL]
+    if bad:
+        raise ValueError(f"{bad} after '--': give only the sweep's protocol options there (the episodes, their "
+                         f"folder and the workers are eval.rerun's)")
+    args = sweep.build_parser().parse_args(["--out", ".", *options])
+    return sweep.protocol(args)
+
+
+def sweep_defaults() -> dict:
+    """The protocol of eval.sweep's defaults: what eval.sweep.main starts every variant from."""
+    return sweep_protocol()[0]
 
 
 def with_standups(rows) -> list[dict]:
@@ -35,14 +55,19 @@ def main(argv=None) -> dict:
     ap.add_argument("--out", type=output_dir, required=True, help="folder of the re-runs")
     ap.add_argument("--workers", type=number(int, 1, True, "processes"), default=2, help="episodes at once")
     ap.add_argument("--list", action="store_true", help="list the episodes, run nothing")
-    a = ap.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    own, options = (argv[:argv.index("--")], argv[argv.index("--") + 1:]) if "--" in argv else (argv, [])
+    a = ap.parse_args(own)
+    try:
+        base, cfg = sweep_protocol(options)
+    except ValueError as e:
+        ap.error(str(e))
     with open(a.episodes, newline="") as f:
         rows = with_standups(list(csv.DictReader(f)))
     # longest first (the CSV's wall time), so the workers end together
     rows.sort(key=lambda r: -float(r.get("wall_s") or 0.0))
-    base = sweep_defaults()
     eps = [ep for r in rows for ep in sweep.plan_episodes([r["roi"]], [int(r["seed"])], [r["variant"]],
-                                                          base, a.out)]
+                                                          base, a.out, cfg)]
     if a.list:
         for ep in eps:
             print(ep.name)

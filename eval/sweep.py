@@ -306,17 +306,24 @@ def _only_with_variants(given: dict, wanted: str, variants, noun: str, add: str)
                              f"add --variants {add} (got {' '.join(variants)})")
 
 
-def main(argv=None) -> dict:
-    args = build_parser().parse_args(argv)
+def protocol(args) -> tuple[dict, SweepConfig]:
+    """(MissionConfig kwargs every variant starts from, the variants' settings) from parsed sweep options;
+    ValueError for a fusion setting that does not hold."""
     cfg = SweepConfig(pose_noise_std=SweepConfig.pose_noise_std if args.pose_noise is None else args.pose_noise,
                       pose_drift_per_m=SweepConfig.pose_drift_per_m if args.pose_drift is None else args.pose_drift,
                       regolith_friction=args.regolith_friction, regolith_area_fraction=args.regolith_fraction)
     base = protocol_base(args)
     if args.proprio_weights is not None or args.t_p0 is not None or args.proprio_spread is not None:
-        try:
-            base["explore"] = _fusion_explore_config(args.proprio_weights, args.t_p0, args.proprio_spread)
-        except ValueError as e:
-            build_parser().error(str(e))
+        base["explore"] = _fusion_explore_config(args.proprio_weights, args.t_p0, args.proprio_spread)
+    return base, cfg
+
+
+def main(argv=None) -> dict:
+    args = build_parser().parse_args(argv)
+    try:
+        base, cfg = protocol(args)
+    except ValueError as e:
+        build_parser().error(str(e))
     seeds = range(args.seed_start, args.seed_start + args.seeds)
     variants = list(dict.fromkeys(args.variants))
     rois = list(dict.fromkeys(args.rois))  # '--rois A A' would plan (and list) every episode twice

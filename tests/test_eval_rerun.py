@@ -27,3 +27,28 @@ def test_the_re_runs_are_planned_with_the_sweeps_default_protocol(tmp_path, monk
         sweep.main(["--rois", "B", "--seeds", "1", "--seed-start", "7", "--variants", "posenoise", "--out",
                     str(tmp_path), "--list"])
     assert planned["eps"][0].kwargs == ours.kwargs
+
+
+def test_protocol_options_after_the_separator_plan_as_the_sweep_does(tmp_path, monkeypatch, capsys):
+    import pytest
+    csv_path = tmp_path / "episodes.csv"
+    csv_path.write_text(HEADER + "regolith,A,5,1,0,40\n")
+    options = ["--regolith-friction", "0.1", "--proprio-weights", "1", "0", "--t-p0", "0.95"]
+    planned = {}
+    real_plan = sweep.plan_episodes
+
+    def capture(*args, **kwargs):
+        planned.setdefault("eps", []).extend(real_plan(*args, **kwargs))
+        return planned["eps"][-1:]
+
+    monkeypatch.setattr(sweep, "plan_episodes", capture)
+    rerun.main(["--episodes", str(csv_path), "--out", str(tmp_path / "fix"), "--list", "--", *options])
+    sweep.main(["--rois", "A", "--seeds", "1", "--seed-start", "5", "--variants", "regolith", "--out",
+                str(tmp_path / "fix"), "--list", *options])
+    ours, theirs = planned["eps"]
+    assert ours.kwargs == theirs.kwargs and ours.kwargs["regolith"].friction == 0.1
+    assert ours.kwargs["explore"].mapping.fusion.t_p0 == 0.95
+    capsys.readouterr()
+    with pytest.raises(SystemExit):
+        rerun.main(["--episodes", str(csv_path), "--out", str(tmp_path / "fix"), "--", "--out", "elsewhere"])
+    assert "only the sweep's protocol options" in capsys.readouterr().err
