@@ -168,8 +168,11 @@ def load_episodes(root) -> list[dict]:
     return rows
 
 
+# what the map learnt of the regolith patches (mission.regolith_summary), in episodes.csv so that a pooled report
+# keeps its sensing table
+REGOLITH_LAYER_KEYS = tuple(f"regolith_{n}_{w}" for n in ("slip", "t_p", "t_c") for w in ("on", "off"))
 # columns of episodes.csv / fall_sites.csv (this module's own output) read back as numbers
-_CSV_FLOAT_KEYS = METRICS + ("v_max", "pose_noise_std", "pose_drift_per_m")
+_CSV_FLOAT_KEYS = METRICS + REGOLITH_LAYER_KEYS + ("v_max", "pose_noise_std", "pose_drift_per_m")
 _SITE_FLOAT_KEYS = ("t", "x", "y", "yaw", "in_place_turn_share", "mean_abs_wz", "mean_vx", "slope_deg",
                     "slope_body_max_deg")
 _NO_TRACE = "no trace here: pooled from"  # coverage_curves' reason for a pooled row, grouped in the report
@@ -697,8 +700,8 @@ def write_report(root, failures=None, meta: dict | None = None, alpha: float = S
 
 
 def _write_episodes_csv(path, rows) -> None:
-    keys = ["variant", "roi", "seed"] + [k for k in METRICS] + ["gravity", "v_max", "stop_reason", "renav_cost",
-                                                              "pose_noise_std", "pose_drift_per_m", "dir"]
+    keys = ["variant", "roi", "seed", *METRICS, *REGOLITH_LAYER_KEYS, "gravity", "v_max", "stop_reason", "renav_cost",
+            "pose_noise_std", "pose_drift_per_m", "dir"]
     with Path(path).open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=keys, extrasaction="ignore")
         w.writeheader()

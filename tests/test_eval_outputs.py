@@ -197,6 +197,7 @@ def test_report_pools_an_earlier_episodes_csv(tmp_path):
         r = make_result(MissionConfig(roi="A", seed=seed))
         if seed == 2:
             r.summary["falls"] = 1
+            r.summary.update(regolith_slip_on=0.0625, regolith_t_c_off=0.875)  # the sensing table's inputs
             r.summary["fall_sites"] = [{"t": 12.5, "stage": "explore", "reason": "off terrain", "x": 0.25, "y": -1.0, "yaw": 0.5,
                                         "command": [0.3, 0.0, -0.4], "in_place_turn_share": 0.0, "mean_abs_wz": 0.4,
                                         "mean_vx": 0.3, "slope_deg": 21.0, "slope_body_max_deg": 25.5}]
@@ -211,6 +212,8 @@ def test_report_pools_an_earlier_episodes_csv(tmp_path):
     assert by_seed[1]["fall_sites"] == [] and by_seed[2]["fall_sites"][0]["command"] == [0.3, 0.0, -0.4]
     assert by_seed[2]["fall_sites"][0]["slope_body_max_deg"] == 25.5
     assert by_seed[2]["fall_sites"][0]["reason"] == "off terrain"
+    assert (by_seed[2]["regolith_slip_on"], by_seed[2]["regolith_t_c_off"]) == (0.0625, 0.875)
+    assert by_seed[1]["regolith_slip_on"] is None  # no patches: written empty, read as missing
     sites_csv = old / "fall_sites.csv"  # a file written before fall records had a reason: None, not an error
     lines = sites_csv.read_text().splitlines()
     col = lines[0].split(",").index("reason")
