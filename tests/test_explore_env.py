@@ -9,6 +9,7 @@ from scout_env.agents import FrontierAgent
 from scout_env.envs.explore import ExploreConfig, ScoutExploreEnv
 from scout_env.envs.kinematic import KinematicScoutTestDouble
 from scout_env.mission import MissionConfig, run_mission
+from scout_env.navigation import world_to_cell
 from scout_env.terrain import TerrainConfig, generate_terrain
 
 SMALL = TerrainConfig(size=20.0)
@@ -138,6 +139,24 @@ def test_recovery_after_a_fall_keeps_map_and_clock_and_moves_to_a_reached_target
     reached = [tg for tg, st in zip(env.targets, env.target_status) if st == "reached"]
     expected = reached[-1] if reached else env.explore_start_xy
     np.testing.assert_allclose(env.pose()[:2], expected, atol=1e-9)
+
+
+def test_a_fall_stands_the_scout_up_on_ordinary_ground_first(terrain):
+    env, _ = explored(terrain, 4)
+    reached = [np.asarray(tg) for tg, st in zip(env.targets, env.target_status) if st == "reached"][::-1]
+    assert len(reached) >= 2 and all(env.standable(xy) for xy in reached[:2])
+    gm = env.global_map
+    floor = np.zeros(gm.shape, np.uint8)  # the most recent target on dear ground (C_nav 150 > 100): a crater wall
+    i, j = world_to_cell(reached[0], gm.origin, gm.resolution)
+    floor[i, j] = 150
+    env._cost_floor = floor
+    assert not env.standable(reached[0]) and env.standable(reached[1])
+    assert not env.standable((1e3, 0.0))  # off the map
+    poses = env.safe_poses()
+    np.testing.assert_allclose(poses[0][:2], reached[1], atol=1e-9)  # the next most recent on ordinary ground
+    np.testing.assert_allclose(poses[-1][:2], reached[0], atol=1e-9)  # kept, as the last resort
+    env.recover_from_fall()
+    np.testing.assert_allclose(env.pose()[:2], reached[1], atol=1e-9)
 
 
 def test_rescue_from_a_trap_tries_safe_poses_until_a_frontier_is_reachable(terrain):
@@ -491,6 +510,13 @@ def test_renav_respawn_pose_is_the_last_route_waypoint_reached_outside_keepouts(
     assert renav_respawn_pose(route, [0, 1, 2], near_two, 0.0)[:2] == (1.0, 0.0)  # not where it fell
     everywhere = lambda xy: True
     assert renav_respawn_pose(route, [1, 2], everywhere, 0.0)[:2] == (2.0, 0.0)  # none left: the last one
+    steep_two = lambda xy: abs(xy[0] - 2.0) > 0.5  # standable everywhere but at waypoint 2
+    assert renav_respawn_pose(route, [0, 1, 2], never, 0.5, standable=steep_two)[:2] == (1.0, 0.0)
+    assert renav_respawn_pose(route, [2], never, 0.5, standable=lambda xy: False)[:2] == (2.0, 0.0)  # none: as before
+    # facing the next goal: no turn in place to start with
+    assert renav_respawn_pose(route, [0, 1], never, 0.5, next_xy=np.array([1.0, 2.0])) == pytest.approx(
+        (1.0, 0.0, np.pi / 2))
+    assert renav_respawn_pose(route, [0, 1], never, 0.5, next_xy=np.array([1.0, 0.0]))[2] == 0.5  # on it: yaw kept
 
 
 def test_a_renav_fall_stands_the_scout_up_on_its_route_not_at_the_route_end():

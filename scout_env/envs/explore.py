@@ -564,13 +564,25 @@ class ScoutExploreEnv(gym.Env):
         truncated = (not fallen) and self.decision.done and self.decision.reason == "time_budget"
         return self._observation(), float(reward), bool(terminated), bool(truncated), self._step_info(result)
 
+    def standable(self, xy, cost: np.ndarray | None = None) -> bool:
+        """True if `xy` is ordinary ground to stand the scout up on: C_nav <= `safe_pose_max_cost` on `cost`
+        (default: the combined costmap; fall keep-outs are 252 there) and on the map."""
+        cost = self.costmap() if cost is None else cost
+        gm = self.global_map
+        i, j = world_to_cell(xy, gm.origin, gm.resolution)
+        inside = 0 <= i < cost.shape[0] and 0 <= j < cost.shape[1]
+        return bool(inside and cost[i, j] <= self.config.safe_pose_max_cost)
+
     def safe_poses(self) -> list[tuple[float, float, float]]:
         """Known walkable places to stand the scout up, most recent first: the targets it reached,
-        then where exploration began, then the start."""
+        then where exploration began, then the start; those on ordinary ground (`standable`) before the
+        rest (a target reached on a crater wall is no place to stand up: RoI-C seed 11 fell 6 s after one)."""
         reached = [t for t, st in zip(self.targets, self.target_status) if st == "reached"]
         xys = reached[::-1] + ([self.explore_start_xy] if hasattr(self, "explore_start_xy") else [])
         xys = [xy for xy in xys if not self.in_fall_keepout(xy)] or xys  # not where it fell (if any is left)
         xys = xys or [np.array(self._episode_start[:2])]
+        cost = self.costmap()
+        xys.sort(key=lambda xy: not self.standable(xy, cost))  # stable: most recent first within each group
         yaw = float(self.pose()[2])
         return [(float(xy[0]), float(xy[1]), yaw) for xy in xys]
 
@@ -602,12 +614,11 @@ class ScoutExploreEnv(gym.Env):
         pose has C_nav <= `safe_pose_max_cost` (the scout stays where it is, still trapped)."""
         x, y = (float(v) for v in self.pose()[:2])
         self.explorer.blacklist.append((x, y, self.config.trap_blacklist_radius_m))
-        cost, gm = self.costmap(), self.global_map
+        cost = self.costmap()
         rescued = False
         near = lambda p: np.hypot(p[0] - x, p[1] - y) <= self.config.trap_rescue_min_distance_m
         for pose in sorted(self.safe_poses(), key=near)[:max_tries]:  # far ones first; stable: most recent first in each
-            i, j = world_to_cell(pose[:2], gm.origin, gm.resolution)
-            if cost[i, j] > self.config.safe_pose_max_cost:
+            if not self.standable(pose[:2], cost):
                 continue  # e.g. a target reached on a crater rim: the scout would slide back in
             self.respawn(pose)
             rescued = True
