@@ -223,6 +223,7 @@ def load_episodes_csv(path) -> list[dict]:
                 # a column this file predates (e.g. "reason", added in session 21) reads as None
                 site = {k: None if raw.get(k) is None else _csv_value(raw[k], k in _SITE_FLOAT_KEYS)
                         for k in FALL_SITE_FIELDS}
+                site["reason"] = site["reason"] or None  # written empty for a fall without one
                 site["command"] = [float(c) for c in raw["command"].split()]  # written space-separated
                 by_key[key]["fall_sites"].append(site)
     return rows

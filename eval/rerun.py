@@ -18,23 +18,26 @@ import sys
 
 from eval.cli import existing_file, number, output_dir
 
-# sweep options that say where and how the episodes run, not what they are: rerun has its own
-_NOT_PROTOCOL = ("--out", "--rois", "--seeds", "--seed-start", "--variants", "--workers", "--list", "--no-progress")
+# eval.sweep settings that say which episodes run, where and how, not what an episode is: eval.rerun's own
+_NOT_PROTOCOL = ("out", "rois", "seeds", "seed_start", "variants", "workers", "list", "no_progress", "runner")
 
 
 def sweep_protocol(options=()) -> tuple:
-    """(MissionConfig kwargs, SweepConfig) of eval.sweep given `options` (its protocol flags, e.g.
+    """(MissionConfig kwargs, SweepConfig, earth policy) of eval.sweep given `options` (its protocol flags, e.g.
     ["--regolith-friction", "0.1"]; none: the defaults of sweeps 27 and 40), read from the sweep's own parser
-    (no copy to drift). ValueError for a flag that is not a protocol option or a value that does not hold."""
+    (no copy to drift; an unknown flag exits with its usage message). ValueError for a setting that is not a
+    protocol option (compared by value against the parser's defaults, whatever the spelling) or does not hold."""
     from eval import sweep
 
-    options = list(options)
-    bad = [o for o in options if o.split("=")[0] in _NOT_PROTOCOL]
+    parser = sweep.build_parser()
+    args = parser.parse_args(["--out", ".", *options])
+    defaults = parser.parse_args(["--out", "."])
+    bad = [f"--{k.replace('_', '-')}" for k in _NOT_PROTOCOL if getattr(args, k) != getattr(defaults, k)]
     if bad:
-        raise ValueError(f"{bad} after '--': give only the sweep's protocol options there (the episodes, their "
-                         f"folder and the workers are eval.rerun's)")
-    args = sweep.build_parser().parse_args(["--out", ".", *options])
-    return sweep.protocol(args)
+        raise ValueError(f"{' '.join(bad)} after '--': give only the sweep's protocol options there (the episodes, "
+                         f"their folder and the workers are eval.rerun's)")
+    base, cfg = sweep.protocol(args)
+    return base, cfg, args.earth_policy
 
 
 def sweep_defaults() -> dict:
@@ -59,7 +62,7 @@ def main(argv=None) -> dict:
     own, options = (argv[:argv.index("--")], argv[argv.index("--") + 1:]) if "--" in argv else (argv, [])
     a = ap.parse_args(own)
     try:
-        base, cfg = sweep_protocol(options)
+        base, cfg, earth_policy = sweep_protocol(options)
     except ValueError as e:
         ap.error(str(e))
     with open(a.episodes, newline="") as f:
@@ -67,7 +70,7 @@ def main(argv=None) -> dict:
     # longest first (the CSV's wall time), so the workers end together
     rows.sort(key=lambda r: -float(r.get("wall_s") or 0.0))
     eps = [ep for r in rows for ep in sweep.plan_episodes([r["roi"]], [int(r["seed"])], [r["variant"]],
-                                                          base, a.out, cfg)]
+                                                          base, a.out, cfg, earth_policy)]
     if a.list:
         for ep in eps:
             print(ep.name)

@@ -273,7 +273,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help=f"posenoise variant: registration drift [m per m travelled] "
                          f"(default {SweepConfig.pose_drift_per_m})")
     ap.add_argument("--regolith-friction", type=number(float, 0.0, False, "Coulomb mu"), default=None,
-                    help="regolith variants: patch friction (default RegolithConfig.friction, 0.2)")
+                    help="regolith variants: patch friction, in (0, 0.8] (the feet's mu on ordinary ground; "
+                         "default RegolithConfig.friction, 0.2)")
     ap.add_argument("--regolith-fraction", type=number(float, 0.0, False, "share of the area", high=1.0), default=None,
                     help="regolith variants: share of the placement square under patches (default 0.15)")
     ap.add_argument("--proprio-weights", nargs=2, metavar=("W_S", "W_G"), default=None,
@@ -315,6 +316,8 @@ def protocol(args) -> tuple[dict, SweepConfig]:
     base = protocol_base(args)
     if args.proprio_weights is not None or args.t_p0 is not None or args.proprio_spread is not None:
         base["explore"] = _fusion_explore_config(args.proprio_weights, args.t_p0, args.proprio_spread)
+    if cfg.regolith_friction is not None or cfg.regolith_area_fraction is not None:
+        variant_kwargs("regolith", base, cfg)  # the patches' limits (friction <= the feet's), checked before any run
     return base, cfg
 
 

@@ -56,26 +56,28 @@ def resolve_gravity(gravity: str | float) -> float:
 
 
 def build_spec(terrain: "Terrain | None" = None, gravity: str | float = "moon",
-               friction: float | None = None, robot_xml: Path | None = None, regolith_patches=()) -> mujoco.MjSpec:
+               friction: float = 0.8, robot_xml: Path | None = None, regolith_patches=()) -> mujoco.MjSpec:
     """Go2 + terrain hfield (or a flat plane if `terrain` is None) + gravity, as an editable MjSpec.
 
     `regolith_patches`: `scout_env.terrain.RegolithPatch` discs of low friction on the hfield (one geom each),
     e.g. `scout_env.terrain.regolith_patches(terrain, RegolithConfig())`.
     """
-    from scout_env.terrain.regolith import GROUND_FRICTION, RegolithPatch
+    from scout_env.terrain.regolith import RegolithPatch
 
-    friction = GROUND_FRICTION if friction is None else friction
     regolith_patches = tuple(regolith_patches) if isinstance(regolith_patches, (tuple, list)) else (regolith_patches,)
     for patch in regolith_patches:
         if not isinstance(patch, RegolithPatch):
             raise TypeError(f"regolith_patches holds {patch!r}: expected RegolithPatch discs, e.g. from "
                             "scout_env.terrain.regolith_patches(terrain, RegolithConfig())")
-        if patch.friction > friction:
-            raise ValueError(f"regolith patch {patch}: friction {patch.friction} above the ground's {friction} (patches "
-                             "model loose regolith, no grippier than the ground)")
     if terrain is None and regolith_patches:
         raise ValueError(f"{len(regolith_patches)} regolith patches need a terrain hfield (terrain=None is the flat plane)")
     spec = mujoco.MjSpec.from_file(str(robot_xml or asset_path("go2.xml")))
+    # the grip on ordinary ground: the feet outrank the ground geom, so their mu holds there
+    feet_mu = max((float(g.friction[0]) for g in spec.geoms if g.priority > 0), default=float(friction))
+    for patch in regolith_patches:
+        if patch.friction > feet_mu:
+            raise ValueError(f"regolith patch {patch}: friction {patch.friction} above the feet's {feet_mu:g} on "
+                             f"ordinary ground (patches model loose regolith, no grippier than that)")
     spec.option.gravity = [0.0, 0.0, -resolve_gravity(gravity)]
     world = spec.worldbody
     ground = dict(contype=1, conaffinity=0, condim=3, friction=[friction, 0.02, 0.01],

@@ -220,6 +220,7 @@ def test_report_pools_an_earlier_episodes_csv(tmp_path):
     sites_csv.write_text("\n".join(",".join(c for i, c in enumerate(ln.split(",")) if i != col) for ln in lines) + "\n")
     assert load_episodes_csv(old / "episodes.csv")[1]["fall_sites"][0]["reason"] is None
     write_report(old)  # re-written with the column
+    assert sites_csv.read_text().splitlines()[0].split(",")[col] == "reason"
 
     write_outputs(make_result(MissionConfig(roi="A", seed=3)), new / "paper" / "A" / "seed3")
     md = write_report(new, include=[old / "episodes.csv"])["md"].read_text()

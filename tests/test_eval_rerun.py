@@ -49,6 +49,21 @@ def test_protocol_options_after_the_separator_plan_as_the_sweep_does(tmp_path, m
     assert ours.kwargs == theirs.kwargs and ours.kwargs["regolith"].friction == 0.1
     assert ours.kwargs["explore"].mapping.fusion.t_p0 == 0.95
     capsys.readouterr()
-    with pytest.raises(SystemExit):
-        rerun.main(["--episodes", str(csv_path), "--out", str(tmp_path / "fix"), "--", "--out", "elsewhere"])
-    assert "only the sweep's protocol options" in capsys.readouterr().err
+    for bad in (["--out", "elsewhere"], ["--work", "3"], ["--seeds=4"]):  # any spelling of a non-protocol setting
+        with pytest.raises(SystemExit):
+            rerun.main(["--episodes", str(csv_path), "--out", str(tmp_path / "fix"), "--", *bad])
+        assert "only the sweep's protocol options" in capsys.readouterr().err, bad
+    with pytest.raises(SystemExit):  # a limit of the patches: a usage error, no traceback
+        rerun.main(["--episodes", str(csv_path), "--out", str(tmp_path / "fix"), "--", "--regolith-friction", "0.9"])
+    assert "RegolithConfig.friction=0.9" in capsys.readouterr().err
+
+
+def test_the_earth_policy_option_reaches_the_earth_re_runs(tmp_path, monkeypatch):
+    csv_path = tmp_path / "episodes.csv"
+    csv_path.write_text(HEADER + "earth,A,3,1,0,45\n")
+    planned = []
+    real_plan = sweep.plan_episodes
+    monkeypatch.setattr(sweep, "plan_episodes", lambda *a, **k: planned.extend(real_plan(*a, **k)) or planned[-1:])
+    rerun.main(["--episodes", str(csv_path), "--out", str(tmp_path / "fix"), "--list", "--",
+                "--earth-policy", "policies/go2_earth.pt"])
+    assert planned[0].kwargs["policy_path"] == "policies/go2_earth.pt" and planned[0].kwargs["gravity"] == "earth"

@@ -519,12 +519,22 @@ def test_renav_respawn_pose_is_the_last_route_waypoint_reached_outside_keepouts(
     assert renav_respawn_pose(route, [0, 1], never, 0.5, next_xy=np.array([1.0, 0.0]))[2] == 0.5  # on it: yaw kept
 
 
-def test_a_renav_fall_stands_the_scout_up_on_its_route_not_at_the_route_end():
+def test_a_renav_fall_stands_the_scout_up_on_its_route_not_at_the_route_end(monkeypatch):
     cfg = MissionConfig(roi="A", seed=2, explore=ExploreConfig(roi_center=(0.0, 0.0)))
     terrain = generate_terrain(2, TerrainConfig(size=30.0))
     plain = run_mission(cfg, progress=False, base_env=KinematicScoutTestDouble(terrain)).summary
     t_fall = plain["approach_time_s"] + plain["time_s"] + 25.0
+    events = []  # (what, argument) of the mission's respawn and drive calls, in order
+    real_respawn, real_drive = ScoutExploreEnv.respawn, ScoutExploreEnv.drive
+    monkeypatch.setattr(ScoutExploreEnv, "respawn", lambda self, pose=None: events.append(("respawn", pose))
+                        or real_respawn(self, pose))
+    monkeypatch.setattr(ScoutExploreEnv, "drive", lambda self, goal, stage, **kw: events.append(("drive", goal))
+                        or real_drive(self, goal, stage, **kw))
     res = run_mission(cfg, progress=False, base_env=_FallsAfter(terrain, fall_at_s=t_fall))
+    k = next(i for i, (what, pose) in enumerate(events) if what == "respawn" and pose is not None)
+    (x, y, yaw), goal = events[k][1], events[k + 1][1]
+    assert events[k + 1][0] == "drive"  # stood up facing the goal it drives to next: no turn in place first
+    assert yaw == pytest.approx(np.arctan2(goal[1] - y, goal[0] - x))
     s, tr = res.summary, res.trace
     assert s["falls"] == 1 and s["fall_sites"][0]["stage"] == "renav"
     site = s["fall_sites"][0]

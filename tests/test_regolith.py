@@ -128,9 +128,9 @@ def test_scene_rejects_patches_it_cannot_hold():
         build_spec(t, regolith_patches=[RegolithPatch(3.5, 0.0, 1.0, 0.2)])
     with pytest.raises(ValueError, match="does not fit"):
         regolith_patches(t, RegolithConfig(radius_range=(5.0, 6.0)))
-    with pytest.raises(ValueError, match="friction 0.5 above the ground's 0.4"):
-        build_spec(t, friction=0.4, regolith_patches=[RegolithPatch(0.0, 0.0, 1.0, 0.5)])
-    build_spec(t, regolith_patches=[RegolithPatch(0.0, 0.0, 1.0, 0.8)])  # the ground's own mu: the control
+    with pytest.raises(ValueError, match="friction 0.9 above the feet's 0.8 on ordinary ground"):
+        build_spec(t, regolith_patches=[RegolithPatch(0.0, 0.0, 1.0, 0.9)])
+    build_spec(t, regolith_patches=[RegolithPatch(0.0, 0.0, 1.0, 0.8)])  # the feet's own mu: the control
 
 
 def test_mission_reports_the_path_on_patches_and_the_layers_inside_them():

@@ -14,9 +14,9 @@ import numpy as np
 
 from scout_env.validation import check_integers, check_numbers
 
-# Coulomb mu of the scene's ground (scout_env.scene.build_spec's default): loose regolith is slipperier than
-# this, and a patch at it is the control (same grip, only the geometry of the patch geoms)
-GROUND_FRICTION = 0.8
+# Coulomb mu of the Go2's foot geoms (assets/go2.xml; they outrank the ground, so it is the grip on ordinary
+# ground): loose regolith is slipperier than this, and a patch at it is the control (the same grip)
+FOOT_FRICTION = 0.8
 
 
 @dataclass(frozen=True)
@@ -48,9 +48,9 @@ class RegolithConfig:
 
     def __post_init__(self):
         check_numbers(self, positive=("area_fraction", "friction", "half_extent"))
-        if self.friction > GROUND_FRICTION:
-            raise ValueError(f"RegolithConfig.friction={self.friction!r}: must be in (0, {GROUND_FRICTION}] (loose "
-                             f"regolith is no grippier than the scene's ground, mu {GROUND_FRICTION})")
+        if self.friction > FOOT_FRICTION:
+            raise ValueError(f"RegolithConfig.friction={self.friction!r}: must be in (0, {FOOT_FRICTION}] (loose "
+                             f"regolith is no grippier than ordinary ground, where the feet's mu {FOOT_FRICTION} holds)")
         check_integers(self, {"seed_offset": 0})
         r = self.radius_range
         if not (isinstance(r, (tuple, list)) and len(r) == 2):
