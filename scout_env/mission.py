@@ -118,19 +118,13 @@ class MissionConfig:
         return GaitMarginReference.load(table_path_for(self.policy_path or POLICY_DIR / SHIPPED[self.gravity]))
 
 
-def renav_respawn_pose(route, reached, in_keepout, yaw: float, standable=None,
-                       next_xy=None) -> tuple[float, float, float]:
+def renav_respawn_pose(route, reached, in_keepout, yaw: float) -> tuple[float, float, float]:
     """Where re-navigation stands the scout up after a fall: the last waypoint of its route it reached in this
     stage, so it walks on from there, else where the route begins; waypoints inside a fall keep-out are passed
-    over while another is left, and those not `standable(xy)` (steep or rough ground, as for a rescue) while a
-    standable one is left. Facing `next_xy` (the goal it walks to next) if given, so that it does not start with
-    a turn in place, else `yaw`. (The exploration default, its last reached target, is the route's far end:
+    over while another is left. (The exploration default, its last reached target, is the route's far end:
     from there the scout walked back to the next waypoint and re-walked the route.)"""
     xys = [route[i] for i in reversed(reached)] + [route[0]]
-    outside = [p for p in xys if not in_keepout(p)] or xys[:1]
-    xy = next((p for p in outside if standable is None or standable(p)), outside[0])
-    if next_xy is not None and np.hypot(next_xy[0] - xy[0], next_xy[1] - xy[1]) > 1e-6:
-        yaw = float(np.arctan2(next_xy[1] - xy[1], next_xy[0] - xy[0]))
+    xy = next((p for p in xys if not in_keepout(p)), xys[0])
     return float(xy[0]), float(xy[1]), yaw
 
 
@@ -425,10 +419,7 @@ def _renavigate(env, config, route, progress) -> dict:
             print(f"  renav goal {np.round(goal, 2).tolist()}: {res.status} ({res.reason})")
         if res.status == "fallen":
             renav["falls"] += 1
-            cost = env.costmap(config.renav_cost)  # the stage's own map: the geometric ablation sees no T_p here
-            env.respawn(renav_respawn_pose(route, reached, env.in_fall_keepout, float(env.pose()[2]),
-                                           standable=lambda xy: env.standable(xy, cost),
-                                           next_xy=route[k + 1] if k + 1 < len(route) else None))
+            env.respawn(renav_respawn_pose(route, reached, env.in_fall_keepout, float(env.pose()[2])))
     renav["time"] = env.sim_time - t0
     renav["reached"] = len(reached)
     return renav

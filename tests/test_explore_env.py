@@ -9,7 +9,6 @@ from scout_env.agents import FrontierAgent
 from scout_env.envs.explore import ExploreConfig, ScoutExploreEnv
 from scout_env.envs.kinematic import KinematicScoutTestDouble
 from scout_env.mission import MissionConfig, run_mission
-from scout_env.navigation import world_to_cell
 from scout_env.terrain import TerrainConfig, generate_terrain
 
 SMALL = TerrainConfig(size=20.0)
@@ -141,24 +140,6 @@ def test_recovery_after_a_fall_keeps_map_and_clock_and_moves_to_a_reached_target
     np.testing.assert_allclose(env.pose()[:2], expected, atol=1e-9)
 
 
-def test_a_fall_stands_the_scout_up_on_ordinary_ground_first(terrain):
-    env, _ = explored(terrain, 4)
-    reached = [np.asarray(tg) for tg, st in zip(env.targets, env.target_status) if st == "reached"][::-1]
-    assert len(reached) >= 2 and all(env.standable(xy) for xy in reached[:2])
-    gm = env.global_map
-    floor = np.zeros(gm.shape, np.uint8)  # the most recent target on dear ground (C_nav 150 > 100): a crater wall
-    i, j = world_to_cell(reached[0], gm.origin, gm.resolution)
-    floor[i, j] = 150
-    env._cost_floor = floor
-    assert not env.standable(reached[0]) and env.standable(reached[1])
-    assert not env.standable((1e3, 0.0))  # off the map
-    poses = env.safe_poses()
-    np.testing.assert_allclose(poses[0][:2], reached[1], atol=1e-9)  # the next most recent on ordinary ground
-    np.testing.assert_allclose(poses[-1][:2], reached[0], atol=1e-9)  # kept, as the last resort
-    env.recover_from_fall()
-    np.testing.assert_allclose(env.pose()[:2], reached[1], atol=1e-9)
-
-
 def test_rescue_from_a_trap_tries_safe_poses_until_a_frontier_is_reachable(terrain):
     env, _ = explored(terrain, 4)
     env.config = dataclasses.replace(env.config, trap_rescue_min_distance_m=0.0)  # recency order only
@@ -185,6 +166,7 @@ def test_rescue_stands_the_scout_up_away_from_the_trap_first(terrain):
     trap = np.array(poses[0][:2]) + 0.3  # enclosed right beside the most recent reached target
     env.respawn((trap[0], trap[1], 0.0))
     far = [p for p in env.safe_poses() if np.hypot(*(np.array(p[:2]) - trap)) > 1.5]
+    assert env.standable(far[0][:2]) and not env.standable((1e3, 0.0))  # ordinary ground; off the map: no
     assert far and np.hypot(*(np.array(poses[0][:2]) - trap)) < 1.5
     info = env.recover_from_trap()
     assert info["rescued"]
@@ -510,31 +492,14 @@ def test_renav_respawn_pose_is_the_last_route_waypoint_reached_outside_keepouts(
     assert renav_respawn_pose(route, [0, 1, 2], near_two, 0.0)[:2] == (1.0, 0.0)  # not where it fell
     everywhere = lambda xy: True
     assert renav_respawn_pose(route, [1, 2], everywhere, 0.0)[:2] == (2.0, 0.0)  # none left: the last one
-    steep_two = lambda xy: abs(xy[0] - 2.0) > 0.5  # standable everywhere but at waypoint 2
-    assert renav_respawn_pose(route, [0, 1, 2], never, 0.5, standable=steep_two)[:2] == (1.0, 0.0)
-    assert renav_respawn_pose(route, [2], never, 0.5, standable=lambda xy: False)[:2] == (2.0, 0.0)  # none: as before
-    # facing the next goal: no turn in place to start with
-    assert renav_respawn_pose(route, [0, 1], never, 0.5, next_xy=np.array([1.0, 2.0])) == pytest.approx(
-        (1.0, 0.0, np.pi / 2))
-    assert renav_respawn_pose(route, [0, 1], never, 0.5, next_xy=np.array([1.0, 0.0]))[2] == 0.5  # on it: yaw kept
 
 
-def test_a_renav_fall_stands_the_scout_up_on_its_route_not_at_the_route_end(monkeypatch):
+def test_a_renav_fall_stands_the_scout_up_on_its_route_not_at_the_route_end():
     cfg = MissionConfig(roi="A", seed=2, explore=ExploreConfig(roi_center=(0.0, 0.0)))
     terrain = generate_terrain(2, TerrainConfig(size=30.0))
     plain = run_mission(cfg, progress=False, base_env=KinematicScoutTestDouble(terrain)).summary
     t_fall = plain["approach_time_s"] + plain["time_s"] + 25.0
-    events = []  # (what, argument) of the mission's respawn and drive calls, in order
-    real_respawn, real_drive = ScoutExploreEnv.respawn, ScoutExploreEnv.drive
-    monkeypatch.setattr(ScoutExploreEnv, "respawn", lambda self, pose=None: events.append(("respawn", pose))
-                        or real_respawn(self, pose))
-    monkeypatch.setattr(ScoutExploreEnv, "drive", lambda self, goal, stage, **kw: events.append(("drive", goal))
-                        or real_drive(self, goal, stage, **kw))
     res = run_mission(cfg, progress=False, base_env=_FallsAfter(terrain, fall_at_s=t_fall))
-    k = next(i for i, (what, pose) in enumerate(events) if what == "respawn" and pose is not None)
-    (x, y, yaw), goal = events[k][1], events[k + 1][1]
-    assert events[k + 1][0] == "drive"  # stood up facing the goal it drives to next: no turn in place first
-    assert yaw == pytest.approx(np.arctan2(goal[1] - y, goal[0] - x))
     s, tr = res.summary, res.trace
     assert s["falls"] == 1 and s["fall_sites"][0]["stage"] == "renav"
     site = s["fall_sites"][0]

@@ -45,7 +45,8 @@ def fall_record(t: float, stage: str, pose, commands, terrain=None, reason: str 
     if not len(c):
         c = np.zeros((1, 3))  # no command yet: the robot stood still
     x, y, yaw = (float(v) for v in pose)
-    rec = {"t": round(float(t), 2), "stage": stage, "reason": reason, "x": round(x, 3), "y": round(y, 3), "yaw": round(yaw, 3),
+    rec = {"t": round(float(t), 2), "stage": stage, "reason": reason,
+           "x": round(x, 3), "y": round(y, 3), "yaw": round(yaw, 3),
            "command": np.round(c[-1], 3).tolist(),
            "in_place_turn_share": float(np.mean((np.abs(c[:, 0]) < IN_PLACE_VX) & (np.abs(c[:, 2]) > IN_PLACE_WZ))),
            "mean_abs_wz": float(np.mean(np.abs(c[:, 2]))), "mean_vx": float(np.mean(c[:, 0]))}
@@ -573,17 +574,14 @@ class ScoutExploreEnv(gym.Env):
         inside = 0 <= i < cost.shape[0] and 0 <= j < cost.shape[1]
         return bool(inside and cost[i, j] <= self.config.safe_pose_max_cost)
 
-    def safe_poses(self, cost: np.ndarray | None = None) -> list[tuple[float, float, float]]:
+    def safe_poses(self) -> list[tuple[float, float, float]]:
         """Known walkable places to stand the scout up, most recent first: the targets it reached,
-        then where exploration began, then the start; those on ordinary ground (`standable` on `cost`,
-        default the combined costmap) before the rest (a target reached on a crater wall is no place to
-        stand up: RoI-C seed 11 fell 6 s after one)."""
+        then where exploration began, then the start. (Standable ones first after a fall as well, not
+        only in a rescue, made no difference over the 84 pooled episodes with a stand-up: session 21.)"""
         reached = [t for t, st in zip(self.targets, self.target_status) if st == "reached"]
         xys = reached[::-1] + ([self.explore_start_xy] if hasattr(self, "explore_start_xy") else [])
         xys = [xy for xy in xys if not self.in_fall_keepout(xy)] or xys  # not where it fell (if any is left)
         xys = xys or [np.array(self._episode_start[:2])]
-        cost = self.costmap() if cost is None else cost
-        xys.sort(key=lambda xy: not self.standable(xy, cost))  # stable: most recent first within each group
         yaw = float(self.pose()[2])
         return [(float(xy[0]), float(xy[1]), yaw) for xy in xys]
 
@@ -608,9 +606,8 @@ class ScoutExploreEnv(gym.Env):
     def recover_from_trap(self, max_tries: int = 10) -> dict:
         """The robot is enclosed (decision "unreachable", e.g. in a crater whose walls are lethal):
         stand it up at the most recent of `safe_poses()` from which a frontier is reachable again,
-        those farther than `trap_rescue_min_distance_m` from the trap first (up to `max_tries` of them,
-        standable ones first since session 21, so that dear ones no longer use up the tries; the mission
-        counts it as one rescue) and decide from there.
+        those farther than `trap_rescue_min_distance_m` from the trap first (up to `max_tries` of them;
+        the mission counts it as one rescue) and decide from there.
         Frontier cells within `trap_blacklist_radius_m` of the trap are no targets any more.
         The step info's "rescued" says whether the scout was stood up anywhere: False when no safe
         pose has C_nav <= `safe_pose_max_cost` (the scout stays where it is, still trapped)."""
@@ -619,7 +616,7 @@ class ScoutExploreEnv(gym.Env):
         cost = self.costmap()
         rescued = False
         near = lambda p: np.hypot(p[0] - x, p[1] - y) <= self.config.trap_rescue_min_distance_m
-        for pose in sorted(self.safe_poses(cost), key=near)[:max_tries]:  # far ones first; stable: most recent first in each
+        for pose in sorted(self.safe_poses(), key=near)[:max_tries]:  # far ones first; stable: most recent first in each
             if not self.standable(pose[:2], cost):
                 continue  # e.g. a target reached on a crater rim: the scout would slide back in
             self.respawn(pose)
