@@ -53,7 +53,9 @@ def with_standups(rows) -> list[dict]:
 def main(argv=None) -> dict:
     from eval import sweep
 
-    ap = argparse.ArgumentParser(prog="python -m eval.rerun", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m eval.rerun", description=__doc__.split("\n")[0],
+                                 epilog="After '--': eval.sweep's protocol options of the command that made the "
+                                        "report (e.g. -- --regolith-friction 0.1); none = the sweep's defaults.")
     ap.add_argument("--episodes", type=existing_file, required=True, help="a report's episodes.csv")
     ap.add_argument("--out", type=output_dir, required=True, help="folder of the re-runs")
     ap.add_argument("--workers", type=number(int, 1, True, "processes"), default=2, help="episodes at once")
