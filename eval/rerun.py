@@ -40,11 +40,6 @@ def sweep_protocol(options=()) -> tuple:
     return base, cfg, args.earth_policy
 
 
-def sweep_defaults() -> dict:
-    """The protocol of eval.sweep's defaults: what eval.sweep.main starts every variant from."""
-    return sweep_protocol()[0]
-
-
 def with_standups(rows) -> list[dict]:
     """The rows with at least one fall (any stage) or rescue."""
     return [r for r in rows if int(r["falls"]) > 0 or int(r["rescues"]) > 0]

@@ -401,8 +401,7 @@ def _explore(env, config, progress) -> tuple[dict, int]:
 def _renavigate(env, config, route, progress) -> dict:
     """Drive `route` ((K, 2) goals) on config.renav_cost's costmap: the re-navigation stage (paper III-C).
     Returns its time, the goals reached, falls and a count per drive status."""
-    renav = {"time": 0.0, "reached": 0, "falls": 0, "status": {}}
-    t0 = env.sim_time
+    t0, falls, status = env.sim_time, 0, {}
     w = config.renav_wz_max
     renav_nav = {} if w is None else {"wz_max": w, "rotate_to_heading_wz": min(w, env.navigator.config.rotate_to_heading_wz),
                                       "recovery_rotate_wz": min(w, env.navigator.config.recovery_rotate_wz)}
@@ -414,12 +413,10 @@ def _renavigate(env, config, route, progress) -> dict:
                         nav_overrides=renav_nav)
         if res.status == "reached":
             reached.append(k)
-        renav["status"][res.status] = renav["status"].get(res.status, 0) + 1
+        status[res.status] = status.get(res.status, 0) + 1
         if progress and res.status != "reached":
             print(f"  renav goal {np.round(goal, 2).tolist()}: {res.status} ({res.reason})")
         if res.status == "fallen":
-            renav["falls"] += 1
+            falls += 1
             env.respawn(renav_respawn_pose(route, reached, env.in_fall_keepout, float(env.pose()[2])))
-    renav["time"] = env.sim_time - t0
-    renav["reached"] = len(reached)
-    return renav
+    return {"time": env.sim_time - t0, "reached": len(reached), "falls": falls, "status": status}

@@ -14,7 +14,7 @@ def test_only_episodes_with_a_fall_or_a_rescue_are_listed_longest_first(tmp_path
 
 def test_the_re_runs_are_planned_with_the_sweeps_default_protocol(tmp_path, monkeypatch):
     import pytest
-    ours = sweep.plan_episodes(["B"], [7], ["posenoise"], rerun.sweep_defaults(), tmp_path)[0]
+    ours = sweep.plan_episodes(["B"], [7], ["posenoise"], rerun.sweep_protocol()[0], tmp_path)[0]
     planned = {}
     real_plan = sweep.plan_episodes
 

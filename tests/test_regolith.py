@@ -6,6 +6,7 @@ import pytest
 from scout_env.scene import PATCH_LIFT, build_spec
 from scout_env.terrain import (RegolithConfig, RegolithPatch, flat_terrain, generate_terrain, on_regolith,
                                regolith_patches)
+from scout_env.terrain.regolith import FOOT_FRICTION
 
 G_MOON = 1.62
 
@@ -131,6 +132,9 @@ def test_scene_rejects_patches_it_cannot_hold():
     with pytest.raises(ValueError, match="friction 0.9 above the feet's 0.8 on ordinary ground"):
         build_spec(t, regolith_patches=[RegolithPatch(0.0, 0.0, 1.0, 0.9)])
     build_spec(t, regolith_patches=[RegolithPatch(0.0, 0.0, 1.0, 0.8)])  # the feet's own mu: the control
+    # RegolithConfig's bound is the asset's foot friction, written as a constant: the two must agree
+    feet = {float(g.friction[0]) for g in build_spec(t).geoms if g.priority > 0}
+    assert feet == {FOOT_FRICTION}
 
 
 def test_mission_reports_the_path_on_patches_and_the_layers_inside_them():
