@@ -578,13 +578,14 @@ def fall_site_rows(rows) -> list[dict]:
 
 
 def falls_md(rows) -> str:
-    """Per variant and RoI: falls, by stage, how many came within a second of an in-place turn, and the
-    steepest ground under the body (median over falls). Episodes written before fall sites were
-    recorded are counted apart."""
+    """Per variant and RoI: falls, by stage, by reason (info["fall_reason"]; "not recorded" for falls written
+    before reasons were), how many came within a second of an in-place turn, and the steepest ground under
+    the body (median over falls). Episodes written before fall sites were recorded are counted apart."""
     if not rows:
         return "No episodes."
-    lines = ["| variant | RoI | falls | approach / explore / renav | turning in place in the last 1 s | "
-             "slope under the body, max (median deg) | episodes without fall records |", "|---|---|---|---|---|---|---|"]
+    lines = ["| variant | RoI | falls | approach / explore / renav | reason | turning in place in the last 1 s | "
+             "slope under the body, max (median deg) | episodes without fall records |",
+             "|---|---|---|---|---|---|---|---|"]
     for variant in variants_in(rows):
         for roi in sorted({r["roi"] for r in rows if r["variant"] == variant}):
             sel = [r for r in rows if r["variant"] == variant and r["roi"] == roi]
@@ -595,7 +596,10 @@ def falls_md(rows) -> str:
             turning = sum((s_["in_place_turn_share"] or 0) > 0 for s_ in sites)
             slopes = [s_["slope_body_max_deg"] for s_ in sites if s_.get("slope_body_max_deg") is not None]
             med = f"{np.median(slopes):.0f}" if slopes else "-"
-            lines.append(f"| {variant} | {roi} | {n} | {' / '.join(map(str, by_stage))} | {turning} of {len(sites)} | "
+            reasons = collections.Counter(s_.get("reason") or "not recorded" for s_ in sites)
+            why = ", ".join(f"{k} {v}" for k, v in sorted(reasons.items(), key=lambda kv: (-kv[1], kv[0]))) or "-"
+            lines.append(f"| {variant} | {roi} | {n} | {' / '.join(map(str, by_stage))} | {why} | "
+                         f"{turning} of {len(sites)} | "
                          f"{med} | {len(old)} |")
     return "\n".join(lines)
 

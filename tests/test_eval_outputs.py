@@ -121,19 +121,20 @@ def test_consistency_checks_catch_bookkeeping_errors(tmp_path):
 
 def test_falls_table_and_csv_from_fall_sites(tmp_path):
     from eval.report import fall_site_rows, falls_md, write_fall_sites_csv
-    site = lambda stage, turn, slope: {"t": 1.0, "stage": stage, "reason": "tilt", "x": 0.0, "y": 0.0, "yaw": 0.0,
+    site = lambda stage, turn, slope, reason="tilt": {"t": 1.0, "stage": stage, "reason": reason, "x": 0.0, "y": 0.0, "yaw": 0.0,
                                        "command": [0.0, 0.0, 1.0], "in_place_turn_share": turn, "mean_abs_wz": 1.0,
                                        "mean_vx": 0.0, "slope_deg": 20.0, "slope_body_max_deg": slope}
     rows = [{"variant": "paper", "roi": "A", "seed": 1, "falls": 2,
-             "fall_sites": [site("explore", 0.8, 30.0), site("renav", 0.0, 40.0)]},
+             "fall_sites": [site("explore", 0.8, 30.0), site("renav", 0.0, 40.0, None)]},
             {"variant": "paper", "roi": "A", "seed": 2, "falls": 0, "fall_sites": []},
             {"variant": "paper", "roi": "A", "seed": 3, "falls": 1}]  # written before fall sites existed
     assert len(fall_site_rows(rows)) == 2
     md = falls_md(rows)
-    assert "| paper | A | 3 | 0 / 1 / 1 | 1 of 2 | 35 | 1 |" in md
+    assert "| paper | A | 3 | 0 / 1 / 1 | not recorded 1, tilt 1 | 1 of 2 | 35 | 1 |" in md
     write_fall_sites_csv(tmp_path / "f.csv", rows)
     lines = (tmp_path / "f.csv").read_text().splitlines()
     assert len(lines) == 3 and lines[1].startswith("paper,A,1,1.0,explore,tilt") and "0 0 1" in lines[1]
+    assert lines[2].startswith("paper,A,1,1.0,renav,,")  # no reason: written empty, read back as None
 
 
 def test_variants_figure_leaves_a_gap_where_a_variant_did_not_run():
