@@ -80,8 +80,9 @@ def variant_kwargs(variant: str, base: dict, cfg: SweepConfig = SweepConfig(),
     return kw
 
 
-def _fusion_explore_config(weights, t_p0, spread_radius_m=None):
-    """ExploreConfig with eq. 8's weights, eqs. 9-10's T_p0 and / or the proprioceptive spread radius replaced."""
+def _fusion_explore_config(weights, t_p0, spread_radius_m=None, beta_minus=None):
+    """ExploreConfig with eq. 8's weights, eqs. 9-10's T_p0, eq. 11's beta- and / or the proprioceptive spread
+    radius replaced."""
     from scout_env.envs.explore import ExploreConfig  # simulator imports: parent process only, after parsing
 
     e = ExploreConfig()
@@ -89,6 +90,8 @@ def _fusion_explore_config(weights, t_p0, spread_radius_m=None):
     if spread_radius_m is not None:
         proprio["spread_radius_m"] = spread_radius_m
     fusion = {} if t_p0 is None else {"t_p0": t_p0}
+    if beta_minus is not None:
+        fusion["beta_minus"] = beta_minus
     m = dataclasses.replace(e.mapping, proprio=dataclasses.replace(e.mapping.proprio, **proprio),
                             fusion=dataclasses.replace(e.mapping.fusion, **fusion))
     return dataclasses.replace(e, mapping=m)
@@ -282,6 +285,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="eq. 8's slip and stability weights (sum 1) for every variant; default the paper's 0.5 0.5")
     ap.add_argument("--t-p0", type=number(float, 0.0, True, "eq. 9-10 threshold", high=1.0), default=None,
                     help="eqs. 9-10's neutral T_p0 for every variant; default FusionConfig.t_p0 (0.75)")
+    ap.add_argument("--beta-minus", type=number(float, 0.0, True, "eq. 11 penalty gain"), default=None,
+                    help="eq. 11's penalty gain beta- for every variant; default FusionConfig.beta_minus (1.0)")
     ap.add_argument("--proprio-spread", type=number(float, 0.0, True, "m"), default=None,
                     help="credit proprioceptive values to all cells within this radius of the base (beyond the paper; "
                          "default 0: the footprint cells)")
@@ -314,8 +319,9 @@ def protocol(args) -> tuple[dict, SweepConfig]:
                       pose_drift_per_m=SweepConfig.pose_drift_per_m if args.pose_drift is None else args.pose_drift,
                       regolith_friction=args.regolith_friction, regolith_area_fraction=args.regolith_fraction)
     base = protocol_base(args)
-    if args.proprio_weights is not None or args.t_p0 is not None or args.proprio_spread is not None:
-        base["explore"] = _fusion_explore_config(args.proprio_weights, args.t_p0, args.proprio_spread)
+    fusion = (args.proprio_weights, args.t_p0, args.proprio_spread, args.beta_minus)
+    if any(v is not None for v in fusion):
+        base["explore"] = _fusion_explore_config(*fusion)
     if cfg.regolith_friction is not None or cfg.regolith_area_fraction is not None:
         variant_kwargs("regolith", base, cfg)  # the patches' limits (friction <= the feet's), checked before any run
     return base, cfg
@@ -378,6 +384,7 @@ def main(argv=None) -> dict:
     if "explore" in base:
         m = base["explore"].mapping
         meta["proprioceptive fusion"] = (f"eq. 8 weights w_s {m.proprio.w_s:g}, w_g {m.proprio.w_g:g}; T_p0 {m.fusion.t_p0:g}; "
+                                         f"beta+ {m.fusion.beta_plus:g}, beta- {m.fusion.beta_minus:g}; "
                                          f"spread radius {m.proprio.spread_radius_m:g} m")
     if any(v.startswith("regolith") for v in variants):
         rc = next(ep.kwargs["regolith"] for ep in episodes if "regolith" in ep.kwargs)

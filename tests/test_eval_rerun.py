@@ -33,7 +33,7 @@ def test_protocol_options_after_the_separator_plan_as_the_sweep_does(tmp_path, m
     import pytest
     csv_path = tmp_path / "episodes.csv"
     csv_path.write_text(HEADER + "regolith,A,5,1,0,40\n")
-    options = ["--regolith-friction", "0.1", "--proprio-weights", "1", "0", "--t-p0", "0.95"]
+    options = ["--regolith-friction", "0.1", "--proprio-weights", "1", "0", "--t-p0", "0.95", "--beta-minus", "5"]
     planned = {}
     real_plan = sweep.plan_episodes
 
@@ -47,7 +47,7 @@ def test_protocol_options_after_the_separator_plan_as_the_sweep_does(tmp_path, m
                 str(tmp_path / "fix"), "--list", *options])
     ours, theirs = planned["eps"]
     assert ours.kwargs == theirs.kwargs and ours.kwargs["regolith"].friction == 0.1
-    assert ours.kwargs["explore"].mapping.fusion.t_p0 == 0.95
+    assert ours.kwargs["explore"].mapping.fusion.t_p0 == 0.95 and ours.kwargs["explore"].mapping.fusion.beta_minus == 5
     capsys.readouterr()
     for bad in (["--out", "elsewhere"], ["--work", "3"], ["--seeds=4"]):  # any spelling of a non-protocol setting
         with pytest.raises(SystemExit):
