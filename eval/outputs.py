@@ -22,7 +22,7 @@ LAYER_NAMES = ("elevation", "slope", "roughness", "traversability_geometric", "t
 TRACE_KEYS = ("t", "x", "y", "stage", "coverage_pct", "cot_window", "speed")
 SUMMARY_KEYS = ("roi", "seed", "gravity", "area_m2", "coverage_pct", "time_s", "distance_m", "targets",
                 "cot_explore", "cot_renav", "falls", "rescues", "v_max", "wall_s", "sim_s", "realtime_factor", "stop_reason",
-                "renav_time_s", "renav_distance_m", "renav_targets_reached", "approach_time_s",
+                "renav_time_s", "renav_distance_m", "renav_targets", "renav_targets_reached", "approach_time_s",
                 "approach_distance_m", "policy", "renav_cost", "pose_noise_std", "pose_drift_per_m")
 OUTPUT_FILES = ("summary", "map", "coverage", "layers", "cot", "trajectory", "targets")
 

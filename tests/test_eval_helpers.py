@@ -58,7 +58,7 @@ def make_result(config: MissionConfig = MissionConfig(), rows: int = 40, cols: i
     summary = dict(roi=config.roi, seed=config.seed, gravity=config.gravity, area_m2=AREA[config.roi],
                    targets=len(targets), falls=0, rescues=0, v_max=config.v_max, wall_s=sim_s / 40.0, sim_s=sim_s,
                    realtime_factor=40.0, stop_reason="no_frontier", renav_time_s=renav_s, renav_distance_m=9.5,
-                   renav_targets_reached=3, approach_time_s=approach_s, approach_distance_m=4.0,
+                   renav_targets=3, renav_targets_reached=3, approach_time_s=approach_s, approach_distance_m=4.0,
                    policy=config.policy_path or "shipped", renav_cost=config.renav_cost,
                    pose_noise_std=config.pose_noise_std, pose_drift_per_m=config.pose_drift_per_m, **m)
     if not config.renavigate:

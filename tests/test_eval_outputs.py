@@ -108,9 +108,10 @@ def test_consistency_checks_catch_bookkeeping_errors(tmp_path):
     cov = bad.trace["coverage_pct"]
     cov[len(cov) // 2:] = 1.0                                # map lost mid-run
     bad.summary["fall_sites"] = [{"stage": "approach"}]      # a fall not counted in summary["falls"] (0)
+    bad.summary["renav_targets"], bad.summary["renav_targets_reached"] = 40, 12  # e.g. enclosed after goal 12
     msgs = " | ".join(episode_checks(bad.summary, bad.trace))
     for key in ("exceeds v_max", "clock reset", "no CoT", "coverage fell", "trace ends exploration at",
-                "trace ends at t", "falls 0 but 1 fall site"):
+                "trace ends at t", "falls 0 but 1 fall site", "reached 12 of 40 goals"):
         assert key in msgs, key
     write_outputs(good, tmp_path / "paper" / "A" / "seed0")
     write_outputs(bad, tmp_path / "paper" / "A" / "seed1")
