@@ -34,6 +34,9 @@ def add_protocol_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--stability-ref", choices=STABILITY_REFERENCES, default="fixed",
                     help="eq. 8 gamma_bar normaliser: fixed margin_ref, or the policy's flat-ground margin per "
                          "command (gait)")
+    ap.add_argument("--renav-rescue", action="store_true",
+                    help="stand the scout up at a reached waypoint when re-navigation finds it enclosed (no later "
+                         "goal reachable); off by default (MissionConfig.renav_rescue)")
 
 
 def add_mission_arguments(ap: argparse.ArgumentParser) -> None:
@@ -87,7 +90,7 @@ def mission_kwargs(args: argparse.Namespace) -> dict:
     kw = dict(roi=args.roi, seed=args.seed, gravity=args.gravity, policy_path=args.policy, v_max=args.v_max,
               time_budget_s=args.budget, renav_cost=args.renav_cost, pose_noise_std=args.pose_noise,
               pose_drift_per_m=args.pose_drift, renavigate=not args.no_renav, renav_wz_max=args.renav_wz_max,
-              stability_reference=args.stability_ref)
+              stability_reference=args.stability_ref, renav_rescue=args.renav_rescue)
     if args.regolith:  # only when asked: the paper protocol has no regolith
         from scout_env.terrain.regolith import RegolithConfig  # numpy: this module loads no simulator at import
 

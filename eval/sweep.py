@@ -300,7 +300,7 @@ def protocol_base(args) -> dict:
     """MissionConfig kwargs every variant starts from (variant_kwargs adds its own), from parsed sweep options."""
     return dict(gravity=args.gravity, policy_path=args.policy, v_max=args.v_max, time_budget_s=args.budget,
                 renav_cost="combined", pose_noise_std=0.0, pose_drift_per_m=0.0, renavigate=True,
-                renav_wz_max=args.renav_wz_max, stability_reference=args.stability_ref)
+                renav_wz_max=args.renav_wz_max, stability_reference=args.stability_ref, renav_rescue=args.renav_rescue)
 
 
 def _only_with_variants(given: dict, wanted: str, variants, noun: str, add: str) -> None:
@@ -381,6 +381,8 @@ def main(argv=None) -> dict:
                            if res.get("interrupted") else ""),
             "sweep wall time": f"{wall:.1f} s with {args.workers} worker(s) on {os.cpu_count()} CPU core(s)",
             "pose-noise variant": f"{cfg.pose_noise_std} m std, {cfg.pose_drift_per_m} m/m drift"}
+    if base.get("renav_rescue"):
+        meta["re-navigation rescue"] = "on (an enclosed scout is stood up at a reached waypoint; MissionConfig.renav_rescue)"
     if "explore" in base:
         m = base["explore"].mapping
         meta["proprioceptive fusion"] = (f"eq. 8 weights w_s {m.proprio.w_s:g}, w_g {m.proprio.w_g:g}; T_p0 {m.fusion.t_p0:g}; "

@@ -44,6 +44,13 @@ class MissionConfig:
     # times the scout may be stood up at its last reached target when it is enclosed (decision
     # "unreachable"); each is counted in summary["rescues"] like a fall
     max_rescues: int = 3
+    # Re-navigation's counterpart: when a goal fails with "no path" and no later goal of the route is reachable
+    # from where the scout stands (enclosed, e.g. by the cost its own slip wrote around it, or by a fall
+    # keep-out), stand it up at the most recent reached waypoint from which the goal is reachable and retry
+    # (at most max_rescues times per re-navigation; counted in summary["rescues"] and ["renav_rescues"]).
+    # Off: the pooled report (README) ran without it, and one of its 200 episodes (RoI-C seed 15) re-navigated
+    # 12 of 188 goals; on, once the pooled episodes are re-run with it (README, next steps).
+    renav_rescue: bool = False
     # eq. 8's gamma_bar normaliser (margin of the eq. 7 GIA): "fixed" = ProprioConfig.margin_ref; "gait" = the
     # policy's flat-ground margin for the commanded motion (the table beside the policy, `python -m
     # eval.gait_margin`; scout_env.mapping.gait_margin)
@@ -58,7 +65,7 @@ class MissionConfig:
         check_choice(self, "gravity", tuple(GRAVITY))
         check_integers(self, {"seed": 0, "max_rescues": 0})
         check_numbers(self, non_negative=("pose_noise_std", "pose_drift_per_m"))
-        check_bools(self, "renavigate")
+        check_bools(self, "renavigate", "renav_rescue")
         if self.policy_path is not None and not Path(self.policy_path).is_file():
             raise ValueError(f"MissionConfig.policy_path={self.policy_path!r}: no such file")
         if self.policy_path is not None:
@@ -312,7 +319,7 @@ def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, tim
     # the same target sequence, from where exploration began, on the accumulated map: the
     # targets the scout actually reached (not those abandoned, or cut short once mapped en route)
     renav = (_renavigate(env, config, np.vstack([env.explore_start_xy, targets[visited]]), progress) if renav_ran
-             else {"time": 0.0, "reached": 0, "falls": 0, "status": {}})
+             else {"time": 0.0, "reached": 0, "falls": 0, "rescues": 0, "status": {}})
     sim_s = env.sim_time
     wall = time.perf_counter() - wall0
     gm = env.global_map
@@ -321,7 +328,7 @@ def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, tim
         "roi": config.roi, "seed": config.seed, "gravity": config.gravity, "area_m2": env.roi.area_m2,
         "coverage_pct": coverage, "time_s": explore_end_t - env.explore_t0, "distance_m": float(rec.distance[e]),
         "targets": int(len(targets)), "targets_reached": int(sum(s_ in ("reached", "explored") for s_ in env.target_status)),
-        "cot_explore": rec.cot(e), "cot_renav": rec.cot(s), "rescues": rescues,
+        "cot_explore": rec.cot(e), "cot_renav": rec.cot(s), "rescues": rescues + renav["rescues"],
         # approach, exploration and re-navigation falls (sessions 1-4 left the approach's out: 1 in sweep 6)
         "falls": env.approach_falls + env.falls + renav["falls"], "approach_falls": env.approach_falls,
         "v_max": config.v_max, "v_max_commanded": rec.v_max_seen, "wall_s": wall, "sim_s": sim_s,
@@ -331,7 +338,7 @@ def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, tim
         "renav_targets": int(visited.sum()) + 1 if renav_ran else 0,
         "renav_skipped": "" if renav_ran else ("renavigate=False" if not config.renavigate
                                                else "no target was reached in exploration"),
-        "renav_targets_reached": renav["reached"], "renav_status": renav["status"],
+        "renav_targets_reached": renav["reached"], "renav_status": renav["status"], "renav_rescues": renav["rescues"],
         "explore_status": {k: env.target_status.count(k) for k in sorted(set(env.target_status))},
         "approach_time_s": float(env.explore_t0),
         "approach_distance_m": float(rec.distance[STAGES["approach"]]), "approach_status": env.approach.status,
@@ -398,19 +405,69 @@ def _explore(env, config, progress) -> tuple[dict, int]:
     return info, rescues
 
 
+def reachable_goals(cost_nav, observed, start_xy, goals_xy, origin, resolution, nav) -> np.ndarray:
+    """Bool (K,): which of `goals_xy` the planner would reach from `start_xy` (one eq. 16 sweep; a goal counts
+    when a cell within nav.goal_search_radius_m of it is reached, as plan_path's goal search)."""
+    from scout_env.navigation.costs import cost_to_go
+    from scout_env.navigation.grid import world_to_cell
+
+    J = cost_to_go(cost_nav, world_to_cell(start_xy, origin, resolution), resolution, nav.path_cost, observed).J
+    rad = int(np.floor(nav.goal_search_radius_m / float(resolution) + 1e-9))
+    H, W = J.shape
+    out = np.zeros(len(goals_xy), dtype=bool)
+    for n, g in enumerate(np.asarray(goals_xy, dtype=np.float64).reshape(-1, 2)):
+        gi, gj = world_to_cell(g, origin, resolution)
+        i0, i1, j0, j1 = max(gi - rad, 0), min(gi + rad + 1, H), max(gj - rad, 0), min(gj + rad + 1, W)
+        if i0 >= i1 or j0 >= j1:
+            continue
+        ii, jj = np.mgrid[i0:i1, j0:j1]
+        out[n] = bool(np.isfinite(J[i0:i1, j0:j1][(ii - gi) ** 2 + (jj - gj) ** 2 <= rad * rad]).any())
+    return out
+
+
+def renav_rescue_pose(env, route, reached, k: int, cost_source: str):
+    """Where re-navigation stands the scout up when it is enclosed at goal k: the most recent reached waypoint
+    (else the route's start) outside a fall keep-out, standable, and from which goal k is reachable; None when
+    the scout is not enclosed (a later goal is reachable from where it stands) or no waypoint will do."""
+    gm, nav = env.global_map, env.navigator.config
+    cost = env.costmap(cost_source)
+    here = np.asarray(env.pose()[:2], dtype=np.float64)
+    if reachable_goals(cost, gm.observed, here, route[k:], gm.origin, gm.resolution, nav).any():
+        return None
+    for i in [*reversed(reached), 0]:
+        xy = np.asarray(route[i], dtype=np.float64)
+        if np.hypot(*(xy - here)) < gm.resolution or env.in_fall_keepout(xy) or not env.standable(xy, cost):
+            continue
+        if reachable_goals(cost, gm.observed, xy, route[k:k + 1], gm.origin, gm.resolution, nav)[0]:
+            return float(xy[0]), float(xy[1]), float(env.pose()[2])
+    return None
+
+
 def _renavigate(env, config, route, progress) -> dict:
     """Drive `route` ((K, 2) goals) on config.renav_cost's costmap: the re-navigation stage (paper III-C).
-    Returns its time, the goals reached, falls and a count per drive status."""
-    t0, falls, status = env.sim_time, 0, {}
+    Returns its time, the goals reached, falls, rescues (config.renav_rescue) and a count per drive status."""
+    t0, falls, rescues, status = env.sim_time, 0, 0, {}
     w = config.renav_wz_max
     renav_nav = {} if w is None else {"wz_max": w, "rotate_to_heading_wz": min(w, env.navigator.config.rotate_to_heading_wz),
                                       "recovery_rotate_wz": min(w, env.navigator.config.recovery_rotate_wz)}
     reached: list[int] = []
-    for k, goal in enumerate(route):
+    k = 0
+    while k < len(route):
+        goal = route[k]
         # a known route: intermediate waypoints are passed through (no stop), the last one is a goal
         res = env.drive(goal, "renav", cost_source=config.renav_cost, time_limit_s=env.config.step_time_limit_s,
                         goal_tolerance=env.config.target_tolerance_m, pass_through=k < len(route) - 1,
                         nav_overrides=renav_nav)
+        if (config.renav_rescue and res.status == "failed" and "no path" in res.reason
+                and rescues < config.max_rescues):
+            pose = renav_rescue_pose(env, route, reached, k, config.renav_cost)
+            if pose is not None:  # enclosed: stand up where goal k is reachable and retry it
+                if progress:
+                    print(f"  renav goal {np.round(goal, 2).tolist()}: enclosed ({res.reason}); stood up at "
+                          f"{np.round(pose[:2], 2).tolist()}")
+                env.respawn(pose)
+                rescues += 1
+                continue
         if res.status == "reached":
             reached.append(k)
         status[res.status] = status.get(res.status, 0) + 1
@@ -419,4 +476,5 @@ def _renavigate(env, config, route, progress) -> dict:
         if res.status == "fallen":
             falls += 1
             env.respawn(renav_respawn_pose(route, reached, env.in_fall_keepout, float(env.pose()[2])))
-    return {"time": env.sim_time - t0, "reached": len(reached), "falls": falls, "status": status}
+        k += 1
+    return {"time": env.sim_time - t0, "reached": len(reached), "falls": falls, "rescues": rescues, "status": status}

@@ -31,11 +31,11 @@ def test_explore_kwargs_and_run(tmp_path, capsys):
     args = explore.build_parser().parse_args(
         ["--roi", "B", "--seed", "4", "--out", str(tmp_path), "--gravity", "earth", "--v-max", "0.5",
          "--renav-cost", "geometric", "--pose-noise", "0.02", "--pose-drift", "0.01", "--no-renav", "--budget", "600",
-         "--stability-ref", "gait"])
+         "--stability-ref", "gait", "--renav-rescue"])
     kw = explore.mission_kwargs(args)
     assert kw == dict(roi="B", seed=4, gravity="earth", policy_path=None, v_max=0.5, time_budget_s=600.0,
                       renav_cost="geometric", pose_noise_std=0.02, pose_drift_per_m=0.01, renavigate=False,
-                      renav_wz_max=0.6, stability_reference="gait")
+                      renav_wz_max=0.6, stability_reference="gait", renav_rescue=True)
     MissionConfig(**kw)  # the kwargs fit the contract's MissionConfig
     from scout_env.mission import MissionConfig as RealMissionConfig
     assert explore.RENAV_WZ_MAX == RealMissionConfig().renav_wz_max  # the CLI default is the library's

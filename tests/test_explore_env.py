@@ -632,3 +632,47 @@ def test_a_fall_ends_the_gym_episode_until_the_mission_stands_the_scout_up():
         env.step(0)
     info = env.recover_from_fall()  # the mission's protocol: stood up, decided anew
     assert info["stop_reason"] == "" and info["action_mask"].any()
+
+
+def _ring_costmap(gap: bool):
+    """60 x 60 cells of 0.1 m, free (C_nav 0) but for a lethal ring of radius 1.5 m around the centre (3, 3)."""
+    ii, jj = np.mgrid[0:60, 0:60]
+    r = np.hypot(ii - 30, jj - 30)
+    cost = np.where(np.abs(r - 15) < 1.5, 252, 0).astype(np.uint8)
+    if gap:
+        cost[(np.abs(r - 15) < 1.5) & (np.abs(ii - 30) < 8) & (jj > 30)] = 0  # a 1.5 m door to the east
+    return cost, np.ones_like(cost, dtype=bool)
+
+
+def test_reachable_goals_sees_a_lethal_ring_and_its_door():
+    from scout_env.mission import reachable_goals
+    from scout_env.navigation import NavigationConfig
+
+    inside, outside = np.array([3.05, 3.05]), np.array([0.55, 0.55])
+    for gap in (False, True):
+        cost, observed = _ring_costmap(gap)
+        got = reachable_goals(cost, observed, inside, [inside + 0.3, outside], (0.0, 0.0), 0.1, NavigationConfig())
+        assert got.tolist() == [True, gap]
+
+
+def test_renav_rescue_pose_only_when_enclosed_and_where_the_goal_is_reachable():
+    from types import SimpleNamespace as NS
+
+    from scout_env.mission import renav_rescue_pose
+    from scout_env.navigation import NavigationConfig
+
+    route = [np.array([0.55, 0.55]), np.array([3.35, 3.05]), np.array([5.45, 5.45])]  # start, inside, far goal
+    for gap, expect in ((False, (0.55, 0.55)), (True, None)):
+        cost, observed = _ring_costmap(gap)
+        env = NS(global_map=NS(observed=observed, origin=(0.0, 0.0), resolution=0.1),
+                 navigator=NS(config=NavigationConfig()), costmap=lambda src, c=cost: c,
+                 pose=lambda: np.array([3.05, 3.05, 0.7]), in_fall_keepout=lambda xy: False,
+                 standable=lambda xy, c=None: True)
+        pose = renav_rescue_pose(env, route, [0, 1], 2, "combined")
+        # enclosed: waypoint 1 lies inside the ring too, so the scout stands up at the route's start (0);
+        # with the door it is not enclosed and stays where it is
+        assert (pose if pose is None else pose[:2]) == expect
+        if pose is not None:
+            assert pose[2] == 0.7
+    with pytest.raises(ValueError, match="renav_rescue"):
+        MissionConfig(renav_rescue="yes")
