@@ -50,7 +50,7 @@ class IssueTargets:
 ISSUE_TARGETS = IssueTargets()
 
 METRICS = ("coverage_pct", "time_s", "distance_m", "targets", "cot_explore", "cot_renav", "falls", "rescues",
-           "renav_time_s", "renav_distance_m", "renav_targets", "renav_targets_reached", "approach_time_s", "wall_s", "sim_s", "realtime_factor",
+           "renav_time_s", "renav_distance_m", "renav_targets", "renav_targets_reached", "renav_rescues", "approach_time_s", "wall_s", "sim_s", "realtime_factor",
            "renav_regolith_distance_m", "explore_regolith_distance_m", "renav_trail_share")
 TABLE_METRICS = ("coverage_pct", "time_s", "distance_m", "targets", "cot_explore", "cot_renav", "falls",
                  "rescues", "realtime_factor")
@@ -100,7 +100,7 @@ def episode_checks(summary: dict, trace: dict | None, cfg: CheckConfig = CheckCo
     k, n_goals = num("renav_targets_reached"), num("renav_targets")
     if cfg_renav and n_goals > 0 and np.isfinite(k) and k < cfg.renav_reached_min * n_goals:
         out.append(f"re-navigation reached {k:.0f} of {n_goals:.0f} goals (< {cfg.renav_reached_min:.0%}; the others "
-                   f"failed or ended in a fall): its CoT and time cover part of the route")
+                   f"failed, timed out or ended in a fall): its CoT and time cover part of the route")
     if trace is not None and len(trace.get("t", [])):
         tt, cov, st = (np.asarray(trace[k], dtype=float) for k in ("t", "coverage_pct", "stage"))
         if np.any(np.diff(tt) < 0):

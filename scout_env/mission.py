@@ -41,13 +41,14 @@ class MissionConfig:
     # re-navigation only at 0.6 (sweep 20, 30 episodes): falls 40 -> 32, exploration unchanged,
     # re-navigation CoT 2.33 -> 2.27 and 172 s longer (eval/NOTES.md). Kept in sync with eval.explore.
     renav_wz_max: float | None = 0.6
-    # times the scout may be stood up at its last reached target when it is enclosed (decision
-    # "unreachable"); each is counted in summary["rescues"] like a fall
+    # times the scout may be stood up at its last reached target when it is enclosed in exploration (decision
+    # "unreachable"), and again in re-navigation with renav_rescue; each is counted in summary["rescues"]
     max_rescues: int = 3
-    # Re-navigation's counterpart: when a goal fails with "no path" and no later goal of the route is reachable
-    # from where the scout stands (enclosed, e.g. by the cost its own slip wrote around it, or by a fall
-    # keep-out), stand it up at the most recent reached waypoint from which the goal is reachable and retry
-    # (at most max_rescues times per re-navigation; counted in summary["rescues"] and ["renav_rescues"]).
+    # Re-navigation's counterpart: when a goal fails with "no path" and neither it nor a later goal of the route
+    # is reachable from where the scout stands (enclosed, e.g. by the cost its own slip wrote around it), stand it
+    # up at the most recent reached waypoint (else the route's start) outside fall keep-outs from which the goal is
+    # reachable and retry (at most max_rescues times in re-navigation, on top of exploration's; counted in
+    # summary["rescues"] and summary["renav_rescues"]).
     # Off: the pooled report (README) ran without it, and one of its 200 episodes (RoI-C seed 15) re-navigated
     # 12 of 188 goals; on, once the pooled episodes are re-run with it (README, next steps).
     renav_rescue: bool = False
@@ -406,40 +407,43 @@ def _explore(env, config, progress) -> tuple[dict, int]:
 
 
 def reachable_goals(cost_nav, observed, start_xy, goals_xy, origin, resolution, nav) -> np.ndarray:
-    """Bool (K,): which of `goals_xy` the planner would reach from `start_xy` (one eq. 16 sweep; a goal counts
-    when a cell within nav.goal_search_radius_m of it is reached, as plan_path's goal search)."""
+    """Bool (K,): which of `goals_xy` ((K, 2) or one (2,) goal) the planner would reach from `start_xy` (one
+    eq. 16 sweep; a goal counts when a cell within nav.goal_search_radius_m of it is reached, as in plan_path's
+    goal search; a goal off the map, which plan_path refuses, does not)."""
     from scout_env.navigation.costs import cost_to_go
-    from scout_env.navigation.grid import world_to_cell
+    from scout_env.navigation.grid import in_bounds, world_to_cell
 
     J = cost_to_go(cost_nav, world_to_cell(start_xy, origin, resolution), resolution, nav.path_cost, observed).J
     rad = int(np.floor(nav.goal_search_radius_m / float(resolution) + 1e-9))
     H, W = J.shape
-    out = np.zeros(len(goals_xy), dtype=bool)
-    for n, g in enumerate(np.asarray(goals_xy, dtype=np.float64).reshape(-1, 2)):
+    goals = np.asarray(goals_xy, dtype=np.float64).reshape(-1, 2)
+    out = np.zeros(len(goals), dtype=bool)
+    for n, g in enumerate(goals):
         gi, gj = world_to_cell(g, origin, resolution)
-        i0, i1, j0, j1 = max(gi - rad, 0), min(gi + rad + 1, H), max(gj - rad, 0), min(gj + rad + 1, W)
-        if i0 >= i1 or j0 >= j1:
+        if not in_bounds((gi, gj), (H, W)):
             continue
+        i0, i1, j0, j1 = max(gi - rad, 0), min(gi + rad + 1, H), max(gj - rad, 0), min(gj + rad + 1, W)
         ii, jj = np.mgrid[i0:i1, j0:j1]
         out[n] = bool(np.isfinite(J[i0:i1, j0:j1][(ii - gi) ** 2 + (jj - gj) ** 2 <= rad * rad]).any())
     return out
 
 
 def renav_rescue_pose(env, route, reached, k: int, cost_source: str):
-    """Where re-navigation stands the scout up when it is enclosed at goal k: the most recent reached waypoint
-    (else the route's start) outside a fall keep-out, standable, and from which goal k is reachable; None when
-    the scout is not enclosed (a later goal is reachable from where it stands) or no waypoint will do."""
+    """Where re-navigation stands the scout up when it is enclosed at goal k: (waypoint index, (x, y, yaw)) of the
+    most recent reached waypoint (else the route's start) outside a fall keep-out, standable, and from which goal
+    k is reachable; None when the scout is not enclosed (goal k or a later one is reachable from where it stands)
+    or no waypoint will do."""
     gm, nav = env.global_map, env.navigator.config
-    cost = env.costmap(cost_source)
     here = np.asarray(env.pose()[:2], dtype=np.float64)
-    if reachable_goals(cost, gm.observed, here, route[k:], gm.origin, gm.resolution, nav).any():
+    if reachable_goals(env.costmap(cost_source), gm.observed, here, route[k:], gm.origin, gm.resolution, nav).any():
         return None
+    cost = env.costmap(cost_source, open_underfoot=False)  # the map the scout will plan on once stood up there
     for i in [*reversed(reached), 0]:
         xy = np.asarray(route[i], dtype=np.float64)
         if np.hypot(*(xy - here)) < gm.resolution or env.in_fall_keepout(xy) or not env.standable(xy, cost):
             continue
-        if reachable_goals(cost, gm.observed, xy, route[k:k + 1], gm.origin, gm.resolution, nav)[0]:
-            return float(xy[0]), float(xy[1]), float(env.pose()[2])
+        if reachable_goals(cost, gm.observed, xy, route[k], gm.origin, gm.resolution, nav)[0]:
+            return i, (float(xy[0]), float(xy[1]), float(env.pose()[2]))
     return None
 
 
@@ -450,7 +454,8 @@ def _renavigate(env, config, route, progress) -> dict:
     w = config.renav_wz_max
     renav_nav = {} if w is None else {"wz_max": w, "rotate_to_heading_wz": min(w, env.navigator.config.rotate_to_heading_wz),
                                       "recovery_rotate_wz": min(w, env.navigator.config.recovery_rotate_wz)}
-    reached: list[int] = []
+    reached: list[int] = []  # goals reached
+    behind: list[int] = []   # of those, where a stand-up may go (not the ones inside an enclosure left by a rescue)
     k = 0
     while k < len(route):
         goal = route[k]
@@ -460,21 +465,25 @@ def _renavigate(env, config, route, progress) -> dict:
                         nav_overrides=renav_nav)
         if (config.renav_rescue and res.status == "failed" and "no path" in res.reason
                 and rescues < config.max_rescues):
-            pose = renav_rescue_pose(env, route, reached, k, config.renav_cost)
-            if pose is not None:  # enclosed: stand up where goal k is reachable and retry it
+            found = renav_rescue_pose(env, route, behind, k, config.renav_cost)
+            if found is not None:  # enclosed: stand up where goal k is reachable and retry it
+                i, pose = found
                 if progress:
                     print(f"  renav goal {np.round(goal, 2).tolist()}: enclosed ({res.reason}); stood up at "
-                          f"{np.round(pose[:2], 2).tolist()}")
+                          f"waypoint {i} {np.round(pose[:2], 2).tolist()}")
                 env.respawn(pose)
+                # waypoints reached after i lie in the enclosure: a later fall must not stand the scout up there
+                behind = [j for j in behind if j <= i]
                 rescues += 1
                 continue
         if res.status == "reached":
             reached.append(k)
+            behind.append(k)
         status[res.status] = status.get(res.status, 0) + 1
         if progress and res.status != "reached":
             print(f"  renav goal {np.round(goal, 2).tolist()}: {res.status} ({res.reason})")
         if res.status == "fallen":
             falls += 1
-            env.respawn(renav_respawn_pose(route, reached, env.in_fall_keepout, float(env.pose()[2])))
+            env.respawn(renav_respawn_pose(route, behind, env.in_fall_keepout, float(env.pose()[2])))
         k += 1
     return {"time": env.sim_time - t0, "reached": len(reached), "falls": falls, "rescues": rescues, "status": status}

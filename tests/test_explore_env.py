@@ -665,14 +665,61 @@ def test_renav_rescue_pose_only_when_enclosed_and_where_the_goal_is_reachable():
     for gap, expect in ((False, (0.55, 0.55)), (True, None)):
         cost, observed = _ring_costmap(gap)
         env = NS(global_map=NS(observed=observed, origin=(0.0, 0.0), resolution=0.1),
-                 navigator=NS(config=NavigationConfig()), costmap=lambda src, c=cost: c,
+                 navigator=NS(config=NavigationConfig()), costmap=lambda src, open_underfoot=True, c=cost: c,
                  pose=lambda: np.array([3.05, 3.05, 0.7]), in_fall_keepout=lambda xy: False,
                  standable=lambda xy, c=None: True)
-        pose = renav_rescue_pose(env, route, [0, 1], 2, "combined")
+        found = renav_rescue_pose(env, route, [0, 1], 2, "combined")
         # enclosed: waypoint 1 lies inside the ring too, so the scout stands up at the route's start (0);
         # with the door it is not enclosed and stays where it is
-        assert (pose if pose is None else pose[:2]) == expect
-        if pose is not None:
-            assert pose[2] == 0.7
+        assert found == (None if expect is None else (0, (*expect, 0.7)))
+        if expect is not None:  # the only waypoint outside the ring in a fall keep-out, or not standable: none
+            assert renav_rescue_pose(NS(**{**vars(env), "in_fall_keepout": lambda xy: xy[0] < 1.0}),
+                                     route, [0, 1], 2, "combined") is None
+            assert renav_rescue_pose(NS(**{**vars(env), "standable": lambda xy, c=None: xy[0] > 1.0}),
+                                     route, [0, 1], 2, "combined") is None
     with pytest.raises(ValueError, match="renav_rescue"):
         MissionConfig(renav_rescue="yes")
+
+
+def test_renavigate_retries_an_enclosed_goal_after_a_rescue_within_max_rescues():
+    from types import SimpleNamespace as NS
+
+    from scout_env.mission import _renavigate
+    from scout_env.navigation import NavigationConfig
+
+    cost, observed = _ring_costmap(gap=False)
+    inside = lambda xy: np.hypot(xy[0] - 3.0, xy[1] - 3.0) < 1.5
+    # start outside the ring, a waypoint inside it, then two goals outside: from inside they fail with "no path"
+    route = np.array([[0.55, 0.55], [3.35, 3.05], [5.45, 5.45], [5.45, 0.55]])
+
+    def make_env():
+        state = {"xy": np.array([0.55, 0.55]), "respawns": []}
+
+        def drive(goal, stage, **kw):
+            if inside(state["xy"]) and not inside(goal):  # the ring closed behind the scout
+                return NS(status="failed", reason="no path: goal cell (1, 2) (C_nav 0) and every cell within 0.3 m "
+                                                  "unreachable")
+            state["xy"] = np.asarray(goal, dtype=float)
+            return NS(status="reached", reason="")
+
+        def respawn(pose):
+            state["respawns"].append(pose)
+            state["xy"] = np.asarray(pose[:2], dtype=float)
+
+        env = NS(sim_time=0.0, drive=drive, respawn=respawn, in_fall_keepout=lambda xy: False,
+                 pose=lambda: np.array([*state["xy"], 0.0]), standable=lambda xy, c=None: True,
+                 costmap=lambda src, open_underfoot=True: cost,
+                 global_map=NS(observed=observed, origin=(0.0, 0.0), resolution=0.1),
+                 navigator=NS(config=NavigationConfig()),
+                 config=NS(step_time_limit_s=60.0, target_tolerance_m=0.3))
+        return env, state
+
+    for rescue, max_rescues, want in ((False, 3, ({"reached": 2, "failed": 2}, 0)),
+                                      (True, 3, ({"reached": 4}, 1)),
+                                      (True, 0, ({"reached": 2, "failed": 2}, 0))):
+        env, state = make_env()
+        out = _renavigate(env, MissionConfig(renav_rescue=rescue, max_rescues=max_rescues), route, progress=False)
+        assert (out["status"], out["rescues"]) == want, (rescue, max_rescues)
+        assert out["reached"] == sum(v for k, v in out["status"].items() if k == "reached")
+        if out["rescues"]:  # stood up at the route's start (the only reached waypoint outside the ring)
+            assert state["respawns"] == [(0.55, 0.55, 0.0)]

@@ -300,8 +300,10 @@ class ScoutExploreEnv(gym.Env):
                 f"drift {self.config.pose_noise.drift_per_m:g} m per m travelled); use less drift or a smaller RoI")
         return pose
 
-    def costmap(self, source: str = "combined") -> np.ndarray:
-        """8-bit C_nav for planning: 'combined' (eq. 12 of T_c) or 'geometric' (T_g only, ablation)."""
+    def costmap(self, source: str = "combined", open_underfoot: bool = True) -> np.ndarray:
+        """8-bit C_nav for planning: 'combined' (eq. 12 of T_c) or 'geometric' (T_g only, ablation).
+        `open_underfoot=False`: the map as it is for a scout outside every fall keep-out (the keep-out the scout
+        stands in is otherwise opened, `_open_keepout_underfoot`)."""
         gm = self.global_map
         if source == "combined":
             plain = gm.cost_nav_uint8()
@@ -315,7 +317,8 @@ class ScoutExploreEnv(gym.Env):
         cost = plain
         if self._cost_floor is not None:  # falls, hard going (unknown cells stay 255)
             cost = np.maximum(cost, self._cost_floor)
-            self._open_keepout_underfoot(cost, plain)
+            if open_underfoot:
+                self._open_keepout_underfoot(cost, plain)
         return cost
 
     def _open_keepout_underfoot(self, cost: np.ndarray, plain: np.ndarray) -> None:
