@@ -50,7 +50,8 @@ class IssueTargets:
 ISSUE_TARGETS = IssueTargets()
 
 METRICS = ("coverage_pct", "time_s", "distance_m", "targets", "cot_explore", "cot_renav", "falls", "rescues",
-           "renav_time_s", "renav_distance_m", "renav_targets", "renav_targets_reached", "renav_rescues", "approach_time_s", "wall_s", "sim_s", "realtime_factor",
+           "renav_time_s", "renav_distance_m", "renav_targets", "renav_targets_reached", "renav_rescues",
+           "approach_time_s", "wall_s", "sim_s", "realtime_factor",
            "renav_regolith_distance_m", "explore_regolith_distance_m", "renav_trail_share")
 TABLE_METRICS = ("coverage_pct", "time_s", "distance_m", "targets", "cot_explore", "cot_renav", "falls",
                  "rescues", "realtime_factor")
@@ -97,9 +98,9 @@ def episode_checks(summary: dict, trace: dict | None, cfg: CheckConfig = CheckCo
     cfg_renav = (summary.get("config") or {}).get("renavigate", True)
     if cfg_renav and summary.get("targets") and not np.isfinite(num("cot_renav")):
         out.append("re-navigation was requested but gave no CoT (no distance walked?)")
-    k, n_goals = num("renav_targets_reached"), num("renav_targets")
-    if cfg_renav and n_goals > 0 and np.isfinite(k) and k < cfg.renav_reached_min * n_goals:
-        out.append(f"re-navigation reached {k:.0f} of {n_goals:.0f} goals (< {cfg.renav_reached_min:.0%}; the others "
+    reached, n_goals = num("renav_targets_reached"), num("renav_targets")
+    if cfg_renav and n_goals > 0 and np.isfinite(reached) and reached < cfg.renav_reached_min * n_goals:
+        out.append(f"re-navigation reached {reached:.0f} of {n_goals:.0f} goals (< {cfg.renav_reached_min:.0%}; the others "
                    f"failed, timed out or ended in a fall): its CoT and time cover part of the route")
     if trace is not None and len(trace.get("t", [])):
         tt, cov, st = (np.asarray(trace[k], dtype=float) for k in ("t", "coverage_pct", "stage"))

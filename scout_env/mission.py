@@ -412,19 +412,15 @@ def reachable_goals(cost_nav, observed, start_xy, goals_xy, origin, resolution, 
     goal search; a goal off the map, which plan_path refuses, does not)."""
     from scout_env.navigation.costs import cost_to_go
     from scout_env.navigation.grid import in_bounds, world_to_cell
+    from scout_env.navigation.planner import goal_window
 
     J = cost_to_go(cost_nav, world_to_cell(start_xy, origin, resolution), resolution, nav.path_cost, observed).J
-    rad = int(np.floor(nav.goal_search_radius_m / float(resolution) + 1e-9))
-    H, W = J.shape
     goals = np.asarray(goals_xy, dtype=np.float64).reshape(-1, 2)
     out = np.zeros(len(goals), dtype=bool)
     for n, g in enumerate(goals):
-        gi, gj = world_to_cell(g, origin, resolution)
-        if not in_bounds((gi, gj), (H, W)):
-            continue
-        i0, i1, j0, j1 = max(gi - rad, 0), min(gi + rad + 1, H), max(gj - rad, 0), min(gj + rad + 1, W)
-        ii, jj = np.mgrid[i0:i1, j0:j1]
-        out[n] = bool(np.isfinite(J[i0:i1, j0:j1][(ii - gi) ** 2 + (jj - gj) ** 2 <= rad * rad]).any())
+        g_ij = world_to_cell(g, origin, resolution)
+        if in_bounds(g_ij, J.shape):
+            out[n] = bool(np.isfinite(goal_window(J, g_ij, nav.goal_search_radius_m, resolution)[0]).any())
     return out
 
 

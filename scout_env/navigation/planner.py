@@ -47,6 +47,17 @@ def _fail(reason: str, goal_xy) -> Plan:
     return Plan(False, reason, e, e.astype(np.int64), float("inf"), 0.0, np.asarray(goal_xy, float), False)
 
 
+def goal_window(J: np.ndarray, goal_ij, radius_m: float, resolution: float) -> tuple[np.ndarray, tuple[int, int]]:
+    """plan_path's goal search: the cost-to-go `J` within `radius_m` of cell `goal_ij` (inf outside that disc,
+    clipped to the map) and the window's first cell (i0, j0)."""
+    rad = int(np.floor(radius_m / float(resolution) + 1e-9))
+    gi, gj = int(goal_ij[0]), int(goal_ij[1])
+    i0, i1 = max(gi - rad, 0), min(gi + rad + 1, J.shape[0])
+    j0, j1 = max(gj - rad, 0), min(gj + rad + 1, J.shape[1])
+    ii, jj = np.mgrid[i0:i1, j0:j1]
+    return np.where((ii - gi) ** 2 + (jj - gj) ** 2 <= rad * rad, J[i0:i1, j0:j1], np.inf), (i0, j0)
+
+
 def plan_path(cost_nav, start_xy, goal_xy, origin, resolution,
               config: NavigationConfig = NavigationConfig(), observed=None) -> Plan:
     """Cheapest eq. (16) path from start_xy to goal_xy; world-frame waypoints (N, 2).
@@ -67,11 +78,7 @@ def plan_path(cost_nav, start_xy, goal_xy, origin, resolution,
     goal_moved = False
     if not np.isfinite(ctg.J[g_ij[0], g_ij[1]]):
         # the early stop never fired, so ctg.J is the full sweep: search around the goal
-        rad = int(np.floor(config.goal_search_radius_m / float(resolution) + 1e-9))
-        i0, i1 = max(g_ij[0] - rad, 0), min(g_ij[0] + rad + 1, shape[0])
-        j0, j1 = max(g_ij[1] - rad, 0), min(g_ij[1] + rad + 1, shape[1])
-        ii, jj = np.mgrid[i0:i1, j0:j1]
-        win = np.where((ii - g_ij[0]) ** 2 + (jj - g_ij[1]) ** 2 <= rad * rad, ctg.J[i0:i1, j0:j1], np.inf)
+        win, (i0, j0) = goal_window(ctg.J, g_ij, config.goal_search_radius_m, resolution)
         if not np.isfinite(win).any():
             code = int(cost_nav[g_ij[0], g_ij[1]])
             what = "unknown" if code == 255 or (observed is not None and not observed[tuple(g_ij)]) else f"C_nav {code}"
