@@ -34,9 +34,10 @@ def add_protocol_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--stability-ref", choices=STABILITY_REFERENCES, default="fixed",
                     help="eq. 8 gamma_bar normaliser: fixed margin_ref, or the policy's flat-ground margin per "
                          "command (gait)")
-    ap.add_argument("--renav-rescue", action="store_true",
+    ap.add_argument("--renav-rescue", action=argparse.BooleanOptionalAction, default=True,
                     help="stand the scout up at a reached waypoint when re-navigation finds it enclosed (no later "
-                         "goal reachable); off by default (MissionConfig.renav_rescue)")
+                         "goal reachable); on by default (MissionConfig.renav_rescue); --no-renav-rescue "
+                         "reproduces reports made before session 23")
 
 
 def add_mission_arguments(ap: argparse.ArgumentParser) -> None:

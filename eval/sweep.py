@@ -381,8 +381,8 @@ def main(argv=None) -> dict:
                            if res.get("interrupted") else ""),
             "sweep wall time": f"{wall:.1f} s with {args.workers} worker(s) on {os.cpu_count()} CPU core(s)",
             "pose-noise variant": f"{cfg.pose_noise_std} m std, {cfg.pose_drift_per_m} m/m drift"}
-    if base.get("renav_rescue"):
-        meta["re-navigation rescue"] = "on (an enclosed scout is stood up at a reached waypoint; MissionConfig.renav_rescue)"
+    meta["re-navigation rescue"] = ("on (an enclosed scout is stood up at a reached waypoint; MissionConfig.renav_rescue)"
+                                    if base["renav_rescue"] else "off (--no-renav-rescue)")
     if "explore" in base:
         m = base["explore"].mapping
         meta["proprioceptive fusion"] = (f"eq. 8 weights w_s {m.proprio.w_s:g}, w_g {m.proprio.w_g:g}; T_p0 {m.fusion.t_p0:g}; "

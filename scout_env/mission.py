@@ -49,9 +49,10 @@ class MissionConfig:
     # up at the most recent reached waypoint (else the route's start) outside fall keep-outs from which the goal is
     # reachable and retry (at most max_rescues times in re-navigation, on top of exploration's; counted in
     # summary["rescues"] and summary["renav_rescues"]).
-    # Off: the pooled report (README) ran without it, and one of its 200 episodes (RoI-C seed 15) re-navigated
-    # 12 of 188 goals; on, once the pooled episodes are re-run with it (README, next steps).
-    renav_rescue: bool = False
+    # On: without it an enclosed scout fails every later goal (session 22's pooled report: RoI-C seed 15
+    # re-navigated 12 of 188 goals, pose-noise RoI-A seed 15 31 of 45; with it 39 of 45). Reports made before
+    # session 23 ran without it (eval.sweep --no-renav-rescue reproduces them).
+    renav_rescue: bool = True
     # eq. 8's gamma_bar normaliser (margin of the eq. 7 GIA): "fixed" = ProprioConfig.margin_ref; "gait" = the
     # policy's flat-ground margin for the commanded motion (the table beside the policy, `python -m
     # eval.gait_margin`; scout_env.mapping.gait_margin)

@@ -31,14 +31,16 @@ def test_explore_kwargs_and_run(tmp_path, capsys):
     args = explore.build_parser().parse_args(
         ["--roi", "B", "--seed", "4", "--out", str(tmp_path), "--gravity", "earth", "--v-max", "0.5",
          "--renav-cost", "geometric", "--pose-noise", "0.02", "--pose-drift", "0.01", "--no-renav", "--budget", "600",
-         "--stability-ref", "gait", "--renav-rescue"])
+         "--stability-ref", "gait", "--no-renav-rescue"])
     kw = explore.mission_kwargs(args)
     assert kw == dict(roi="B", seed=4, gravity="earth", policy_path=None, v_max=0.5, time_budget_s=600.0,
                       renav_cost="geometric", pose_noise_std=0.02, pose_drift_per_m=0.01, renavigate=False,
-                      renav_wz_max=0.6, stability_reference="gait", renav_rescue=True)
+                      renav_wz_max=0.6, stability_reference="gait", renav_rescue=False)
     MissionConfig(**kw)  # the kwargs fit the contract's MissionConfig
     from scout_env.mission import MissionConfig as RealMissionConfig
     assert explore.RENAV_WZ_MAX == RealMissionConfig().renav_wz_max  # the CLI default is the library's
+    default = explore.build_parser().parse_args(["--roi", "A", "--seed", "0", "--out", "x"])
+    assert explore.mission_kwargs(default)["renav_rescue"] is RealMissionConfig().renav_rescue is True
     from scout_env.mission import STABILITY_REFERENCES
     assert explore.STABILITY_REFERENCES == STABILITY_REFERENCES
     for text, want in (("off", None), ("0.3", 0.3)):
