@@ -7,7 +7,8 @@ A stand-up (after a fall, or a rescue from a trap) is where the mission's state 
 there change only the episodes that had one; the others stay bit-identical and need no re-run. Each episode
 is planned as `eval.sweep` plans it (the row's variant, RoI and seed) into OUT/<variant>/<roi>/seed<k>/, with the
 sweep's protocol options after `--` (those of the command that made the report: --regolith-friction,
---proprio-weights, ...; none = the sweep's defaults); then lay OUT over the sweep folders and run `eval.report`
+--proprio-weights, ...; none = the sweep's defaults; a report made before session 23 also needs
+--no-renav-rescue); then lay OUT over the sweep folders and run `eval.report`
 (README, Results).
 """
 from __future__ import annotations
@@ -24,7 +25,8 @@ _NOT_PROTOCOL = ("out", "rois", "seeds", "seed_start", "variants", "workers", "l
 
 def sweep_protocol(options=()) -> tuple:
     """(MissionConfig kwargs, SweepConfig, earth policy) of eval.sweep given `options` (its protocol flags, e.g.
-    ["--regolith-friction", "0.1"]; none: the defaults of sweeps 27 and 40), read from the sweep's own parser
+    ["--regolith-friction", "0.1"]; none: eval.sweep's defaults, which since session 23 include the
+    re-navigation rescue: add "--no-renav-rescue" for a report made before), read from the sweep's own parser
     (no copy to drift; an unknown flag exits with its usage message). ValueError for a setting that is not a
     protocol option (compared by value against the parser's defaults, whatever the spelling) or does not hold."""
     from eval import sweep
