@@ -381,6 +381,10 @@ def main(argv=None) -> dict:
                            if res.get("interrupted") else ""),
             "sweep wall time": f"{wall:.1f} s with {args.workers} worker(s) on {os.cpu_count()} CPU core(s)",
             "pose-noise variant": f"{cfg.pose_noise_std} m std, {cfg.pose_drift_per_m} m/m drift"}
+    n_folder = sum(1 for _ in Path(args.out).glob("*/*/seed*/summary.json"))
+    if n_folder > len(episodes):  # earlier commands' episodes in the same folder: the report pools them all
+        meta["report scope"] = (f"all {n_folder} finished episode(s) under {args.out}, of which this command planned "
+                                f"{len(episodes)}; the other commands that wrote into it are not listed here")
     meta["re-navigation rescue"] = ("on (an enclosed scout is stood up at a reached waypoint; MissionConfig.renav_rescue)"
                                     if base["renav_rescue"] else "off (--no-renav-rescue)")
     if "explore" in base:

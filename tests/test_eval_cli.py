@@ -101,6 +101,11 @@ def test_sweep_parallel_failures_and_resume(tmp_path, capsys):
     res3 = sweep.main(argv)
     assert res3["skipped"] == 12 and res3["ran"] == 0
     assert "this command only rewrote the report" in (root / "results.md").read_text()
+    assert "report scope" not in (root / "results.md").read_text()
+    sweep.main(argv[:argv.index("--variants")] + ["--variants", "paper", "--runner", FAKE, "--no-progress"])
+    md = (root / "results.md").read_text()  # the report pools the folder's geometric episodes too: said so
+    assert "- report scope: all 12 finished episode(s) under" in md and "this command planned 6" in md
+    assert "| geometric | RoI-A | 6 |" in md
     capsys.readouterr()
     sweep.main(argv + ["--list", "--seeds", "7"])
     listed = capsys.readouterr().out.splitlines()
