@@ -39,6 +39,10 @@ class SweepConfig:
 
 
 VARIANTS = ("paper", "geometric", "earth", "posenoise", "regolith", "regolith_geometric")
+# MissionConfig fields whose default changed after code without them wrote summaries: an episode whose stored
+# config lacks one ran as this value, not as today's default (the re-navigation rescue did not exist before
+# session 22 and was off until session 23)
+ABSENT_FIELD_MEANT = {"renav_rescue": False}
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
               "NUMBA_NUM_THREADS": "1",
               "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"}
@@ -124,7 +128,7 @@ def finished(ep: Episode, runner: str = DEFAULT_RUNNER) -> bool:
 
     The whole mission config is compared (also the fields the episode leaves at their defaults), so a resumed
     sweep never reuses an episode that ran with, say, other fusion settings. A field the stored config lacks
-    (written by older code) counts as its default."""
+    (written by older code) counts as its default, or as ABSENT_FIELD_MEANT's value where the default changed."""
     path = ep.out_dir / "summary.json"
     if not path.exists():
         return False
@@ -134,7 +138,8 @@ def finished(ep: Episode, runner: str = DEFAULT_RUNNER) -> bool:
     wanted = json_clean(mission_config(**ep.kwargs), strict=False)
     default = json_clean(mission_config(), strict=False)
     stored = json.loads(path.read_text()).get("config") or {}
-    stored = {**default, **stored} if isinstance(stored, dict) else stored
+    legacy = {k: v for k, v in ABSENT_FIELD_MEANT.items() if k in default}  # a fake runner's config may lack them
+    stored = {**default, **legacy, **stored} if isinstance(stored, dict) else stored
     diff = _differences(stored, wanted)
     if diff:
         raise ValueError(f"{path} was run with other settings {diff} (stored, requested); "

@@ -199,3 +199,19 @@ def test_a_policy_of_the_other_gravity_is_a_usage_error_naming_the_fix(tmp_path,
             main(argv)
         assert e.value.code == 2 and hint in capsys.readouterr().err, argv
     assert not (tmp_path / "e").exists() and not (tmp_path / "t.json").exists()
+
+
+def test_resume_reads_a_summary_without_renav_rescue_as_rescue_off(tmp_path):
+    """Summaries written before the field existed ran without the rescue: a resumed sweep with today's default
+    (rescue on) must not reuse them, one asking for it off must."""
+    from eval.outputs import write_outputs
+    from test_eval_helpers import make_result
+
+    old = tmp_path / "paper" / "A" / "seed0"
+    write_outputs(make_result(MissionConfig(roi="A", seed=0, renav_rescue=False)), old)
+    s = json.loads((old / "summary.json").read_text())
+    del s["config"]["renav_rescue"]  # as code before session 22 wrote it
+    (old / "summary.json").write_text(json.dumps(s))
+    with pytest.raises(ValueError, match=r"'renav_rescue': \(False, True\)"):
+        sweep.finished(sweep.Episode("paper", "A", 0, {"roi": "A", "seed": 0}, old))
+    assert sweep.finished(sweep.Episode("paper", "A", 0, {"roi": "A", "seed": 0, "renav_rescue": False}, old))
