@@ -425,11 +425,11 @@ def reachable_goals(cost_nav, observed, start_xy, goals_xy, origin, resolution, 
     return out
 
 
-def renav_rescue_pose(env, route, reached, k: int, cost_source: str):
+def renav_rescue_pose(env, route, reached, k: int, cost_source: str, skip=()):
     """Where re-navigation stands the scout up when it is enclosed at goal k: (waypoint index, (x, y, yaw)) of the
-    most recent reached waypoint (else the route's start) outside a fall keep-out, standable, and from which goal
-    k is reachable; None when the scout is not enclosed (goal k or a later one is reachable from where it stands)
-    or no waypoint will do."""
+    most recent reached waypoint (else the route's start) not in `skip` (those already tried for goal k), outside
+    a fall keep-out, standable, and from which goal k is reachable; None when the scout is not enclosed (goal k
+    or a later one is reachable from where it stands) or no waypoint will do."""
     gm, nav = env.global_map, env.navigator.config
     here = np.asarray(env.pose()[:2], dtype=np.float64)
     if reachable_goals(env.costmap(cost_source), gm.observed, here, route[k:], gm.origin, gm.resolution, nav).any():
@@ -437,7 +437,8 @@ def renav_rescue_pose(env, route, reached, k: int, cost_source: str):
     cost = env.costmap(cost_source, open_underfoot=False)  # the map the scout will plan on once stood up there
     for i in [*reversed(reached), 0]:
         xy = np.asarray(route[i], dtype=np.float64)
-        if np.hypot(*(xy - here)) < gm.resolution or env.in_fall_keepout(xy) or not env.standable(xy, cost):
+        if (i in skip or np.hypot(*(xy - here)) < gm.resolution or env.in_fall_keepout(xy)
+                or not env.standable(xy, cost)):
             continue
         if reachable_goals(cost, gm.observed, xy, route[k], gm.origin, gm.resolution, nav)[0]:
             return i, (float(xy[0]), float(xy[1]), float(env.pose()[2]))
@@ -453,6 +454,7 @@ def _renavigate(env, config, route, progress) -> dict:
                                       "recovery_rotate_wz": min(w, env.navigator.config.recovery_rotate_wz)}
     reached: list[int] = []  # goals reached
     behind: list[int] = []   # of those, where a stand-up may go (not the ones inside an enclosure left by a rescue)
+    tried: dict[int, set] = {}  # goal -> waypoints a rescue already stood the scout up at for it (not twice)
     k = 0
     while k < len(route):
         goal = route[k]
@@ -462,9 +464,10 @@ def _renavigate(env, config, route, progress) -> dict:
                         nav_overrides=renav_nav)
         if (config.renav_rescue and res.status == "failed" and "no path" in res.reason
                 and rescues < config.max_rescues):
-            found = renav_rescue_pose(env, route, behind, k, config.renav_cost)
+            found = renav_rescue_pose(env, route, behind, k, config.renav_cost, tried.get(k, set()))
             if found is not None:  # enclosed: stand up where goal k is reachable and retry it
                 i, pose = found
+                tried.setdefault(k, set()).add(i)
                 if progress:
                     print(f"  renav goal {np.round(goal, 2).tolist()}: enclosed ({res.reason}); stood up at "
                           f"waypoint {i} {np.round(pose[:2], 2).tolist()}")

@@ -723,3 +723,29 @@ def test_renavigate_retries_an_enclosed_goal_after_a_rescue_within_max_rescues()
         assert out["reached"] == sum(v for k, v in out["status"].items() if k == "reached")
         if out["rescues"]:  # stood up at the route's start (the only reached waypoint outside the ring)
             assert state["respawns"] == [(0.55, 0.55, 0.0)]
+    # a stand-up that does not free the scout (it comes up inside the ring again, as a drifted pose estimate
+    # did): each goal gets one rescue at that waypoint, not max_rescues at the same one
+    env, state = make_env()
+    env.respawn = lambda pose: (state["respawns"].append(pose), state.update(xy=np.array([3.05, 3.05])))
+    out = _renavigate(env, MissionConfig(max_rescues=3), route, progress=False)
+    assert out["status"] == {"reached": 2, "failed": 2} and out["rescues"] == 2
+    assert state["respawns"] == [(0.55, 0.55, 0.0)] * 2
+
+
+def test_a_stand_up_under_pose_drift_lands_the_estimate_on_the_map_pose(terrain):
+    """Stand-up places are map poses: with a registration error the base goes to pose - error, so the pose
+    estimate (and the planner's start) is where the place was chosen, not that error away from it."""
+    from scout_env.mapping.wrappers import PoseNoiseConfig
+    env = make(terrain, pose_noise=PoseNoiseConfig(drift_per_m=0.05))
+    env.reset(seed=0)  # the approach walks, so the drift is no longer zero
+    err = np.asarray(env._info["pose_error"])
+    assert np.hypot(*err[:2]) > 0.05
+    target = env.safe_pose()
+    env.respawn(target)
+    np.testing.assert_allclose(env.pose()[:2], target[:2], atol=1e-9)
+    np.testing.assert_allclose(env._info["base_pos"][:2], np.asarray(target[:2]) - err[:2], atol=1e-9)
+    plain = make(terrain)
+    plain.reset(seed=0)
+    p = plain.safe_pose()
+    plain.respawn(p)  # ground-truth poses: the base itself goes there
+    np.testing.assert_allclose(plain._info["base_pos"][:2], p[:2], atol=1e-9)

@@ -630,11 +630,15 @@ class ScoutExploreEnv(gym.Env):
         return {**self._step_info(None), "rescued": rescued}
 
     def respawn(self, pose=None) -> None:
-        """Stand the scout up at `pose` (x, y, yaw), by default `safe_pose()`."""
-        info = self.base.respawn(self.safe_pose() if pose is None else pose)
+        """Stand the scout up where the map has `pose` (x, y, yaw), by default `safe_pose()`. Stand-up places
+        are chosen on the map, in the pose estimate's frame, and the estimate keeps its registration error
+        through a stand-up: the base goes to pose minus that error, so the estimate lands on `pose` (with
+        ground-truth poses the two are the same)."""
+        x, y, yaw = self.safe_pose() if pose is None else pose
+        err = self._info.get("pose_error", np.zeros(3))
+        info = self.base.respawn((float(x - err[0]), float(y - err[1]), float(yaw)))
         self.stack.get_wrapper_attr("mapper").proprio.break_continuity()  # not the fall site's contacts and path
         self._recent_commands.clear()  # a later fall's context starts at the respawn
-        err = self._info.get("pose_error", np.zeros(3))
         info["pose_estimate"] = (info["base_pos"] + err, quat_wxyz_to_matrix(info["base_quat"]))
         self._info = {**self._info, **info}
 
