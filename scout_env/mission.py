@@ -452,8 +452,7 @@ def _renavigate(env, config, route, progress) -> dict:
     w = config.renav_wz_max
     renav_nav = {} if w is None else {"wz_max": w, "rotate_to_heading_wz": min(w, env.navigator.config.rotate_to_heading_wz),
                                       "recovery_rotate_wz": min(w, env.navigator.config.recovery_rotate_wz)}
-    reached: list[int] = []  # goals reached
-    behind: list[int] = []   # of those, where a stand-up may go (not the ones inside an enclosure left by a rescue)
+    behind: list[int] = []  # goals reached where a stand-up may go (not those inside an enclosure left by a rescue)
     tried: dict[int, set] = {}  # goal -> waypoints a rescue already stood the scout up at for it (not twice)
     k = 0
     while k < len(route):
@@ -477,7 +476,6 @@ def _renavigate(env, config, route, progress) -> dict:
                 rescues += 1
                 continue
         if res.status == "reached":
-            reached.append(k)
             behind.append(k)
         status[res.status] = status.get(res.status, 0) + 1
         if progress and res.status != "reached":
@@ -486,4 +484,5 @@ def _renavigate(env, config, route, progress) -> dict:
             falls += 1
             env.respawn(renav_respawn_pose(route, behind, env.in_fall_keepout, float(env.pose()[2])))
         k += 1
-    return {"time": env.sim_time - t0, "reached": len(reached), "falls": falls, "rescues": rescues, "status": status}
+    return {"time": env.sim_time - t0, "reached": status.get("reached", 0), "falls": falls, "rescues": rescues,
+            "status": status}
