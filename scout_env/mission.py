@@ -50,7 +50,7 @@ class MissionConfig:
     # reachable and retry (at most max_rescues times in re-navigation, on top of exploration's; counted in
     # summary["rescues"] and summary["renav_rescues"]).
     # On: without it an enclosed scout fails every later goal (session 22's pooled report: RoI-C seed 15
-    # re-navigated 12 of 188 goals, pose-noise RoI-A seed 15 31 of 45; with it 39 of 45). Reports made before
+    # re-navigated 12 of 188 goals, pose-noise RoI-A seed 15 31 of 45; with it 186 and 39). Reports made before
     # session 23 ran without it (eval.sweep --no-renav-rescue reproduces them).
     renav_rescue: bool = True
     # eq. 8's gamma_bar normaliser (margin of the eq. 7 GIA): "fixed" = ProprioConfig.margin_ref; "gait" = the
