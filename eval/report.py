@@ -52,7 +52,8 @@ ISSUE_TARGETS = IssueTargets()
 METRICS = ("coverage_pct", "time_s", "distance_m", "targets", "cot_explore", "cot_renav", "falls", "rescues",
            "renav_time_s", "renav_distance_m", "renav_targets", "renav_targets_reached", "renav_rescues",
            "approach_time_s", "wall_s", "sim_s", "realtime_factor",
-           "renav_regolith_distance_m", "explore_regolith_distance_m", "renav_trail_share")
+           "renav_regolith_distance_m", "explore_regolith_distance_m", "renav_trail_share",
+           "time_to_paper_coverage_s", "distance_to_paper_coverage_m")
 TABLE_METRICS = ("coverage_pct", "time_s", "distance_m", "targets", "cot_explore", "cot_renav", "falls",
                  "rescues", "realtime_factor")
 HEADERS = {"coverage_pct": "Coverage (%)", "time_s": "Time (s)", "distance_m": "Distance (m)",
@@ -161,18 +162,51 @@ def renav_trail_share(trace: dict, radius: float = TRAIL_RADIUS_M) -> float:
     return float(weight[np.isfinite(dist)].sum() / weight.sum())
 
 
+def coverage_reached(trace: dict, t0: float, level_pct: float, stage_distance_m: float | None = None):
+    """(time, distance) of exploration (stage 1) from `t0` until the coverage first reached `level_pct`;
+    (nan, nan) if it never did. Distance = the trace's speed integrated (trapezoid) up to that sample, scaled
+    by `stage_distance_m` / the whole stage's integral when given (the recorder sums every control step; the
+    1 s speed samples alone are within 1.3 % of it over the 120 episodes of eval/results/table1)."""
+    keep = np.asarray(trace["stage"]) == 1
+    t, cov, v = (np.asarray(trace[k], dtype=float)[keep] for k in ("t", "coverage_pct", "speed"))
+    hit = np.flatnonzero(cov >= level_pct)
+    if not hit.size:
+        return math.nan, math.nan
+    i = int(hit[0])
+    integral = lambda n: float(np.sum((v[1:n] + v[:n - 1]) * np.diff(t[:n])) / 2)  # trapezoid (numpy 1.26 too)
+    walked = integral(i + 1)
+    if stage_distance_m is not None and np.isfinite(stage_distance_m):
+        whole = integral(t.size)
+        walked = walked * stage_distance_m / whole if whole > 0 else math.nan
+    return float(t[i] - t0), walked
+
+
+def _paper_coverage_metrics(row: dict, trace: dict) -> dict:
+    """time_to_paper_coverage_s / distance_to_paper_coverage_m of an episode (nan without a paper row)."""
+    from eval.figures import explore_t0
+    p = PAPER_TABLE_I.get(row.get("roi"))
+    if p is None:
+        return {"time_to_paper_coverage_s": math.nan, "distance_to_paper_coverage_m": math.nan}
+    t, d = coverage_reached(trace, explore_t0(trace, row.get("approach_time_s")), p.coverage_pct,
+                            _num(row, "distance_m"))
+    return {"time_to_paper_coverage_s": t, "distance_to_paper_coverage_m": d}
+
+
 def load_episodes(root) -> list[dict]:
     """One row per finished episode: its summary.json plus 'variant', 'dir' and, from its trajectory.csv,
-    'renav_trail_share'."""
+    'renav_trail_share' and the time and distance to the paper's coverage."""
     rows = []
     for path in sorted(Path(root).glob("*/*/seed*/summary.json")):
         row = json.loads(path.read_text())
         row["variant"] = path.parents[2].name
         row["dir"] = str(path.parent)
         try:
-            row["renav_trail_share"] = renav_trail_share(load_trace(path.parent))
+            trace = load_trace(path.parent)
+            row["renav_trail_share"] = renav_trail_share(trace)
+            row.update(_paper_coverage_metrics(row, trace))
         except (OSError, ValueError, KeyError):  # no or a malformed trace: the consistency checks name it
-            row["renav_trail_share"] = math.nan
+            row.update(renav_trail_share=math.nan, time_to_paper_coverage_s=math.nan,
+                       distance_to_paper_coverage_m=math.nan)
         rows.append(row)
     return rows
 
@@ -453,6 +487,36 @@ def targets_md(rows, variant: str = "paper", targets: IssueTargets = ISSUE_TARGE
     return "\n".join(lines)
 
 
+def paper_coverage_md(rows, variant: str = "paper", targets: IssueTargets = ISSUE_TARGETS) -> str:
+    """Exploration time and distance until the coverage first reached the paper's final coverage of the RoI,
+    beside the paper's time and distance and the issue's 0.8 x (which the targets table applies to the end of
+    exploration, at >= 98 %)."""
+    lines = [f"Variant `{variant}`: exploration until the RoI's coverage first reached the paper's final coverage "
+             "(trajectory.csv, 1 s samples; distance = its speed trace integrated, scaled to the stage's distance); "
+             "mean ± std over the episodes that reached it (max).", "",
+             "| RoI | paper coverage (%%) | reached in | time (s) | paper / %g x (s) | distance (m) | paper / %g x (m) |"
+             % (targets.max_time_ratio, targets.max_distance_ratio), "|---|---|---|---|---|---|---|"]
+    from eval.stats import describe
+    for roi in sorted({r["roi"] for r in rows if r["variant"] == variant}):
+        p = PAPER_TABLE_I.get(roi)
+        if p is None:
+            continue
+        sel = [r for r in rows if r["variant"] == variant and r["roi"] == roi]
+        t = np.array([_num(r, "time_to_paper_coverage_s") for r in sel])
+        d = np.array([_num(r, "distance_to_paper_coverage_m") for r in sel])
+        ok = np.isfinite(t)
+        if not ok.any():
+            lines.append(f"| RoI-{roi} | {p.coverage_pct:.2f} | 0 of {len(sel)} | n/a | {p.time_s:.0f} / "
+                         f"{targets.max_time_ratio * p.time_s:.0f} | n/a | {p.distance_m:.0f} / "
+                         f"{targets.max_distance_ratio * p.distance_m:.0f} |")
+            continue
+        lines.append(f"| RoI-{roi} | {p.coverage_pct:.2f} | {ok.sum()} of {len(sel)} | {_pm(describe(t[ok]), 0)} "
+                     f"({np.max(t[ok]):.0f}) | {p.time_s:.0f} / {targets.max_time_ratio * p.time_s:.0f} | "
+                     f"{_pm(describe(d[ok]), 0)} ({np.nanmax(d[ok]):.0f}) | {p.distance_m:.0f} / "
+                     f"{targets.max_distance_ratio * p.distance_m:.0f} |")
+    return "\n".join(lines)
+
+
 def _test_table(tests: list[tuple[str, object, str]], alpha: float) -> str:
     from eval.stats import significance_sentence
 
@@ -696,6 +760,7 @@ def write_report(root, failures=None, meta: dict | None = None, alpha: float = S
            "over a whole stage (exploration, re-navigation of the same targets); RT factor = simulated / wall "
            "seconds of the episode on one core.", "",
            "## Issue 6 targets", "", targets_md(rows, main_variant) if rows else "No episodes.", "",
+           "## At the paper's coverage", "", paper_coverage_md(rows, main_variant) if rows else "No episodes.", "",
            "## Falls", "", "Every fall is in `fall_sites.csv` (time, stage, pose, the last second's commands, "
            "ground-truth slope at and within 0.35 m of the base).", "", falls_md(rows), "",
            "## Consistency checks", "", checks_md(rows), "",

@@ -180,6 +180,29 @@ def test_renav_trail_share_of_known_paths():
     assert math.isnan(renav_trail_share(trace(walked, np.zeros((0, 2)))))
 
 
+def test_time_and_distance_to_a_coverage_level_on_a_known_trace():
+    from eval.report import coverage_reached, paper_coverage_md
+
+    # approach 0-10 s, then exploration at 0.5 m/s with coverage rising 0.6 % per s from 40 % to 94 %, then
+    # re-navigation
+    t = np.arange(0.0, 111.0)
+    stage = np.where(t < 10, 0.0, np.where(t <= 100, 1.0, 2.0))
+    cov = np.where(stage == 1, 40.0 + 0.6 * (t - 10), 0.0)
+    trace = {"t": t, "stage": stage, "coverage_pct": cov, "speed": np.full(t.size, 0.5)}
+    tt, d = coverage_reached(trace, 10.0, 69.9)                          # first sample >= 69.9 %: t = 60 s
+    assert tt == pytest.approx(50.0) and d == pytest.approx(25.0)
+    tt, d = coverage_reached(trace, 10.0, 69.9, stage_distance_m=90.0)  # the recorder's 90 m over the 45 m integral
+    assert tt == pytest.approx(50.0) and d == pytest.approx(50.0)
+    assert coverage_reached(trace, 10.0, 40.0) == (0.0, 0.0)            # at the stage's first sample
+    assert all(math.isnan(v) for v in coverage_reached(trace, 10.0, 95.0))  # never reached
+    rows = [{"variant": "paper", "roi": "B", "time_to_paper_coverage_s": 500.0 + k,
+             "distance_to_paper_coverage_m": 250.0} for k in (0, 10)]
+    rows.append({"variant": "paper", "roi": "B", "time_to_paper_coverage_s": math.nan,
+                 "distance_to_paper_coverage_m": math.nan})
+    md = paper_coverage_md(rows)
+    assert "| RoI-B | 95.04 | 2 of 3 | 505 ± 7 (510) | 620 / 496 | 250 ± 0 (250) | 305 / 244 |" in md
+
+
 def test_trail_figure_names_each_variants_share():
     from eval.figures import trail_figure
 

@@ -185,7 +185,8 @@ def test_rescue_stands_the_scout_up_away_from_the_trap_first(terrain):
 def test_rescue_without_a_safe_pose_moves_nothing_and_says_so(terrain):
     env, _ = explored(terrain, 4)
     cfg = dataclasses.replace(env.config)
-    object.__setattr__(cfg, "safe_pose_max_cost", -1)  # below every C_nav (the config's check forbids it): no safe cell
+    for name in ("safe_pose_max_cost", "safe_pose_fallback_max_cost"):  # below every C_nav (the check forbids it)
+        object.__setattr__(cfg, name, -1)
     env.config = cfg
     before = env.pose()[:2].copy()
     n_black = len(env.explorer.blacklist)
@@ -193,6 +194,35 @@ def test_rescue_without_a_safe_pose_moves_nothing_and_says_so(terrain):
     assert info["rescued"] is False
     np.testing.assert_allclose(env.pose()[:2], before)
     assert len(env.explorer.blacklist) == n_black + 1  # the trap disc is still blacklisted
+
+
+def test_rescue_falls_back_to_the_cheapest_known_pose_when_none_is_ordinary_ground(terrain):
+    env, _ = explored(terrain, 4)
+    cfg = dataclasses.replace(env.config, trap_rescue_min_distance_m=0.0)
+    object.__setattr__(cfg, "safe_pose_max_cost", -1)  # the map's cost level has risen above every threshold
+    env.config = cfg
+    cost = env.costmap()
+    poses = env.safe_poses()
+    c_nav = [env._cost_at(p[:2], cost) for p in poses]
+    assert len(poses) >= 2 and all(not env.standable(p[:2], cost) for p in poses)
+    tried = []
+    real_decide = env._decide
+
+    def decide_and_record():
+        real_decide()
+        tried.append(env.pose()[:2].copy())
+
+    env._decide = decide_and_record
+    info = env.recover_from_trap()
+    assert info["rescued"]
+    # first try = the cheapest of the known poses (ties: most recent), not the most recent one
+    assert int(np.argmin(c_nav)) != 0  # the case tells the two orders apart
+    cheapest = poses[int(np.argmin(c_nav))]
+    np.testing.assert_allclose(tried[0], cheapest[:2], atol=1e-9)
+    with pytest.raises(ValueError, match="safe_pose_fallback_max_cost=50 is below safe_pose_max_cost=100"):
+        ExploreConfig(safe_pose_fallback_max_cost=50)
+    with pytest.raises(ValueError, match="safe_pose_fallback_max_cost"):
+        ExploreConfig(safe_pose_fallback_max_cost=300)
 
 
 def test_fall_record_on_an_inclined_plane():

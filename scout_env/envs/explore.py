@@ -96,6 +96,12 @@ class ExploreConfig:
     trap_rescue_min_distance_m: float = 1.5
     # ... and it is stood up only where C_nav <= this (100 ~ T_c 0.6, ordinary regolith)
     safe_pose_max_cost: int = 100
+    # ... unless no known pose is that cheap: then those below this, cheapest first (they were stood on
+    # before). Under pose drift the map overlays offset elevation on the scout's own track: pose-noise
+    # RoI-A seed 19 (session 23) read C_nav 103-252 at every reached target after 87 m of 1 % drift and
+    # ended exploration "unreachable" at 68 % with no stand-up place. 251 = the dearest non-lethal C_nav
+    # (fall keep-outs are 252); = safe_pose_max_cost turns the fallback off.
+    safe_pose_fallback_max_cost: int = 251
     # a fall is the worst proprioceptive experience there is: cells within this radius of where the
     # scout fell (its pose estimate) get C_nav 252 (T_c = 0) for the rest of the episode, so neither the
     # planner nor the frontier choice sends it back, and it is not stood up inside. Sweep 11 (sessions
@@ -132,7 +138,11 @@ class ExploreConfig:
 
     def __post_init__(self):
         check_integers(self, {"approach_retries": 0, "crop_cells": 1, "crop_stride": 1, "hard_going_cost": 0,
-                              "safe_pose_max_cost": 0}, {"hard_going_cost": 254, "safe_pose_max_cost": 252})
+                              "safe_pose_max_cost": 0, "safe_pose_fallback_max_cost": 0},
+                       {"hard_going_cost": 254, "safe_pose_max_cost": 252, "safe_pose_fallback_max_cost": 252})
+        if self.safe_pose_fallback_max_cost < self.safe_pose_max_cost:
+            raise ValueError(f"safe_pose_fallback_max_cost={self.safe_pose_fallback_max_cost} is below "
+                             f"safe_pose_max_cost={self.safe_pose_max_cost}; allowed: >= it (equal = no fallback)")
         # 0 = off for the keep-out and the hard-going memory
         check_numbers(self, positive=("start_offset_m", "step_time_limit_s", "target_tolerance_m", "en_route_check_s",
                                       "controller_rate_hz"),
@@ -568,14 +578,18 @@ class ScoutExploreEnv(gym.Env):
         truncated = (not fallen) and self.decision.done and self.decision.reason == "time_budget"
         return self._observation(), float(reward), bool(terminated), bool(truncated), self._step_info(result)
 
-    def standable(self, xy, cost: np.ndarray | None = None) -> bool:
-        """True if `xy` is ordinary ground to stand the scout up on: C_nav <= `safe_pose_max_cost` on `cost`
-        (default: the combined costmap; fall keep-outs are 252 there) and on the map."""
+    def standable(self, xy, cost: np.ndarray | None = None, max_cost: int | None = None) -> bool:
+        """True if `xy` is ordinary ground to stand the scout up on: C_nav <= `max_cost` (default
+        `safe_pose_max_cost`) on `cost` (default: the combined costmap; fall keep-outs are 252 there) and on the map."""
+        return self._cost_at(xy, cost) <= (self.config.safe_pose_max_cost if max_cost is None else max_cost)
+
+    def _cost_at(self, xy, cost: np.ndarray | None = None) -> int:
+        """C_nav of the cell under `xy` on `cost` (default: the combined costmap); 256 off the map."""
         cost = self.costmap() if cost is None else cost
         gm = self.global_map
         i, j = world_to_cell(xy, gm.origin, gm.resolution)
         inside = 0 <= i < cost.shape[0] and 0 <= j < cost.shape[1]
-        return bool(inside and cost[i, j] <= self.config.safe_pose_max_cost)
+        return int(cost[i, j]) if inside else 256
 
     def safe_poses(self) -> list[tuple[float, float, float]]:
         """Known walkable places to stand the scout up, most recent first: the targets it reached,
@@ -609,25 +623,30 @@ class ScoutExploreEnv(gym.Env):
     def recover_from_trap(self, max_tries: int = 10) -> dict:
         """The robot is enclosed (decision "unreachable", e.g. in a crater whose walls are lethal):
         stand it up at the most recent of `safe_poses()` from which a frontier is reachable again,
-        those farther than `trap_rescue_min_distance_m` from the trap first (up to `max_tries` of them;
-        the mission counts it as one rescue) and decide from there.
+        those farther than `trap_rescue_min_distance_m` from the trap first, and decide from there (the
+        mission counts it as one rescue). Of the first `max_tries` poses those with C_nav <=
+        `safe_pose_max_cost` are tried; when there is none, up to `max_tries` of all with C_nav <=
+        `safe_pose_fallback_max_cost`, cheapest first (the map's cost level has risen, e.g. under pose drift).
         Frontier cells within `trap_blacklist_radius_m` of the trap are no targets any more.
         The step info's "rescued" says whether the scout was stood up anywhere: False when no safe
-        pose has C_nav <= `safe_pose_max_cost` (the scout stays where it is, still trapped)."""
+        pose is cheap enough (the scout stays where it is, still trapped)."""
         x, y = (float(v) for v in self.pose()[:2])
         self.explorer.blacklist.append((x, y, self.config.trap_blacklist_radius_m))
         cost = self.costmap()
-        rescued = False
         near = lambda p: np.hypot(p[0] - x, p[1] - y) <= self.config.trap_rescue_min_distance_m
-        for pose in sorted(self.safe_poses(), key=near)[:max_tries]:  # far ones first; stable: most recent first in each
-            if not self.standable(pose[:2], cost):
-                continue  # e.g. a target reached on a crater rim: the scout would slide back in
+        poses = sorted(self.safe_poses(), key=near)  # far ones first; stable: most recent first in each
+        # e.g. a target reached on a crater rim is not standable: the scout would slide back in
+        tries = [p for p in poses[:max_tries] if self.standable(p[:2], cost)]
+        if not tries:
+            c_nav = lambda p: self._cost_at(p[:2], cost)
+            tries = sorted((p for p in poses if c_nav(p) <= self.config.safe_pose_fallback_max_cost),
+                           key=lambda p: (near(p), c_nav(p)))
+        for pose in tries[:max_tries]:
             self.respawn(pose)
-            rescued = True
             self._decide()
             if self.decision.reason != "unreachable":
                 break
-        return {**self._step_info(None), "rescued": rescued}
+        return {**self._step_info(None), "rescued": bool(tries)}
 
     def respawn(self, pose=None) -> None:
         """Stand the scout up where the map has `pose` (x, y, yaw), by default `safe_pose()`. Stand-up places
