@@ -127,14 +127,17 @@ class MissionConfig:
         return GaitMarginReference.load(table_path_for(self.policy_path or POLICY_DIR / SHIPPED[self.gravity]))
 
 
-def renav_respawn_pose(route, reached, in_keepout, yaw: float) -> tuple[float, float, float]:
+def renav_respawn_pose(route, reached, in_keepout, yaw: float, standable=None) -> tuple[float, float, float]:
     """Where re-navigation stands the scout up after a fall: the last waypoint of its route it reached in this
     stage, so it walks on from there, else where the route begins; waypoints inside a fall keep-out are passed
-    over while another is left. (The exploration default, its last reached target, is the route's far end:
-    from there the scout walked back to the next waypoint and re-walked the route.)"""
+    over while another is left, then those not `standable(xy)` (if given) while another is left. (The
+    exploration default, its last reached target, is the route's far end: from there the scout walked back to
+    the next waypoint and re-walked the route.)"""
     xys = [route[i] for i in reversed(reached)] + [route[0]]
-    xy = next((p for p in xys if not in_keepout(p)), xys[0])
-    return float(xy[0]), float(xy[1]), yaw
+    xys = [p for p in xys if not in_keepout(p)] or xys
+    if standable is not None:
+        xys = [p for p in xys if standable(p)] or xys
+    return float(xys[0][0]), float(xys[0][1]), yaw
 
 
 @dataclass
@@ -482,7 +485,9 @@ def _renavigate(env, config, route, progress) -> dict:
             print(f"  renav goal {np.round(goal, 2).tolist()}: {res.status} ({res.reason})")
         if res.status == "fallen":
             falls += 1
-            env.respawn(renav_respawn_pose(route, behind, env.in_fall_keepout, float(env.pose()[2])))
+            cost = env.costmap(config.renav_cost, open_underfoot=False)  # the map it plans on once stood up
+            env.respawn(renav_respawn_pose(route, behind, env.in_fall_keepout, float(env.pose()[2]),
+                                           lambda xy: env.standable(xy, cost)))
         k += 1
     return {"time": env.sim_time - t0, "reached": status.get("reached", 0), "falls": falls, "rescues": rescues,
             "status": status}

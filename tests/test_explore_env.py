@@ -9,6 +9,7 @@ from scout_env.agents import FrontierAgent
 from scout_env.envs.explore import ExploreConfig, ScoutExploreEnv
 from scout_env.envs.kinematic import KinematicScoutTestDouble
 from scout_env.mission import MissionConfig, run_mission
+from scout_env.navigation.grid import world_to_cell
 from scout_env.terrain import TerrainConfig, generate_terrain
 
 SMALL = TerrainConfig(size=20.0)
@@ -182,6 +183,31 @@ def test_rescue_stands_the_scout_up_away_from_the_trap_first(terrain):
         ExploreConfig(trap_rescue_min_distance_m=-1.0)
 
 
+def test_standable_judges_the_whole_footprint_and_stand_ups_prefer_it(terrain):
+    env, _ = explored(terrain, 4)
+    cost = env.costmap().copy()
+    poses = env.safe_poses()
+    assert len(poses) >= 2 and all(env.standable(p[:2], cost) for p in poses[:2])
+    gm = env.global_map
+    # a wall 0.25 m east of the most recent pose (inside the 0.35 m footprint, not under its centre)
+    x, y = poses[0][:2]
+    i, j = world_to_cell(np.array([x + 0.25, y]), gm.origin, gm.resolution)
+    cost[i, j] = 230
+    assert not env.standable((x, y), cost) and env.footprint_cost((x, y), cost) == 230
+    shipped = env.config
+    env.config = dataclasses.replace(shipped, safe_pose_footprint_m=0.0)  # the centre cell alone: fine
+    assert env.standable((x, y), cost)
+    env.config = shipped
+    # the same wall on the env's own map: that pose goes behind every standable one after a fall
+    env._raise_cost_floor((x + 0.25, y), 0.05, 230)
+    after = env.safe_poses()
+    assert not env.standable(poses[0][:2]) and np.allclose(after[-1][:2], poses[0][:2])
+    np.testing.assert_allclose(env.safe_pose()[:2], poses[1][:2])
+    assert env.footprint_cost((1e3, 0.0)) == 256 and not env.standable((1e3, 0.0))  # off the map
+    with pytest.raises(ValueError, match="safe_pose_footprint_m"):
+        ExploreConfig(safe_pose_footprint_m=-0.1)
+
+
 def test_rescue_without_a_safe_pose_moves_nothing_and_says_so(terrain):
     env, _ = explored(terrain, 4)
     cfg = dataclasses.replace(env.config)
@@ -203,7 +229,7 @@ def test_rescue_falls_back_to_the_cheapest_known_pose_when_none_is_ordinary_grou
     env.config = cfg
     cost = env.costmap()
     poses = env.safe_poses()
-    c_nav = [env._cost_at(p[:2], cost) for p in poses]
+    c_nav = [env.footprint_cost(p[:2], cost) for p in poses]
     assert len(poses) >= 2 and all(not env.standable(p[:2], cost) for p in poses)
     tried = []
     real_decide = env._decide
@@ -522,6 +548,10 @@ def test_renav_respawn_pose_is_the_last_route_waypoint_reached_outside_keepouts(
     assert renav_respawn_pose(route, [0, 1, 2], near_two, 0.0)[:2] == (1.0, 0.0)  # not where it fell
     everywhere = lambda xy: True
     assert renav_respawn_pose(route, [1, 2], everywhere, 0.0)[:2] == (2.0, 0.0)  # none left: the last one
+    # ordinary ground under the body next: waypoint 1 is on a crater wall, so the one before it
+    wall = lambda xy: abs(xy[0] - 1.0) > 0.5
+    assert renav_respawn_pose(route, [0, 1, 2], near_two, 0.0, standable=wall)[:2] == (0.0, 0.0)
+    assert renav_respawn_pose(route, [1], near_two, 0.0, standable=lambda xy: False)[:2] == (1.0, 0.0)  # none: as before
 
 
 def test_a_renav_fall_stands_the_scout_up_on_its_route_not_at_the_route_end():

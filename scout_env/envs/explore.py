@@ -94,8 +94,14 @@ class ExploreConfig:
     # (nearer ones only as a last resort): RoI-C seed 6 (sweeps 15-16) was stood up 0.7 m from the pit,
     # on its rim, and walked back in within 3 s, three times. 1.5 m ~ two body lengths: off the rim slope.
     trap_rescue_min_distance_m: float = 1.5
-    # ... and it is stood up only where C_nav <= this (100 ~ T_c 0.6, ordinary regolith)
+    # ... and it is stood up only where C_nav <= this (100 ~ T_c 0.6, ordinary regolith) ...
     safe_pose_max_cost: int = 100
+    # ... in every cell within this radius (the body, not its centre, stands there; 0.35 m = the Go2's
+    # half-length, as PathCost.footprint_radius_m). After a fall, too, such places come first. RoI-C seed 11
+    # (eval/results/table1): the target it was stood up at after each of 10 falls read C_nav 4 under its
+    # centre and 218-252 within 0.25 m, a 40 deg crater wall it slid down into the pit each time. 0 = the
+    # centre cell alone (sessions 12-23).
+    safe_pose_footprint_m: float = 0.35
     # ... unless no known pose is that cheap: then those below this, cheapest first (they were stood on
     # before). Under pose drift the map overlays offset elevation on the scout's own track: pose-noise
     # RoI-A seed 19 (session 23) read C_nav 103-252 at every reached target after 87 m of 1 % drift and
@@ -147,7 +153,8 @@ class ExploreConfig:
         check_numbers(self, positive=("start_offset_m", "step_time_limit_s", "target_tolerance_m", "en_route_check_s",
                                       "controller_rate_hz"),
                       non_negative=("approach_margin_m", "trap_blacklist_radius_m", "trap_rescue_min_distance_m",
-                                    "fall_keepout_radius_m", "hard_going_radius_m", "reward_cost_per_s"))
+                                    "fall_keepout_radius_m", "hard_going_radius_m", "reward_cost_per_s",
+                                    "safe_pose_footprint_m"))
         check_roi("ExploreConfig", self.roi)
         if self.roi_side <= 2 * self.approach_margin_m:  # else no pose is that deep inside: the approach never ends so
             raise ValueError(f"ExploreConfig.roi={self.roi!r}: a side of {self.roi_side:g} m has no point "
@@ -580,31 +587,38 @@ class ScoutExploreEnv(gym.Env):
 
     def standable(self, xy, cost: np.ndarray | None = None, max_cost: int | None = None) -> bool:
         """True if `xy` is ordinary ground to stand the scout up on: C_nav <= `max_cost` (default
-        `safe_pose_max_cost`) on `cost` (default: the combined costmap; fall keep-outs are 252 there) and on the map."""
-        return self._cost_at(xy, cost) <= (self.config.safe_pose_max_cost if max_cost is None else max_cost)
+        `safe_pose_max_cost`) in every cell within `safe_pose_footprint_m` on `cost` (default: the combined
+        costmap; fall keep-outs are 252 there), with its centre on the map."""
+        return self.footprint_cost(xy, cost) <= (self.config.safe_pose_max_cost if max_cost is None else max_cost)
 
-    def _cost_at(self, xy, cost: np.ndarray | None = None) -> int:
-        """C_nav of the cell under `xy` on `cost` (default: the combined costmap); 256 off the map."""
+    def footprint_cost(self, xy, cost: np.ndarray | None = None) -> int:
+        """The dearest C_nav within `safe_pose_footprint_m` of `xy` on `cost` (default: the combined costmap);
+        256 when `xy` is off the map."""
         cost = self.costmap() if cost is None else cost
         gm = self.global_map
-        i, j = world_to_cell(xy, gm.origin, gm.resolution)
-        inside = 0 <= i < cost.shape[0] and 0 <= j < cost.shape[1]
-        return int(cost[i, j]) if inside else 256
+        i, j = world_to_cell(np.asarray(xy, dtype=np.float64), gm.origin, gm.resolution)
+        if not (0 <= i < cost.shape[0] and 0 <= j < cost.shape[1]):
+            return 256
+        sl, disc = self._disc(xy, self.config.safe_pose_footprint_m)
+        return int(cost[sl][disc].max())
 
     def safe_poses(self) -> list[tuple[float, float, float]]:
-        """Known walkable places to stand the scout up, most recent first: the targets it reached,
-        then where exploration began, then the start. (Standable ones first after a fall as well, not
-        only in a rescue, made no difference over the 84 pooled episodes with a stand-up: session 21.)"""
+        """Known walkable places to stand the scout up: the targets it reached, then where exploration began,
+        then the start; `standable` ones first, most recent first in each group. (Standable by the centre cell
+        alone made no difference over the 84 pooled episodes with a stand-up, session 21; session 24 judges
+        the footprint, `safe_pose_footprint_m`.)"""
         reached = [t for t, st in zip(self.targets, self.target_status) if st == "reached"]
         xys = reached[::-1] + ([self.explore_start_xy] if hasattr(self, "explore_start_xy") else [])
         xys = [xy for xy in xys if not self.in_fall_keepout(xy)] or xys  # not where it fell (if any is left)
         xys = xys or [np.array(self._episode_start[:2])]
+        cost = self.costmap()
+        xys = sorted(xys, key=lambda xy: not self.standable(xy, cost))  # stable: most recent first in each
         yaw = float(self.pose()[2])
         return [(float(xy[0]), float(xy[1]), yaw) for xy in xys]
 
     def safe_pose(self) -> tuple[float, float, float]:
-        """Where to stand the scout up after a fall: the last target it reached (known walkable
-        ground), else where exploration began, else the start. The fall point itself is often in a
+        """Where to stand the scout up after a fall: the first of `safe_poses()`, i.e. the last target it
+        reached (known walkable ground) on ordinary ground, else where exploration began, else the start. The fall point itself is often in a
         crater or on a rock, from which no path may lead out."""
         return self.safe_poses()[0]
 
@@ -638,7 +652,7 @@ class ScoutExploreEnv(gym.Env):
         # e.g. a target reached on a crater rim is not standable: the scout would slide back in
         tries = [p for p in poses[:max_tries] if self.standable(p[:2], cost)]
         if not tries:
-            c_nav = lambda p: self._cost_at(p[:2], cost)
+            c_nav = lambda p: self.footprint_cost(p[:2], cost)
             tries = sorted((p for p in poses if c_nav(p) <= self.config.safe_pose_fallback_max_cost),
                            key=lambda p: (near(p), c_nav(p)))
         for pose in tries[:max_tries]:
