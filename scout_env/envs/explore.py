@@ -618,8 +618,8 @@ class ScoutExploreEnv(gym.Env):
 
     def safe_pose(self) -> tuple[float, float, float]:
         """Where to stand the scout up after a fall: the first of `safe_poses()`, i.e. the last target it
-        reached (known walkable ground) on ordinary ground, else where exploration began, else the start. The fall point itself is often in a
-        crater or on a rock, from which no path may lead out."""
+        reached (known walkable ground) that is `standable`, else where exploration began, else the start. The
+        fall point itself is often in a crater or on a rock, from which no path may lead out."""
         return self.safe_poses()[0]
 
     def recover_from_fall(self) -> dict:
@@ -638,9 +638,9 @@ class ScoutExploreEnv(gym.Env):
         """The robot is enclosed (decision "unreachable", e.g. in a crater whose walls are lethal):
         stand it up at the most recent of `safe_poses()` from which a frontier is reachable again,
         those farther than `trap_rescue_min_distance_m` from the trap first, and decide from there (the
-        mission counts it as one rescue). Of the first `max_tries` poses those with C_nav <=
-        `safe_pose_max_cost` are tried; when there is none, up to `max_tries` of all with C_nav <=
-        `safe_pose_fallback_max_cost`, cheapest first (the map's cost level has risen, e.g. under pose drift).
+        mission counts it as one rescue). Of the first `max_tries` poses the `standable` ones are tried; when
+        there is none, up to `max_tries` of all whose `footprint_cost` is <= `safe_pose_fallback_max_cost`,
+        cheapest first (the map's cost level has risen, e.g. under pose drift).
         Frontier cells within `trap_blacklist_radius_m` of the trap are no targets any more.
         The step info's "rescued" says whether the scout was stood up anywhere: False when no safe
         pose is cheap enough (the scout stays where it is, still trapped)."""
