@@ -53,6 +53,11 @@ class MissionConfig:
     # re-navigated 12 of 188 goals, pose-noise RoI-A seed 15 31 of 45; with it 186 and 39). Reports made before
     # session 23 ran without it (eval.sweep --no-renav-rescue reproduces them).
     renav_rescue: bool = True
+    # ... and when no reached waypoint is standable, the cheapest footprint <= explore.safe_pose_fallback_max_cost
+    # from which the goal is reachable (the trap rescue's fallback): under pose drift every waypoint of pose-noise
+    # RoI-A seed 6 read C_nav 212-252, no rescue happened and 11 goals failed "no path" (session 24). Off until
+    # measured on every episode it can change (only pose-noise episodes so far, eval/NOTES.md session 24).
+    renav_rescue_fallback: bool = False
     # eq. 8's gamma_bar normaliser (margin of the eq. 7 GIA): "fixed" = ProprioConfig.margin_ref; "gait" = the
     # policy's flat-ground margin for the commanded motion (the table beside the policy, `python -m
     # eval.gait_margin`; scout_env.mapping.gait_margin)
@@ -67,7 +72,7 @@ class MissionConfig:
         check_choice(self, "gravity", tuple(GRAVITY))
         check_integers(self, {"seed": 0, "max_rescues": 0})
         check_numbers(self, non_negative=("pose_noise_std", "pose_drift_per_m"))
-        check_bools(self, "renavigate", "renav_rescue")
+        check_bools(self, "renavigate", "renav_rescue", "renav_rescue_fallback")
         if self.policy_path is not None and not Path(self.policy_path).is_file():
             raise ValueError(f"MissionConfig.policy_path={self.policy_path!r}: no such file")
         if self.policy_path is not None:
@@ -428,23 +433,30 @@ def reachable_goals(cost_nav, observed, start_xy, goals_xy, origin, resolution, 
     return out
 
 
-def renav_rescue_pose(env, route, reached, k: int, cost_source: str, skip=()):
+def renav_rescue_pose(env, route, reached, k: int, cost_source: str, skip=(), fallback_max_cost: int | None = None):
     """Where re-navigation stands the scout up when it is enclosed at goal k: (waypoint index, (x, y, yaw)) of the
     most recent reached waypoint (else the route's start) not in `skip` (those already tried for goal k), outside
-    a fall keep-out, standable, and from which goal k is reachable; None when the scout is not enclosed (goal k
-    or a later one is reachable from where it stands) or no waypoint will do."""
+    a fall keep-out, standable, and from which goal k is reachable; when none is standable and `fallback_max_cost`
+    is given, the one with the cheapest footprint (`footprint_cost` <= it) that meets the rest; None when the
+    scout is not enclosed (goal k or a later one is reachable from where it stands) or no waypoint will do."""
     gm, nav = env.global_map, env.navigator.config
     here = np.asarray(env.pose()[:2], dtype=np.float64)
     if reachable_goals(env.costmap(cost_source), gm.observed, here, route[k:], gm.origin, gm.resolution, nav).any():
         return None
     cost = env.costmap(cost_source, open_underfoot=False)  # the map the scout will plan on once stood up there
-    for i in [*reversed(reached), 0]:
-        xy = np.asarray(route[i], dtype=np.float64)
-        if (i in skip or np.hypot(*(xy - here)) < gm.resolution or env.in_fall_keepout(xy)
-                or not env.standable(xy, cost)):
-            continue
-        if reachable_goals(cost, gm.observed, xy, route[k], gm.origin, gm.resolution, nav)[0]:
-            return i, (float(xy[0]), float(xy[1]), float(env.pose()[2]))
+    order = [*reversed(reached), 0]
+    candidates = [i for i in order if i not in skip and np.hypot(*(np.asarray(route[i], float) - here)) >= gm.resolution
+                  and not env.in_fall_keepout(route[i])]
+    tiers = [[i for i in candidates if env.standable(route[i], cost)]]
+    if fallback_max_cost is not None:
+        fp = {i: env.footprint_cost(route[i], cost) for i in candidates}
+        tiers.append(sorted((i for i in candidates if fp[i] <= fallback_max_cost and i not in tiers[0]),
+                            key=lambda i: fp[i]))  # stable: most recent first among equals
+    for tier in tiers:
+        for i in tier:
+            xy = np.asarray(route[i], dtype=np.float64)
+            if reachable_goals(cost, gm.observed, xy, route[k], gm.origin, gm.resolution, nav)[0]:
+                return i, (float(xy[0]), float(xy[1]), float(env.pose()[2]))
     return None
 
 
@@ -466,7 +478,8 @@ def _renavigate(env, config, route, progress) -> dict:
                         nav_overrides=renav_nav)
         if (config.renav_rescue and res.status == "failed" and "no path" in res.reason
                 and rescues < config.max_rescues):
-            found = renav_rescue_pose(env, route, behind, k, config.renav_cost, tried.get(k, set()))
+            fallback = env.config.safe_pose_fallback_max_cost if config.renav_rescue_fallback else None
+            found = renav_rescue_pose(env, route, behind, k, config.renav_cost, tried.get(k, set()), fallback)
             if found is not None:  # enclosed: stand up where goal k is reachable and retry it
                 i, pose = found
                 tried.setdefault(k, set()).add(i)

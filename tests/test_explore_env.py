@@ -735,10 +735,16 @@ def test_renav_rescue_pose_only_when_enclosed_and_where_the_goal_is_reachable():
         if expect is not None:  # the only waypoint outside the ring in a fall keep-out, or not standable: none
             assert renav_rescue_pose(NS(**{**vars(env), "in_fall_keepout": lambda xy: xy[0] < 1.0}),
                                      route, [0, 1], 2, "combined") is None
-            assert renav_rescue_pose(NS(**{**vars(env), "standable": lambda xy, c=None: xy[0] > 1.0}),
-                                     route, [0, 1], 2, "combined") is None
+            rough = NS(**{**vars(env), "standable": lambda xy, c=None: xy[0] > 1.0,
+                          "footprint_cost": lambda xy, c=None: 230 if xy[0] < 1.0 else 120})
+            assert renav_rescue_pose(rough, route, [0, 1], 2, "combined") is None
+            # with the fallback, the cheapest footprint <= 251 from which the goal is reachable: the start again
+            assert renav_rescue_pose(rough, route, [0, 1], 2, "combined", fallback_max_cost=251) == (0, (*expect, 0.7))
+            assert renav_rescue_pose(rough, route, [0, 1], 2, "combined", fallback_max_cost=200) is None  # 230 > 200
     with pytest.raises(ValueError, match="renav_rescue"):
         MissionConfig(renav_rescue="yes")
+    with pytest.raises(ValueError, match="renav_rescue_fallback"):
+        MissionConfig(renav_rescue_fallback=1)
 
 
 def test_renavigate_retries_an_enclosed_goal_after_a_rescue_within_max_rescues():
