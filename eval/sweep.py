@@ -41,8 +41,8 @@ class SweepConfig:
 VARIANTS = ("paper", "geometric", "earth", "posenoise", "regolith", "regolith_geometric")
 # MissionConfig fields whose default changed after code without them wrote summaries: an episode whose stored
 # config lacks one ran as this value, not as today's default (the re-navigation rescue did not exist before
-# session 22 and was off until session 23)
-ABSENT_FIELD_MEANT = {"renav_rescue": False}
+# session 22 and was off until session 23; its fallback came in session 24, off)
+ABSENT_FIELD_MEANT = {"renav_rescue": False, "renav_rescue_fallback": False}
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
               "NUMBA_NUM_THREADS": "1",
               "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"}
