@@ -53,7 +53,7 @@ class MissionConfig:
     # re-navigated 12 of 188 goals, pose-noise RoI-A seed 15 31 of 45; with it 186 and 39). Reports made before
     # session 23 ran without it (eval.sweep --no-renav-rescue reproduces them).
     renav_rescue: bool = True
-    # ... and when no reached waypoint is standable, the cheapest footprint <= explore.safe_pose_fallback_max_cost
+    # ... and when no standable reached waypoint will do, the cheapest footprint <= explore.safe_pose_fallback_max_cost
     # from which the goal is reachable (the trap rescue's fallback): under pose drift every waypoint of pose-noise
     # RoI-A seed 6 read C_nav 212-252, no rescue happened and 11 goals failed "no path" (session 24). Off until
     # measured on every episode it can change (only pose-noise episodes so far, eval/NOTES.md session 24).
@@ -436,9 +436,10 @@ def reachable_goals(cost_nav, observed, start_xy, goals_xy, origin, resolution, 
 def renav_rescue_pose(env, route, reached, k: int, cost_source: str, skip=(), fallback_max_cost: int | None = None):
     """Where re-navigation stands the scout up when it is enclosed at goal k: (waypoint index, (x, y, yaw)) of the
     most recent reached waypoint (else the route's start) not in `skip` (those already tried for goal k), outside
-    a fall keep-out, standable, and from which goal k is reachable; when none is standable and `fallback_max_cost`
-    is given, the one with the cheapest footprint (`footprint_cost` <= it) that meets the rest; None when the
-    scout is not enclosed (goal k or a later one is reachable from where it stands) or no waypoint will do."""
+    a fall keep-out, standable, and from which goal k is reachable; when no standable one will do and
+    `fallback_max_cost` is given, the one with the cheapest footprint (`footprint_cost` <= it) that meets the rest;
+    None when the scout is not enclosed (goal k or a later one is reachable from where it stands) or no waypoint
+    will do."""
     gm, nav = env.global_map, env.navigator.config
     here = np.asarray(env.pose()[:2], dtype=np.float64)
     if reachable_goals(env.costmap(cost_source), gm.observed, here, route[k:], gm.origin, gm.resolution, nav).any():
