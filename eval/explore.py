@@ -38,6 +38,9 @@ def add_protocol_arguments(ap: argparse.ArgumentParser) -> None:
                     help="stand the scout up at a reached waypoint when re-navigation finds it enclosed (no later "
                          "goal reachable); on by default (MissionConfig.renav_rescue); --no-renav-rescue "
                          "reproduces reports made before session 23")
+    ap.add_argument("--renav-rescue-fallback", action=argparse.BooleanOptionalAction, default=False,
+                    help="when no reached waypoint is standable, let that rescue take the cheapest one below "
+                         "C_nav 252 (MissionConfig.renav_rescue_fallback; off by default, for maps under pose drift)")
 
 
 def add_mission_arguments(ap: argparse.ArgumentParser) -> None:
@@ -91,7 +94,8 @@ def mission_kwargs(args: argparse.Namespace) -> dict:
     kw = dict(roi=args.roi, seed=args.seed, gravity=args.gravity, policy_path=args.policy, v_max=args.v_max,
               time_budget_s=args.budget, renav_cost=args.renav_cost, pose_noise_std=args.pose_noise,
               pose_drift_per_m=args.pose_drift, renavigate=not args.no_renav, renav_wz_max=args.renav_wz_max,
-              stability_reference=args.stability_ref, renav_rescue=args.renav_rescue)
+              stability_reference=args.stability_ref, renav_rescue=args.renav_rescue,
+              renav_rescue_fallback=args.renav_rescue_fallback)
     if args.regolith:  # only when asked: the paper protocol has no regolith
         from scout_env.terrain.regolith import RegolithConfig  # numpy: this module loads no simulator at import
 

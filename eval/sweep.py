@@ -305,7 +305,8 @@ def protocol_base(args) -> dict:
     """MissionConfig kwargs every variant starts from (variant_kwargs adds its own), from parsed sweep options."""
     return dict(gravity=args.gravity, policy_path=args.policy, v_max=args.v_max, time_budget_s=args.budget,
                 renav_cost="combined", pose_noise_std=0.0, pose_drift_per_m=0.0, renavigate=True,
-                renav_wz_max=args.renav_wz_max, stability_reference=args.stability_ref, renav_rescue=args.renav_rescue)
+                renav_wz_max=args.renav_wz_max, stability_reference=args.stability_ref, renav_rescue=args.renav_rescue,
+                renav_rescue_fallback=args.renav_rescue_fallback)
 
 
 def _only_with_variants(given: dict, wanted: str, variants, noun: str, add: str) -> None:
@@ -392,6 +393,9 @@ def main(argv=None) -> dict:
                                 f"{len(episodes)}; the other commands that wrote into it are not listed here")
     meta["re-navigation rescue"] = ("on (an enclosed scout is stood up at a reached waypoint; MissionConfig.renav_rescue)"
                                     if base["renav_rescue"] else "off (--no-renav-rescue)")
+    if base["renav_rescue"]:
+        meta["re-navigation rescue"] += (", with the fallback to the cheapest waypoint (--renav-rescue-fallback)"
+                                         if base["renav_rescue_fallback"] else ", no fallback")
     if "explore" in base:
         m = base["explore"].mapping
         meta["proprioceptive fusion"] = (f"eq. 8 weights w_s {m.proprio.w_s:g}, w_g {m.proprio.w_g:g}; T_p0 {m.fusion.t_p0:g}; "

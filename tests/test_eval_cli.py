@@ -31,16 +31,17 @@ def test_explore_kwargs_and_run(tmp_path, capsys):
     args = explore.build_parser().parse_args(
         ["--roi", "B", "--seed", "4", "--out", str(tmp_path), "--gravity", "earth", "--v-max", "0.5",
          "--renav-cost", "geometric", "--pose-noise", "0.02", "--pose-drift", "0.01", "--no-renav", "--budget", "600",
-         "--stability-ref", "gait", "--no-renav-rescue"])
+         "--stability-ref", "gait", "--no-renav-rescue", "--renav-rescue-fallback"])
     kw = explore.mission_kwargs(args)
     assert kw == dict(roi="B", seed=4, gravity="earth", policy_path=None, v_max=0.5, time_budget_s=600.0,
                       renav_cost="geometric", pose_noise_std=0.02, pose_drift_per_m=0.01, renavigate=False,
-                      renav_wz_max=0.6, stability_reference="gait", renav_rescue=False)
+                      renav_wz_max=0.6, stability_reference="gait", renav_rescue=False, renav_rescue_fallback=True)
     MissionConfig(**kw)  # the kwargs fit the contract's MissionConfig
     from scout_env.mission import MissionConfig as RealMissionConfig
     assert explore.RENAV_WZ_MAX == RealMissionConfig().renav_wz_max  # the CLI default is the library's
     default = explore.build_parser().parse_args(["--roi", "A", "--seed", "0", "--out", "x"])
     assert explore.mission_kwargs(default)["renav_rescue"] is RealMissionConfig().renav_rescue is True
+    assert explore.mission_kwargs(default)["renav_rescue_fallback"] is RealMissionConfig().renav_rescue_fallback is False
     from scout_env.mission import STABILITY_REFERENCES
     assert explore.STABILITY_REFERENCES == STABILITY_REFERENCES
     for text, want in (("off", None), ("0.3", 0.3)):
@@ -215,3 +216,12 @@ def test_resume_reads_a_summary_without_renav_rescue_as_rescue_off(tmp_path):
     with pytest.raises(ValueError, match=r"'renav_rescue': \(False, True\)"):
         sweep.finished(sweep.Episode("paper", "A", 0, {"roi": "A", "seed": 0}, old))
     assert sweep.finished(sweep.Episode("paper", "A", 0, {"roi": "A", "seed": 0, "renav_rescue": False}, old))
+    # the fallback (session 24) is off where the stored config lacks it, and a sweep asking for it re-runs
+    del s["config"]["renav_rescue_fallback"]
+    (old / "summary.json").write_text(json.dumps(s))
+    assert sweep.finished(sweep.Episode("paper", "A", 0, {"roi": "A", "seed": 0, "renav_rescue": False}, old))
+    with pytest.raises(ValueError, match=r"'renav_rescue_fallback': \(False, True\)"):
+        sweep.finished(sweep.Episode("paper", "A", 0, {"roi": "A", "seed": 0, "renav_rescue": False,
+                                                       "renav_rescue_fallback": True}, old))
+    parsed = sweep.build_parser().parse_args(["--out", str(tmp_path), "--renav-rescue-fallback"])
+    assert sweep.protocol_base(parsed)["renav_rescue_fallback"] is True
