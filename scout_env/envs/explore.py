@@ -585,11 +585,11 @@ class ScoutExploreEnv(gym.Env):
         truncated = (not fallen) and self.decision.done and self.decision.reason == "time_budget"
         return self._observation(), float(reward), bool(terminated), bool(truncated), self._step_info(result)
 
-    def standable(self, xy, cost: np.ndarray | None = None, max_cost: int | None = None) -> bool:
-        """True if `xy` is ordinary ground to stand the scout up on: C_nav <= `max_cost` (default
-        `safe_pose_max_cost`) in every cell within `safe_pose_footprint_m` on `cost` (default: the combined
-        costmap; fall keep-outs are 252 there), with its centre on the map."""
-        return self.footprint_cost(xy, cost) <= (self.config.safe_pose_max_cost if max_cost is None else max_cost)
+    def standable(self, xy, cost: np.ndarray | None = None) -> bool:
+        """True if `xy` is ordinary ground to stand the scout up on: C_nav <= `safe_pose_max_cost` in every cell
+        within `safe_pose_footprint_m` on `cost` (default: the combined costmap; fall keep-outs are 252 there),
+        with its centre on the map."""
+        return self.footprint_cost(xy, cost) <= self.config.safe_pose_max_cost
 
     def footprint_cost(self, xy, cost: np.ndarray | None = None) -> int:
         """The dearest C_nav within `safe_pose_footprint_m` of `xy` on `cost` (default: the combined costmap);
@@ -602,16 +602,16 @@ class ScoutExploreEnv(gym.Env):
         sl, disc = self._disc(xy, self.config.safe_pose_footprint_m)
         return int(cost[sl][disc].max())
 
-    def safe_poses(self) -> list[tuple[float, float, float]]:
+    def safe_poses(self, cost: np.ndarray | None = None) -> list[tuple[float, float, float]]:
         """Known walkable places to stand the scout up: the targets it reached, then where exploration began,
         then the start; `standable` ones first, most recent first in each group. (Standable by the centre cell
         alone made no difference over the 84 pooled episodes with a stand-up, session 21; session 24 judges
-        the footprint, `safe_pose_footprint_m`.)"""
+        the footprint, `safe_pose_footprint_m`, on `cost`, by default the combined costmap.)"""
         reached = [t for t, st in zip(self.targets, self.target_status) if st == "reached"]
         xys = reached[::-1] + ([self.explore_start_xy] if hasattr(self, "explore_start_xy") else [])
         xys = [xy for xy in xys if not self.in_fall_keepout(xy)] or xys  # not where it fell (if any is left)
         xys = xys or [np.array(self._episode_start[:2])]
-        cost = self.costmap()
+        cost = self.costmap() if cost is None else cost
         xys = sorted(xys, key=lambda xy: not self.standable(xy, cost))  # stable: most recent first in each
         yaw = float(self.pose()[2])
         return [(float(xy[0]), float(xy[1]), yaw) for xy in xys]
@@ -648,7 +648,7 @@ class ScoutExploreEnv(gym.Env):
         self.explorer.blacklist.append((x, y, self.config.trap_blacklist_radius_m))
         cost = self.costmap()
         near = lambda p: np.hypot(p[0] - x, p[1] - y) <= self.config.trap_rescue_min_distance_m
-        poses = sorted(self.safe_poses(), key=near)  # far ones first; stable: most recent first in each
+        poses = sorted(self.safe_poses(cost), key=near)  # far ones first; stable: most recent first in each
         # e.g. a target reached on a crater rim is not standable: the scout would slide back in
         tries = [p for p in poses[:max_tries] if self.standable(p[:2], cost)]
         if not tries:
