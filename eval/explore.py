@@ -54,6 +54,9 @@ def add_mission_arguments(ap: argparse.ArgumentParser) -> None:
                     help="white noise std [m] on the pose used for map registration")
     ap.add_argument("--pose-drift", type=number(float, 0.0, True, "m per m travelled"), default=0.0,
                     help="registration drift [m per m travelled]")
+    ap.add_argument("--pose-registration", action=argparse.BooleanOptionalAction, default=False,
+                    help="match each depth frame to the global map before fusing it (scan-to-map registration, "
+                         "MissionConfig.pose_registration; beyond the paper, the remedy for --pose-noise/--pose-drift)")
     ap.add_argument("--no-renav", action="store_true", help="skip the re-navigation stage")
     ap.add_argument("--regolith", action="store_true",
                     help="add loose-regolith patches (low friction, invisible to geometry) to the terrain")
@@ -95,7 +98,7 @@ def mission_kwargs(args: argparse.Namespace) -> dict:
               time_budget_s=args.budget, renav_cost=args.renav_cost, pose_noise_std=args.pose_noise,
               pose_drift_per_m=args.pose_drift, renavigate=not args.no_renav, renav_wz_max=args.renav_wz_max,
               stability_reference=args.stability_ref, renav_rescue=args.renav_rescue,
-              renav_rescue_fallback=args.renav_rescue_fallback)
+              renav_rescue_fallback=args.renav_rescue_fallback, pose_registration=args.pose_registration)
     if args.regolith:  # only when asked: the paper protocol has no regolith
         from scout_env.terrain.regolith import RegolithConfig  # numpy: this module loads no simulator at import
 
@@ -130,6 +133,8 @@ def summary_lines(summary: dict, wall_s: float) -> list[str]:
             ("renav_time_s", "re-navigation [s]"), ("renav_distance_m", "re-navigation [m]"),
             ("renav_targets_reached", "re-nav targets reached"), ("sim_s", "simulated [s]"),
             ("wall_s", "wall (mission) [s]"), ("realtime_factor", "real-time factor")]
+    if summary.get("pose_noise_std") or summary.get("pose_drift_per_m"):  # how far off the map's poses were
+        rows[7:7] = [("pose_error_mean_m", "pose error mean [m]"), ("pose_error_max_m", "pose error max [m]")]
     out = [f"RoI-{summary.get('roi')} seed {summary.get('seed')} ({summary.get('gravity')})",
            f"{'metric':<22}{'this run':>14}{'paper':>10}"]
     for key, name in rows:

@@ -53,13 +53,13 @@ METRICS = ("coverage_pct", "time_s", "distance_m", "targets", "cot_explore", "co
            "renav_time_s", "renav_distance_m", "renav_targets", "renav_targets_reached", "renav_rescues",
            "approach_time_s", "wall_s", "sim_s", "realtime_factor",
            "renav_regolith_distance_m", "explore_regolith_distance_m", "renav_trail_share",
-           "time_to_paper_coverage_s", "distance_to_paper_coverage_m")
+           "time_to_paper_coverage_s", "distance_to_paper_coverage_m", "pose_error_mean_m")
 TABLE_METRICS = ("coverage_pct", "time_s", "distance_m", "targets", "cot_explore", "cot_renav", "falls",
                  "rescues", "realtime_factor")
 HEADERS = {"coverage_pct": "Coverage (%)", "time_s": "Time (s)", "distance_m": "Distance (m)",
            "targets": "Targets", "cot_explore": "CoT explore", "cot_renav": "CoT renav", "falls": "Falls",
            "rescues": "Rescues", "realtime_factor": "RT factor"}
-VARIANT_ORDER = ("paper", "geometric", "earth", "posenoise", "regolith", "regolith_geometric")
+VARIANT_ORDER = ("paper", "geometric", "earth", "posenoise", "posenoise_registered", "regolith", "regolith_geometric")
 FALL_SITE_FIELDS = ("t", "stage", "reason", "x", "y", "yaw", "command", "in_place_turn_share", "mean_abs_wz", "mean_vx",
                     "slope_deg", "slope_body_max_deg")
 
@@ -585,6 +585,17 @@ def stats_md(rows, alpha: float = StatsConfig.alpha) -> str:
         ("(d) Pose noise / drift in the map registration vs ground-truth poses", "posenoise", "paper",
          ("coverage_pct", "time_s", "distance_m", "cot_explore", "cot_renav"),
          "A = `posenoise`, B = `paper` (ground-truth poses); paired by RoI and seed, two-sided; A - B is the degradation.",
+         None),
+        ("(d2) Pose noise / drift with scan-to-map registration vs without", "posenoise_registered", "posenoise",
+         ("coverage_pct", "time_s", "distance_m", "cot_explore", "cot_renav", "falls", "pose_error_mean_m"),
+         "A = `posenoise_registered` (each depth frame matched to the global elevation before it is fused, "
+         "scout_env.mapping.registration), B = `posenoise` (mapped as posed); the same pose errors, paired by RoI "
+         "and seed, two-sided. `pose_error_mean_m`: mean horizontal error of the pose each frame was mapped at.",
+         None),
+        ("(d3) Pose noise / drift with scan-to-map registration vs ground-truth poses", "posenoise_registered", "paper",
+         ("coverage_pct", "time_s", "distance_m", "cot_explore", "cot_renav", "falls"),
+         "A = `posenoise_registered`, B = `paper`; paired by RoI and seed, two-sided; A - B is what registration "
+         "leaves of the degradation.",
          None),
         ("(e) Loose-regolith patches: re-navigation on the combined vs the geometry-only costmap", "regolith",
          "regolith_geometric", ("cot_renav", "renav_regolith_distance_m", "renav_time_s", "renav_distance_m",

@@ -38,7 +38,7 @@ class SweepConfig:
     regolith_area_fraction: float | None = None
 
 
-VARIANTS = ("paper", "geometric", "earth", "posenoise", "regolith", "regolith_geometric")
+VARIANTS = ("paper", "geometric", "earth", "posenoise", "posenoise_registered", "regolith", "regolith_geometric")
 # MissionConfig fields whose default changed after code without them wrote summaries: an episode whose stored
 # config lacks one ran as this value, not as today's default (the re-navigation rescue did not exist before
 # session 22 and was off until session 23; its fallback came in session 24, off)
@@ -71,8 +71,9 @@ def variant_kwargs(variant: str, base: dict, cfg: SweepConfig = SweepConfig(),
         kw["renav_cost"] = "geometric"
     elif variant == "earth":
         kw.update(gravity="earth", policy_path=earth_policy)
-    elif variant == "posenoise":
-        kw.update(pose_noise_std=cfg.pose_noise_std, pose_drift_per_m=cfg.pose_drift_per_m)
+    elif variant in ("posenoise", "posenoise_registered"):  # the same pose errors; mapped as posed / registered
+        kw.update(pose_noise_std=cfg.pose_noise_std, pose_drift_per_m=cfg.pose_drift_per_m,
+                  pose_registration=variant == "posenoise_registered")
     elif variant in ("regolith", "regolith_geometric"):  # loose-regolith patches; renav combined / T_g only
         from scout_env.terrain.regolith import RegolithConfig  # numpy: not at module level (THREAD_ENV)
 
@@ -269,6 +270,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="episodes run at once, one process each (default: the machine's cores)")
     ap.add_argument("--variants", nargs="+", default=["paper"], choices=VARIANTS,
                     help="paper; geometric (renav on T_g only); earth (Earth gravity + policy); posenoise; "
+                         "posenoise_registered (the same pose errors, each depth frame matched to the map); "
                          "regolith / regolith_geometric (low-friction patches; renav on T_c / T_g)")
     ap.add_argument("--gravity", default="moon", choices=GRAVITIES, help="gravity of the non-earth variants")
     ap.add_argument("--policy", type=existing_file, default=None, help="policy of the non-earth variants")
@@ -276,9 +278,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_protocol_arguments(ap)
     # default None, so main can tell a value given without the posenoise variant (then an error)
     ap.add_argument("--pose-noise", type=number(float, 0.0, True, "m"), default=None,
-                    help=f"posenoise variant: pose noise std [m] (default {SweepConfig.pose_noise_std})")
+                    help=f"posenoise variants: pose noise std [m] (default {SweepConfig.pose_noise_std})")
     ap.add_argument("--pose-drift", type=number(float, 0.0, True, "m per m"), default=None,
-                    help=f"posenoise variant: registration drift [m per m travelled] "
+                    help=f"posenoise variants: registration drift [m per m travelled] "
                          f"(default {SweepConfig.pose_drift_per_m})")
     ap.add_argument("--regolith-friction", type=number(float, 0.0, False, "Coulomb mu"), default=None,
                     help="regolith variants: patch friction, in (0, 0.8] (the feet's mu on ordinary ground; "
@@ -304,7 +306,7 @@ def build_parser() -> argparse.ArgumentParser:
 def protocol_base(args) -> dict:
     """MissionConfig kwargs every variant starts from (variant_kwargs adds its own), from parsed sweep options."""
     return dict(gravity=args.gravity, policy_path=args.policy, v_max=args.v_max, time_budget_s=args.budget,
-                renav_cost="combined", pose_noise_std=0.0, pose_drift_per_m=0.0, renavigate=True,
+                renav_cost="combined", pose_noise_std=0.0, pose_drift_per_m=0.0, pose_registration=False, renavigate=True,
                 renav_wz_max=args.renav_wz_max, stability_reference=args.stability_ref, renav_rescue=args.renav_rescue,
                 renav_rescue_fallback=args.renav_rescue_fallback)
 
@@ -345,7 +347,7 @@ def main(argv=None) -> dict:
     _only_with_variants({"--regolith-friction": args.regolith_friction, "--regolith-fraction": args.regolith_fraction},
                         "regolith", variants, "regolith variants", "regolith regolith_geometric")
     _only_with_variants({"--pose-noise": args.pose_noise, "--pose-drift": args.pose_drift}, "posenoise", variants,
-                        "posenoise variant", "posenoise")
+                        "posenoise variants", "posenoise")
     if args.policy is not None and all(v == "earth" for v in variants):
         build_parser().error("--policy drives the lunar variants; the earth variant takes --earth-policy")
     episodes = plan_episodes(rois, seeds, variants, base, args.out, cfg, args.earth_policy)

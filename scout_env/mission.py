@@ -34,6 +34,9 @@ class MissionConfig:
     renav_cost: str = "combined"    # re-navigation costmap: "combined" (paper) | "geometric" (no proprioception)
     pose_noise_std: float = 0.0     # m, white noise on the registration pose (ablation)
     pose_drift_per_m: float = 0.0   # m of registration drift per m travelled (ablation)
+    # scan-to-map registration of each depth frame (MappingConfig.registration, beyond the paper): the remedy for
+    # pose noise and drift that the ablation measures; on here sets explore.mapping.registration.enabled
+    pose_registration: bool = False
     renavigate: bool = True
     # turn-rate cap (rad/s) of the navigator during re-navigation only (also its rotate-to-heading rate);
     # None = the exploration settings. Half of sweep 18's falls came re-navigating on tight pivot arcs
@@ -72,7 +75,7 @@ class MissionConfig:
         check_choice(self, "gravity", tuple(GRAVITY))
         check_integers(self, {"seed": 0, "max_rescues": 0})
         check_numbers(self, non_negative=("pose_noise_std", "pose_drift_per_m"))
-        check_bools(self, "renavigate", "renav_rescue", "renav_rescue_fallback")
+        check_bools(self, "renavigate", "renav_rescue", "renav_rescue_fallback", "pose_registration")
         if self.policy_path is not None and not Path(self.policy_path).is_file():
             raise ValueError(f"MissionConfig.policy_path={self.policy_path!r}: no such file")
         if self.policy_path is not None:
@@ -114,6 +117,9 @@ class MissionConfig:
     def explore_config(self) -> ExploreConfig:
         from scout_env.mapping.wrappers import PoseNoiseConfig
         e = self.explore
+        if self.pose_registration:
+            e = dataclasses.replace(e, mapping=dataclasses.replace(e.mapping, registration=dataclasses.replace(
+                e.mapping.registration, enabled=True)))
         if self.stability_reference == "gait":
             e = dataclasses.replace(e, mapping=dataclasses.replace(e.mapping, proprio=dataclasses.replace(
                 e.mapping.proprio, gait_margin=self.gait_margin_table())))
@@ -333,6 +339,7 @@ def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, tim
     sim_s = env.sim_time
     wall = time.perf_counter() - wall0
     gm = env.global_map
+    reg = env.stack.get_wrapper_attr("registration_stats")
     e, s = STAGES["explore"], STAGES["renav"]
     summary = {
         "roi": config.roi, "seed": config.seed, "gravity": config.gravity, "area_m2": env.roi.area_m2,
@@ -354,6 +361,10 @@ def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, tim
         "approach_distance_m": float(rec.distance[STAGES["approach"]]), "approach_status": env.approach.status,
         "policy": _policy_label(base, config), "renav_cost": config.renav_cost,
         "pose_noise_std": config.pose_noise_std, "pose_drift_per_m": config.pose_drift_per_m,
+        "pose_registration": config.pose_registration,
+        # horizontal error of the pose each depth frame was mapped at (0 with ground truth), and registration's tally
+        "pose_error_mean_m": reg["frame_pose_error_mean_m"], "pose_error_max_m": reg["frame_pose_error_max_m"],
+        "registration": {k: reg[k] for k in ("frames", "matched", "matched_horizontal")},
         "clipped_commands": env.n_clipped_commands,
         "recoveries": env.n_recoveries, "recoveries_no_progress": env.n_recoveries_no_progress,
         # every fall (exploration and re-navigation): time, stage, pose, the last second of commands, slope

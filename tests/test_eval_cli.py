@@ -31,17 +31,21 @@ def test_explore_kwargs_and_run(tmp_path, capsys):
     args = explore.build_parser().parse_args(
         ["--roi", "B", "--seed", "4", "--out", str(tmp_path), "--gravity", "earth", "--v-max", "0.5",
          "--renav-cost", "geometric", "--pose-noise", "0.02", "--pose-drift", "0.01", "--no-renav", "--budget", "600",
-         "--stability-ref", "gait", "--no-renav-rescue", "--renav-rescue-fallback"])
+         "--stability-ref", "gait", "--no-renav-rescue", "--renav-rescue-fallback", "--pose-registration"])
     kw = explore.mission_kwargs(args)
     assert kw == dict(roi="B", seed=4, gravity="earth", policy_path=None, v_max=0.5, time_budget_s=600.0,
                       renav_cost="geometric", pose_noise_std=0.02, pose_drift_per_m=0.01, renavigate=False,
-                      renav_wz_max=0.6, stability_reference="gait", renav_rescue=False, renav_rescue_fallback=True)
+                      renav_wz_max=0.6, stability_reference="gait", renav_rescue=False, renav_rescue_fallback=True,
+                      pose_registration=True)
     MissionConfig(**kw)  # the kwargs fit the contract's MissionConfig
     from scout_env.mission import MissionConfig as RealMissionConfig
     assert explore.RENAV_WZ_MAX == RealMissionConfig().renav_wz_max  # the CLI default is the library's
     default = explore.build_parser().parse_args(["--roi", "A", "--seed", "0", "--out", "x"])
     assert explore.mission_kwargs(default)["renav_rescue"] is RealMissionConfig().renav_rescue is True
     assert explore.mission_kwargs(default)["renav_rescue_fallback"] is RealMissionConfig().renav_rescue_fallback is False
+    assert explore.mission_kwargs(default)["pose_registration"] is RealMissionConfig().pose_registration is False
+    registered = RealMissionConfig(pose_registration=True).explore_config().mapping.registration
+    assert registered.enabled and RealMissionConfig().explore_config().mapping.registration.enabled is False
     from scout_env.mission import STABILITY_REFERENCES
     assert explore.STABILITY_REFERENCES == STABILITY_REFERENCES
     for text, want in (("off", None), ("0.3", 0.3)):
@@ -126,6 +130,9 @@ def test_sweep_variants_and_bad_input(capsys):
     assert sweep.variant_kwargs("earth", base, cfg, "e.pt")["policy_path"] == "e.pt"
     assert sweep.variant_kwargs("geometric", base, cfg)["renav_cost"] == "geometric"
     assert sweep.variant_kwargs("posenoise", base, cfg)["pose_noise_std"] == 0.1
+    assert sweep.variant_kwargs("posenoise", base, cfg)["pose_registration"] is False
+    registered = sweep.variant_kwargs("posenoise_registered", base, cfg)
+    assert (registered["pose_noise_std"], registered["pose_drift_per_m"], registered["pose_registration"]) == (0.1, 0.02, True)
     with pytest.raises(ValueError, match="variant 'lidar'"):
         sweep.variant_kwargs("lidar", base, cfg)
     with pytest.raises(SystemExit):

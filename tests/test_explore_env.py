@@ -745,6 +745,8 @@ def test_renav_rescue_pose_only_when_enclosed_and_where_the_goal_is_reachable():
         MissionConfig(renav_rescue="yes")
     with pytest.raises(ValueError, match="renav_rescue_fallback"):
         MissionConfig(renav_rescue_fallback=1)
+    with pytest.raises(ValueError, match="pose_registration=1"):
+        MissionConfig(pose_registration=1)
 
 
 def test_renavigate_retries_an_enclosed_goal_after_a_rescue_within_max_rescues():

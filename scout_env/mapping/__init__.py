@@ -8,13 +8,14 @@ Typical use (the whole chain, see TerrainMapper)::
 
 or the pieces: ElevationMap (eq. 1), geometric_traversability (eqs. 2-4),
 ProprioceptiveEstimator (eqs. 5-8), combined_traversability / cost_from_traversability
-(eqs. 9-12), GlobalGridMap (eqs. 13-15). All parameters live in MappingConfig.
+(eqs. 9-12), GlobalGridMap (eqs. 13-15), and beyond the paper register_to_elevation (scan-to-map
+registration of a depth frame under pose noise). All parameters live in MappingConfig.
 """
 
 from types import ModuleType as _ModuleType
 
 from .config import (DepthNoiseConfig, ElevationConfig, FusionConfig, MappingConfig, ProprioConfig,
-                     TraversabilityConfig)
+                     RegistrationConfig, TraversabilityConfig)
 from .elevation import (ElevationMap, ElevationUpdateStats, as_rotation, depth_noise_std, fuse_batch_numpy,
                         fuse_height, measurement_variance, quat_wxyz_to_matrix, transform_points)
 from .fusion import (COST_MAX_VALID, COST_UNKNOWN, combined_traversability, cost_from_traversability,
@@ -28,6 +29,7 @@ from .proprio import (ProprioceptiveEstimator, ProprioSample, ProprioStep, attri
                       load_pinocchio_model, mujoco_to_pinocchio_state, normalized_stability,
                       proprio_traversability, signed_distance_to_polygon, slip_deviation, slip_events, slip_ratio,
                       stability_margin, stability_margin_numpy)
+from .registration import RegistrationResult, register_to_elevation
 from .traversability import (disk_kernel, geometric_traversability, geometric_traversability_numpy,
                              inpaint_elevation, inpaint_harmonic, inpaint_harmonic_sor, inpaint_mask, inpaint_ns,
                              mean_filter, normals_from_gradient, roughness, slope_from_normal,

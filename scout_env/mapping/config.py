@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from scout_env.validation import check_numbers
+from scout_env.validation import check_bools, check_integers, check_numbers
 
 from .gait_margin import GaitMarginReference
 
@@ -164,6 +164,46 @@ class FusionConfig:
 
 
 @dataclass(frozen=True)
+class RegistrationConfig:
+    """Scan-to-map registration of each depth frame against the global elevation layer (beyond the paper,
+    which maps with ground-truth poses; the remedy measured in the pose-noise ablation, eval/NOTES.md)."""
+
+    enabled: bool = False
+    # Gauss-Newton steps per frame: the per-frame error is a few cm (pose noise) plus mm of drift, well inside
+    # one cell, where the bilinear surface is smooth; 6 reach < 1 mm on the analytic test surfaces.
+    iterations: int = 6
+    # Huber scale of the height residual: ~2 sigma of the depth noise at 3 m (0.002 + 0.005 * 9 = 0.047 m),
+    # so rock edges and occlusion shadows seen from a new angle do not drag the match.
+    huber_m: float = 0.05
+    # residuals beyond this get no weight at all (Huber alone still lets a fifth of the points on unseen rocks
+    # drag the height by ~1 cm): 3 Huber scales, above the largest true residual left by a 0.15 m correction
+    # on the 20-25 deg ground the scout walks (0.15 * tan 25 deg = 0.07 m) plus noise
+    reject_m: float = 0.15
+    # map cells a point is matched against need this many fused frames (a cell seen once is still noisy)
+    min_count: int = 3
+    min_points: int = 300  # ~10 % of a 64 x 48 frame on settled ground; fewer and the frame is mapped as posed
+    # Smallest eigenvalue of the horizontal block of J^T W J (Schur complement of z) per unit weight: the mean
+    # squared slope along the worst direction. Below it (flat or one-way sloped ground, where a sideways shift
+    # is invisible) only the height offset is corrected. 0.0025 = 2.9 deg of texture.
+    min_texture: float = 0.0025
+    # a frame whose match moves it farther than this is not trusted (a wrong basin) and is mapped as posed
+    max_correction_m: float = 0.15
+    # share of each frame's match taken into the persistent correction (the frame itself is mapped fully
+    # corrected): white pose noise averages out, drift (mm per frame) is followed with a lag of a few frames
+    gain: float = 0.3
+
+    def __post_init__(self):
+        check_bools(self, "enabled")
+        check_integers(self, {"iterations": 1, "min_count": 1, "min_points": 3})
+        check_numbers(self, positive=("huber_m", "reject_m", "max_correction_m"), non_negative=("min_texture",),
+                      unit_interval=("gain",))
+        if self.reject_m < self.huber_m:
+            raise ValueError(f"RegistrationConfig.reject_m={self.reject_m!r}: must be >= huber_m ({self.huber_m!r})")
+        if self.gain == 0.0:
+            raise ValueError("RegistrationConfig.gain=0.0: must be in (0, 1] (0 never corrects the pose)")
+
+
+@dataclass(frozen=True)
 class MappingConfig:
     """All mapping parameters; nested per stage."""
 
@@ -171,6 +211,7 @@ class MappingConfig:
     traversability: TraversabilityConfig = field(default_factory=TraversabilityConfig)
     proprio: ProprioConfig = field(default_factory=ProprioConfig)
     fusion: FusionConfig = field(default_factory=FusionConfig)
+    registration: RegistrationConfig = field(default_factory=RegistrationConfig)  # off: the paper's ground truth
     # Paper III-C: every layer of the global gridmap at 0.1 m.
     global_resolution: float = 0.1
 

@@ -236,6 +236,15 @@ class GlobalGridMap:
         self._observed = None
         return self._counts
 
+    def counts_view(self, name: str) -> np.ndarray:
+        """Read-only view of one layer's observation counts (no refresh, nothing rebuilt; for readers on
+        the hot path, e.g. scan-to-map registration every frame)."""
+        if name not in self._counts:
+            raise KeyError(f"unknown layer {name!r}; layers are {self.layer_names}")
+        view = self._counts[name].view()
+        view.flags.writeable = False
+        return view
+
     # --- geometry -------------------------------------------------------------------------
     @property
     def layer_names(self) -> tuple[str, ...]:

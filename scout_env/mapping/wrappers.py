@@ -4,7 +4,8 @@ Stack: ScoutLocomotion-v0 -> PoseEstimateWrapper -> ElevationMappingWrapper ->
 ProprioceptiveMappingWrapper. Each adds its layers to the shared global map (through the
 `TerrainMapper` of the ElevationMappingWrapper, which also refreshes T_c and C_nav, eqs. 9-12,
 where cells changed) and its per-step values to `info`, and changes nothing else: actions,
-observations and rewards pass through.
+observations and rewards pass through. With scan-to-map registration on (MappingConfig.registration),
+the ElevationMappingWrapper also corrects `info["pose_estimate"]` and `info["pose_error"]`.
 """
 from __future__ import annotations
 
@@ -16,10 +17,11 @@ import numpy as np
 from scout_env.validation import check_numbers
 
 from .config import MappingConfig
-from .elevation import quat_wxyz_to_matrix
+from .elevation import quat_wxyz_to_matrix, transform_points
 from .global_map import GlobalGridMap
 from .pipeline import TerrainMapper
 from .proprio import ProprioSample
+from .registration import register_to_elevation
 
 
 @dataclass(frozen=True)
@@ -72,18 +74,61 @@ class ElevationMappingWrapper(gym.Wrapper):
         super().__init__(env)
         self.mapping_config = config
         self.mapper: TerrainMapper | None = None
+        self.correction = np.zeros(3)  # registration's persistent correction of the pose estimate [m]
+        self._frame_stats = np.zeros(5)  # sensor frames, matched, matched horizontally, sum and max |pose error xy|
 
     @property
     def global_map(self) -> GlobalGridMap | None:
         return None if self.mapper is None else self.mapper.global_map
 
     def _update(self, info):
-        if info.get("sensor_frame") and "points_body" in info:
+        frame = info.get("sensor_frame") and "points_body" in info
+        points = np.asarray(info["points_body"], dtype=np.float64) if frame else None
+        frame_pos = self._register(info, points) if self.mapping_config.registration.enabled else None
+        if frame:
             pos, rot = info["pose_estimate"]
-            info["elevation_update"] = self.mapper.update_depth(
-                np.asarray(info["points_body"], dtype=np.float64), pos, rot, pos[:2], time=info["sim_time"],
-                depth=info["depth"]).elevation
+            pos = pos if frame_pos is None else frame_pos
+            self._count_frame(info, pos)
+            info["elevation_update"] = self.mapper.update_depth(points, pos, rot, pos[:2], time=info["sim_time"],
+                                                                depth=info["depth"]).elevation
         return info
+
+    def _count_frame(self, info, frame_pos) -> None:
+        st = self._frame_stats
+        err = float(np.hypot(*(frame_pos[:2] - info["base_pos"][:2])))  # the frame's registration error
+        res = info.get("registration")
+        st[0] += 1
+        st[1] += res is not None and res.ok
+        st[2] += res is not None and res.ok and res.horizontal
+        st[3] += err
+        st[4] = max(st[4], err)
+
+    @property
+    def registration_stats(self) -> dict:
+        """Sensor frames since reset, how many registration matched (in x, y too), and the horizontal error of
+        the position each frame was mapped at (with or without registration; 0 with ground-truth poses)."""
+        n, matched, horizontal, err_sum, err_max = self._frame_stats.tolist()
+        return {"frames": int(n), "matched": int(matched), "matched_horizontal": int(horizontal),
+                "frame_pose_error_mean_m": err_sum / n if n else 0.0, "frame_pose_error_max_m": err_max}
+
+    def _register(self, info, points) -> np.ndarray:
+        """Scan-to-map registration (MappingConfig.registration): the pose estimate (and pose_error) of every step
+        gets the persistent correction; a sensor frame is first matched to the map and mapped at the matched pose,
+        and a share (gain) of its match joins the correction. Returns the position to map the frame at."""
+        cfg = self.mapping_config.registration
+        pos, rot = info["pose_estimate"]
+        frame_pos = pos + self.correction
+        if points is not None:
+            gm = self.mapper.global_map
+            res = register_to_elevation(transform_points(points, frame_pos, rot), gm["elevation"],
+                                        gm.counts_view("elevation"), gm.origin, gm.resolution, cfg)
+            info["registration"] = res
+            if res.ok:
+                frame_pos = frame_pos + res.offset
+                self.correction = self.correction + cfg.gain * res.offset
+        info["pose_estimate"] = (pos + self.correction, rot)
+        info["pose_error"] = info["pose_error"] + self.correction
+        return frame_pos
 
     def reset(self, **kw):
         obs, info = self.env.reset(**kw)
@@ -92,6 +137,8 @@ class ElevationMappingWrapper(gym.Wrapper):
         # whole cells, aligned with the local map's world-aligned cells
         extent = (np.floor(xmin / r) * r, np.ceil(xmax / r) * r, np.floor(ymin / r) * r, np.ceil(ymax / r) * r)
         self.mapper = TerrainMapper(extent, config=self.mapping_config, center_xy=info["pose_estimate"][0][:2])
+        self.correction = np.zeros(3)
+        self._frame_stats = np.zeros(5)
         return obs, self._update(info)
 
     def step(self, action):

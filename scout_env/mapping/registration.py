@@ -1,0 +1,110 @@
+"""Scan-to-map registration: a depth frame's points matched to the global elevation layer (beyond the paper).
+
+The paper registers every frame with ground-truth poses (its section V names this as a limitation). Under pose
+noise and drift, a frame lands offset from what the map already holds, and re-visited ground fills with ghost
+steps that read as slope and roughness. Here each frame's translation error is estimated before it is fused:
+a Gauss-Newton fit of an offset t = (dx, dy, dz) that puts the frame's points p_i on the map's bilinear surface
+H, minimising sum_i w_i (p_iz + dz - H(p_ix + dx, p_iy + dy))^2 with Huber weights w_i (zero for residuals beyond reject_m). The rotation is taken
+as it comes (an IMU's roll and pitch are observable, and the ablation perturbs translation only).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import RegistrationConfig
+
+
+@dataclass(frozen=True)
+class RegistrationResult:
+    """One frame's match. `offset` (3,) is what to add to the frame's points (and to the pose they were
+    registered with); zero when not `ok`."""
+
+    offset: np.ndarray
+    ok: bool            # the match was used (enough points, converged inside max_correction_m)
+    n_points: int       # points on settled map cells at the final offset
+    texture: float      # smallest horizontal eigenvalue of J^T W J per unit weight [slope^2]
+    horizontal: bool    # the horizontal offset was estimated (texture >= min_texture); else height only
+    reason: str = ""    # why not ok
+
+
+def bilinear_surface(heights, counts, min_count: int, origin, resolution: float, x, y):
+    """The map's bilinear surface through cell centres at points (x, y): (H, dH/dx, dH/dy, valid).
+
+    `heights` (rows = y, cols = x) with NaN unknown and their observation `counts`: a point is valid when the
+    four cell centres around it are known with counts >= `min_count`; H and its gradient are 0 elsewhere.
+    Only the cells under the points are read (a whole-map mask per frame would cost more than the match).
+    """
+    n_i, n_j = heights.shape
+    inv = 1.0 / resolution
+    u = (np.asarray(x, dtype=np.float64) - origin[0]) * inv - 0.5  # in cell-centre units
+    v = (np.asarray(y, dtype=np.float64) - origin[1]) * inv - 0.5
+    j = np.floor(u)
+    i = np.floor(v)
+    inside = (j >= 0) & (j <= n_j - 2) & (i >= 0) & (i <= n_i - 2)
+    j = np.where(inside, j, 0).astype(np.int64)
+    i = np.where(inside, i, 0).astype(np.int64)
+    fu, fv = u - j, v - i
+    corners = [(i, j), (i, j + 1), (i + 1, j), (i + 1, j + 1)]
+    h00, h01, h10, h11 = (heights[a, b].astype(np.float64) for a, b in corners)
+    valid = inside & np.isfinite(h00 + h01 + h10 + h11)
+    for a, b in corners:
+        valid &= counts[a, b] >= min_count
+    h00, h01, h10, h11 = (np.where(valid, h, 0.0) for h in (h00, h01, h10, h11))
+    surface = (1 - fv) * ((1 - fu) * h00 + fu * h01) + fv * ((1 - fu) * h10 + fu * h11)
+    dh_dx = ((1 - fv) * (h01 - h00) + fv * (h11 - h10)) * inv
+    dh_dy = ((1 - fu) * (h10 - h00) + fu * (h11 - h01)) * inv
+    return surface, dh_dx, dh_dy, valid
+
+
+def huber_weights(residual, scale: float, reject: float = np.inf):
+    """IRLS weights of the Huber loss: 1 inside |r| <= scale, scale / |r| beyond, 0 beyond `reject`."""
+    a = np.abs(residual)
+    w = np.where(a <= scale, 1.0, scale / np.maximum(a, 1e-300))
+    return np.where(a <= reject, w, 0.0)
+
+
+def register_to_elevation(points_world, heights, counts, origin, resolution: float,
+                          config: RegistrationConfig = RegistrationConfig()) -> RegistrationResult:
+    """The offset that best puts `points_world` (N, 3; NaN rows skipped) on the map surface.
+
+    `heights`, `counts`: the global map's elevation layer and its per-cell observation counts; cells with
+    counts >= config.min_count are matched against.
+    """
+    p = np.asarray(points_world, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"points_world must have shape (N, 3), got {p.shape}")
+    p = p[np.isfinite(p).all(axis=1)]
+    h, c = np.asarray(heights), np.asarray(counts)
+    t = np.zeros(3)
+    texture, horizontal, n = 0.0, False, 0
+    for _ in range(config.iterations):
+        surface, gx, gy, valid = bilinear_surface(h, c, config.min_count, origin, resolution, p[:, 0] + t[0], p[:, 1] + t[1])
+        n = int(valid.sum())
+        if n < config.min_points:
+            return RegistrationResult(np.zeros(3), False, n, texture, False, f"{n} points on settled cells")
+        gx, gy = gx[valid], gy[valid]
+        r = p[valid, 2] + t[2] - surface[valid]
+        w = huber_weights(r, config.huber_m, config.reject_m)
+        if w.sum() < config.min_points:  # most points far off the map: no match to speak of
+            return RegistrationResult(np.zeros(3), False, n, texture, False, f"{n} points, {w.sum():.0f} within "
+                                      f"{config.reject_m} m of the map")
+        jx, jy = -gx, -gy  # d r / d (dx, dy, dz) = (-H_x, -H_y, 1)
+        wx, wy = w * jx, w * jy
+        a = np.array([[wx @ jx, wx @ jy, wx.sum()], [wx @ jy, wy @ jy, wy.sum()], [wx.sum(), wy.sum(), w.sum()]])
+        b = -np.array([wx @ r, wy @ r, w @ r])
+        schur = a[:2, :2] - np.outer(a[:2, 2], a[2, :2]) / a[2, 2]
+        texture = float(np.linalg.eigvalsh(schur)[0] / w.sum())
+        horizontal = texture >= config.min_texture
+        if horizontal:
+            step = np.linalg.solve(a, b)
+        else:  # a sideways shift is invisible here: the height offset alone
+            step = np.array([0.0, 0.0, b[2] / a[2, 2]])
+        t = t + step
+        if np.abs(t).max() > config.max_correction_m:
+            return RegistrationResult(np.zeros(3), False, n, texture, horizontal,
+                                      f"offset {np.round(t, 3).tolist()} m beyond {config.max_correction_m} m")
+        if np.abs(step).max() < 1e-4:
+            break
+    return RegistrationResult(t, True, n, texture, horizontal)

@@ -1,0 +1,149 @@
+"""Scan-to-map registration (scout_env.mapping.registration) on surfaces with a known answer."""
+import numpy as np
+import pytest
+
+from scout_env.mapping.config import MappingConfig, RegistrationConfig
+from scout_env.mapping.registration import bilinear_surface, huber_weights, register_to_elevation
+
+RES, ORIGIN, N = 0.1, (-5.0, -5.0), 100
+
+
+def _grid(f):
+    c = ORIGIN[0] + (np.arange(N) + 0.5) * RES
+    x, y = np.meshgrid(c, c)
+    return f(x, y).astype(np.float32), np.full((N, N), 5, np.int32)
+
+
+def _wavy(x, y):
+    return 0.3 * np.sin(1.3 * x) * np.cos(0.9 * y) + 0.05 * x
+
+
+def _frame(f, offset, n=3000, seed=0):
+    """Points on the surface f, displaced by -offset: the offset that puts them back is `offset`."""
+    xy = np.random.default_rng(seed).uniform(-3.0, 3.0, (n, 2))
+    return np.c_[xy - offset[:2], f(xy[:, 0], xy[:, 1]) - offset[2]]
+
+
+def test_bilinear_surface_is_exact_on_a_plane_and_knows_its_gradient():
+    h, c = _grid(lambda x, y: 0.2 * x - 0.1 * y + 1.0)
+    x, y = np.array([0.03, -2.46, 1.5]), np.array([0.77, 3.01, -1.5])
+    s, gx, gy, valid = bilinear_surface(h, c, 3, ORIGIN, RES, x, y)
+    assert valid.all()
+    np.testing.assert_allclose(s, 0.2 * x - 0.1 * y + 1.0, atol=1e-6)
+    np.testing.assert_allclose(gx, 0.2, atol=1e-5)
+    np.testing.assert_allclose(gy, -0.1, atol=1e-5)
+
+
+def test_bilinear_surface_needs_four_settled_known_corners():
+    h, c = _grid(lambda x, y: 0.0 * x)
+    c[50, 50] = 2  # one unsettled cell: the four points around its centre lose a corner
+    h[20, 20] = np.nan
+    centre = ORIGIN[0] + 50.5 * RES
+    xs = np.array([centre - 0.05, centre + 0.05, ORIGIN[0] + 20.5 * RES + 0.05, 100.0, centre + 0.25])
+    ys = np.array([centre - 0.05, centre + 0.05, ORIGIN[1] + 20.5 * RES + 0.05, 0.0, centre + 0.25])
+    _, _, _, valid = bilinear_surface(h, c, 3, ORIGIN, RES, xs, ys)
+    assert valid.tolist() == [False, False, False, False, True]
+
+
+def test_huber_weights():
+    np.testing.assert_allclose(huber_weights(np.array([0.0, 0.05, -0.1, 0.5]), 0.05), [1.0, 1.0, 0.5, 0.1])
+    np.testing.assert_allclose(huber_weights(np.array([0.0, -0.1, 0.5]), 0.05, 0.15), [1.0, 0.5, 0.0])
+
+
+def test_a_known_offset_is_recovered_on_textured_ground():
+    h, c = _grid(_wavy)
+    true = np.array([0.04, -0.03, 0.02])
+    res = register_to_elevation(_frame(_wavy, true), h, c, ORIGIN, RES)
+    assert res.ok and res.horizontal and res.n_points == 3000
+    np.testing.assert_allclose(res.offset, true, atol=1e-3)
+
+
+def test_rock_outliers_do_not_drag_the_match():
+    """A fifth of the points 0.3 m high (rocks the map has not seen, occlusion shadows): rejected beyond
+    reject_m, they leave the match within a few mm; Huber weights alone would let them pull it ~1 cm, least
+    squares ~6 cm."""
+    h, c = _grid(_wavy)
+    true = np.array([-0.05, 0.02, -0.03])
+    p = _frame(_wavy, true, seed=1)
+    p[::5, 2] += 0.3
+    res = register_to_elevation(p, h, c, ORIGIN, RES)
+    assert res.ok
+    np.testing.assert_allclose(res.offset, true, atol=3e-3)
+    huber = register_to_elevation(p, h, c, ORIGIN, RES, RegistrationConfig(reject_m=10.0))
+    plain = register_to_elevation(p, h, c, ORIGIN, RES, RegistrationConfig(huber_m=10.0, reject_m=10.0))
+    assert 0.008 < abs(huber.offset[2] - true[2]) < abs(plain.offset[2] - true[2]) and abs(plain.offset[2] - true[2]) > 0.04
+
+
+@pytest.mark.parametrize("surface", [lambda x, y: 0.0 * x, lambda x, y: 0.3 * x])
+def test_flat_or_one_way_sloped_ground_corrects_the_height_only(surface):
+    """On a plane a sideways shift cannot be told from a height change (flat: invisible; a slope a: dx looks
+    like dz = -a dx), so the horizontal offset is left at 0 and the height offset takes the whole residual."""
+    h, c = _grid(surface)
+    p = _frame(surface, np.array([0.0, 0.0, 0.03]))
+    p[:, 0] += 0.05  # a sideways error the plane cannot show, beyond the height one
+    res = register_to_elevation(p, h, c, ORIGIN, RES)
+    assert res.ok and not res.horizontal and res.texture < 1e-6
+    assert res.offset[0] == res.offset[1] == 0.0
+    np.testing.assert_allclose(res.offset[2], 0.03 + (0.3 * 0.05 if surface(1.0, 0.0) else 0.0), atol=1e-5)
+
+
+def test_too_few_settled_points_or_a_far_match_is_not_used():
+    h, c = _grid(_wavy)
+    c[:] = 2  # nothing settled
+    res = register_to_elevation(_frame(_wavy, np.zeros(3)), h, c, ORIGIN, RES)
+    assert not res.ok and res.offset.tolist() == [0.0, 0.0, 0.0] and "points on settled cells" in res.reason
+    h, c = _grid(_wavy)
+    res = register_to_elevation(_frame(_wavy, np.array([0.0, 0.0, 0.4])), h, c, ORIGIN, RES)
+    assert not res.ok and res.offset.tolist() == [0.0, 0.0, 0.0] and "within 0.15 m of the map" in res.reason
+    res = register_to_elevation(_frame(_wavy, np.array([0.0, 0.0, 0.12])), h, c, ORIGIN, RES,
+                                RegistrationConfig(max_correction_m=0.1))
+    assert not res.ok and res.offset.tolist() == [0.0, 0.0, 0.0] and "beyond 0.1 m" in res.reason
+
+
+def test_nan_points_are_skipped_and_a_bad_shape_is_an_error():
+    h, c = _grid(_wavy)
+    p = _frame(_wavy, np.array([0.02, 0.01, 0.0]))
+    p[:500] = np.nan  # rays without a return keep their slot as NaN
+    res = register_to_elevation(p, h, c, ORIGIN, RES)
+    assert res.ok and res.n_points == 2500
+    with pytest.raises(ValueError, match=r"shape \(N, 3\), got \(10, 2\)"):
+        register_to_elevation(np.zeros((10, 2)), h, c, ORIGIN, RES)
+
+
+@pytest.mark.parametrize("kw, message", [({"gain": 0.0}, "gain=0.0"), ({"gain": 1.5}, "gain=1.5"),
+                                         ({"iterations": 0}, "iterations=0"), ({"huber_m": -1.0}, "huber_m=-1.0"),
+                                         ({"enabled": "yes"}, "enabled='yes'"), ({"min_texture": np.nan}, "min_texture"),
+                                         ({"reject_m": 0.01}, "reject_m=0.01: must be >= huber_m")])
+def test_bad_registration_settings_name_the_value(kw, message):
+    with pytest.raises(ValueError, match=message):
+        RegistrationConfig(**kw)
+
+
+def test_registration_keeps_a_drifting_scouts_map_consistent():
+    """Kinematic test double, 5 % drift: 5 m out, a half turn, back over the mapped ground. Registered, the
+    pose each frame is mapped at stays near the truth and the map nearer the DEM; the tally counts the frames."""
+    from scout_env.envs.kinematic import KinematicScoutTestDouble
+    from scout_env.mapping.wrappers import PoseNoiseConfig, mapping_stack
+    from scout_env.terrain import TerrainConfig, generate_terrain
+
+    terrain = generate_terrain(0, TerrainConfig(size=20.0))
+    out = {}
+    for on in (False, True):
+        env = mapping_stack(KinematicScoutTestDouble(terrain), MappingConfig(registration=RegistrationConfig(enabled=on)),
+                            PoseNoiseConfig(std_m=0.0, drift_per_m=0.05))
+        env.reset(seed=0, options={"pose": (-3.0, 0.0, 0.0)})
+        for k in range(600):
+            _, _, _, _, info = env.step(np.array([0.0, 0.0, 1.0] if 250 <= k < 407 else [0.5, 0.0, 0.0]))
+            np.testing.assert_allclose(info["pose_estimate"][0], info["base_pos"] + info["pose_error"], atol=1e-12)
+        g = env.get_wrapper_attr("global_map")
+        x, y = np.meshgrid(*g.cell_centers())
+        seen = g.observed
+        map_err = np.abs(g["elevation"][seen] - terrain.height_at(x[seen], y[seen]))
+        out[on] = (env.get_wrapper_attr("registration_stats"), float(np.hypot(*info["pose_error"][:2])),
+                   float(np.percentile(map_err, 90)))
+    (plain, err_plain, map_plain), (reg, err_reg, map_reg) = out[False], out[True]
+    assert plain["frames"] == reg["frames"] == 61 and plain["matched"] == 0
+    assert reg["matched"] >= 50 and reg["matched_horizontal"] >= 20
+    assert err_plain > 0.2 and err_reg < 0.25 * err_plain  # back where it started: the drift taken out
+    assert reg["frame_pose_error_mean_m"] < 0.5 * plain["frame_pose_error_mean_m"]
+    assert map_reg < 0.6 * map_plain
