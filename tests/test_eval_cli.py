@@ -232,3 +232,12 @@ def test_resume_reads_a_summary_without_renav_rescue_as_rescue_off(tmp_path):
                                                        "renav_rescue_fallback": True}, old))
     parsed = sweep.build_parser().parse_args(["--out", str(tmp_path), "--renav-rescue-fallback"])
     assert sweep.protocol_base(parsed)["renav_rescue_fallback"] is True
+
+
+def test_explore_summary_lines_show_the_pose_error_only_under_pose_noise():
+    s = {"roi": "A", "seed": 1, "gravity": "moon", "coverage_pct": 98.5, "falls": 0, "pose_noise_std": 0.0,
+         "pose_drift_per_m": 0.0, "pose_error_mean_m": 0.0, "pose_error_max_m": 0.0}
+    assert not any("pose error" in line for line in explore.summary_lines(s, 1.0))
+    lines = explore.summary_lines({**s, "pose_drift_per_m": 0.01, "pose_error_mean_m": 0.126}, 1.0)
+    i = next(k for k, line in enumerate(lines) if line.startswith("pose error mean [m]"))
+    assert lines[i].split()[-1] == "0.126" and lines[i - 1].startswith("falls") and lines[i + 1].startswith("pose error max")
