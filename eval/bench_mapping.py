@@ -3,7 +3,8 @@
 Rows: elevation update (points/s, numba sequential eq. 1 vs a numpy information-form batch),
 geometric traversability on a 400 x 400 map (numba + OpenCV vs numpy only), and ms per sensor
 frame for the whole chain (transform + elevation update + traversability of the local map +
-merge into the global map), each with its numpy baseline measured in the same run.
+merge into the global map), and scan-to-map registration of a frame against scipy's least_squares, each with
+its baseline measured in the same run.
 """
 
 from __future__ import annotations
@@ -170,6 +171,45 @@ def bench_proprio_step(repeats):
     return best_of(run, max(3, repeats // 4)) / n * 1e3
 
 
+def bench_registration(repeats, frames: int = 10):
+    """Scan-to-map registration of a 3,072-point frame (register_to_elevation, noise-weighted) vs scipy's
+    least_squares with a Huber loss on a RegularGridInterpolator of the same map: ms per frame (the first
+    frame), and the RMS offset error [mm] of each over `frames` noisy frames."""
+    from scipy.interpolate import RegularGridInterpolator
+    from scipy.optimize import least_squares
+
+    from scout_env.mapping import register_to_elevation
+
+    res, n = 0.1, 120
+    c = -6.0 + (np.arange(n) + 0.5) * res
+    x, y = np.meshgrid(c, c)
+    heights, counts = terrain_height(x, y).astype(np.float32), np.full((n, n), 5, np.int32)
+    surface = RegularGridInterpolator((c, c), heights.astype(np.float64), bounds_error=False, fill_value=np.nan)
+    true = np.array([0.03, -0.02, 0.01])
+
+    def frame(k):
+        pts, pos, rot = synthetic_frame(3_072, np.random.default_rng(100 + k))
+        world = pts @ rot.T + pos - true
+        return world, 0.002 + 0.005 * np.sum((world + true - pos) ** 2, axis=1)  # synthetic_frame's noise model
+
+    def ours(world, sigma):
+        return register_to_elevation(world, heights, counts, (-6.0, -6.0), res, sigma=sigma).offset
+
+    def scipy_fit(world, sigma):
+        def resid(t):
+            return np.nan_to_num(world[:, 2] + t[2] - surface(np.c_[world[:, 1] + t[1], world[:, 0] + t[0]]))
+        return least_squares(resid, np.zeros(3), loss="huber", f_scale=0.05).x
+
+    rms = []
+    for fit in (ours, scipy_fit):
+        err = np.array([fit(*frame(k)) - true for k in range(frames)])
+        rms.append(float(np.sqrt(np.mean(err ** 2))) * 1e3)
+    world, sigma = frame(0)
+    t_ours = best_of(lambda: ours(world, sigma), repeats) * 1e3
+    t_base = best_of(lambda: scipy_fit(world, sigma), max(3, repeats // 4)) * 1e3
+    return t_ours, t_base, rms[0], rms[1]
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=number(int, 1, True, "timed repeats"), default=20)
@@ -195,6 +235,9 @@ def main(argv=None):
     ours, base = bench_margin(r)
     rows.append(("stability margin, 4 feet (us)", ours, base, base / ours))
     rows.append(("proprio update per control step (ms)", bench_proprio_step(r), float("nan"), float("nan")))
+    ours, base, err_ours, err_base = bench_registration(r)
+    rows.append(("scan-to-map registration, 3,072 pts (ms)", ours, base, base / ours))
+    notes.append(f"registration: RMS offset error over 10 noisy frames, ours {err_ours:.1f} mm, scipy {err_base:.1f} mm")
 
     print(f"mapping benchmark, one core (best of {r}); ratio = speed-up over the numpy baseline")
     w = max(len(row[0]) for row in rows)
@@ -208,7 +251,8 @@ def main(argv=None):
     print("\n".join(notes))
     print("numpy baseline: elevation in information form with numpy (one batch, gated against the pre-frame map);")
     print("traversability with numpy/scipy/OpenCV only (harmonic fill by scipy sparse direct solve);")
-    print("stability margin by numpy SVD + Python hull; the proprio step has no baseline (-).")
+    print("stability margin by numpy SVD + Python hull; the proprio step has no baseline (-);")
+    print("registration by scipy.optimize.least_squares (Huber loss) on a RegularGridInterpolator of the map.")
 
 
 if __name__ == "__main__":

@@ -54,24 +54,38 @@ def test_a_known_offset_is_recovered_on_textured_ground():
     h, c = _grid(_wavy)
     true = np.array([0.04, -0.03, 0.02])
     res = register_to_elevation(_frame(_wavy, true), h, c, ORIGIN, RES)
-    assert res.ok and res.horizontal and res.n_points == 3000
+    assert res.ok and res.horizontal and res.n_points == 3000 and res.horizontal_std_m < 0.005
     np.testing.assert_allclose(res.offset, true, atol=1e-3)
 
 
 def test_rock_outliers_do_not_drag_the_match():
     """A fifth of the points 0.3 m high (rocks the map has not seen, occlusion shadows): rejected beyond
-    reject_m, they leave the match within a few mm; Huber weights alone would let them pull it ~1 cm, least
-    squares ~6 cm."""
+    reject_m, they leave the match within a mm; Huber weights alone let them pull it ~5 mm, least squares ~6 cm."""
     h, c = _grid(_wavy)
     true = np.array([-0.05, 0.02, -0.03])
     p = _frame(_wavy, true, seed=1)
     p[::5, 2] += 0.3
     res = register_to_elevation(p, h, c, ORIGIN, RES)
     assert res.ok
-    np.testing.assert_allclose(res.offset, true, atol=3e-3)
+    np.testing.assert_allclose(res.offset, true, atol=1e-3)
     huber = register_to_elevation(p, h, c, ORIGIN, RES, RegistrationConfig(reject_m=10.0))
-    plain = register_to_elevation(p, h, c, ORIGIN, RES, RegistrationConfig(huber_m=10.0, reject_m=10.0))
-    assert 0.008 < abs(huber.offset[2] - true[2]) < abs(plain.offset[2] - true[2]) and abs(plain.offset[2] - true[2]) > 0.04
+    plain = register_to_elevation(p, h, c, ORIGIN, RES, RegistrationConfig(huber_k=1e6, reject_m=10.0))
+    assert 0.003 < abs(huber.offset[2] - true[2]) < 0.01 and abs(plain.offset[2] - true[2]) > 0.04
+
+
+def test_noisier_points_weigh_less():
+    """Half the points with 5 cm noise and flagged so (sigma), half exact: weighted, the match follows the exact
+    half; unweighted the noisy half moves it."""
+    h, c = _grid(_wavy)
+    true = np.array([0.02, 0.03, -0.01])
+    p = _frame(_wavy, true, seed=3)
+    noise = np.r_[np.zeros(1500), np.full(1500, 0.05)]
+    p[:, 2] += np.random.default_rng(4).standard_normal(3000) * noise
+    weighted = register_to_elevation(p, h, c, ORIGIN, RES, sigma=noise)
+    equal = register_to_elevation(p, h, c, ORIGIN, RES)
+    assert np.abs(weighted.offset - true).max() < 2e-4 < np.abs(equal.offset - true).max()
+    with pytest.raises(ValueError, match=r"sigma must have one value per point \(3000\), got shape \(2,\)"):
+        register_to_elevation(p, h, c, ORIGIN, RES, sigma=[0.1, 0.2])
 
 
 @pytest.mark.parametrize("surface", [lambda x, y: 0.0 * x, lambda x, y: 0.3 * x])
@@ -82,7 +96,7 @@ def test_flat_or_one_way_sloped_ground_corrects_the_height_only(surface):
     p = _frame(surface, np.array([0.0, 0.0, 0.03]))
     p[:, 0] += 0.05  # a sideways error the plane cannot show, beyond the height one
     res = register_to_elevation(p, h, c, ORIGIN, RES)
-    assert res.ok and not res.horizontal and res.texture < 1e-6
+    assert res.ok and not res.horizontal and res.texture < 1e-6 and res.horizontal_std_m > 1.0
     assert res.offset[0] == res.offset[1] == 0.0
     np.testing.assert_allclose(res.offset[2], 0.03 + (0.3 * 0.05 if surface(1.0, 0.0) else 0.0), atol=1e-5)
 
@@ -111,9 +125,9 @@ def test_nan_points_are_skipped_and_a_bad_shape_is_an_error():
 
 
 @pytest.mark.parametrize("kw, message", [({"gain": 0.0}, "gain=0.0"), ({"gain": 1.5}, "gain=1.5"),
-                                         ({"iterations": 0}, "iterations=0"), ({"huber_m": -1.0}, "huber_m=-1.0"),
-                                         ({"enabled": "yes"}, "enabled='yes'"), ({"min_texture": np.nan}, "min_texture"),
-                                         ({"reject_m": 0.01}, "reject_m=0.01: must be >= huber_m")])
+                                         ({"iterations": 0}, "iterations=0"), ({"huber_k": -1.0}, "huber_k=-1.0"),
+                                         ({"enabled": "yes"}, "enabled='yes'"), ({"max_horizontal_std_m": np.nan}, "max_horizontal_std_m"),
+                                         ({"map_sigma_m": 0.0}, "map_sigma_m=0.0")])
 def test_bad_registration_settings_name_the_value(kw, message):
     with pytest.raises(ValueError, match=message):
         RegistrationConfig(**kw)

@@ -172,20 +172,26 @@ class RegistrationConfig:
     # Gauss-Newton steps per frame: the per-frame error is a few cm (pose noise) plus mm of drift, well inside
     # one cell, where the bilinear surface is smooth; 6 reach < 1 mm on the analytic test surfaces.
     iterations: int = 6
-    # Huber scale of the height residual: ~2 sigma of the depth noise at 3 m (0.002 + 0.005 * 9 = 0.047 m),
-    # so rock edges and occlusion shadows seen from a new angle do not drag the match.
-    huber_m: float = 0.05
+    # Points are weighted by 1 / s^2 with s^2 = sigma(d)^2 (the depth-noise model, ElevationConfig.depth_noise)
+    # + map_sigma_m^2: near points are mm-precise, the map they are matched to is not (its cells average a
+    # 0.1 m footprint of frames with their own pose errors); 0.01 m, about the fused cells' spread on flat
+    # ground in the mission runs.
+    map_sigma_m: float = 0.01
+    # Huber scale of the normalised residual r / s: 2 sigma, so rock edges and occlusion shadows seen from a
+    # new angle do not drag the match.
+    huber_k: float = 2.0
     # residuals beyond this get no weight at all (Huber alone still lets a fifth of the points on unseen rocks
-    # drag the height by ~1 cm): 3 Huber scales, above the largest true residual left by a 0.15 m correction
-    # on the 20-25 deg ground the scout walks (0.15 * tan 25 deg = 0.07 m) plus noise
+    # drag the height by ~1 cm): above the largest true residual left by a 0.15 m correction on the 20-25 deg
+    # ground the scout walks (0.15 * tan 25 deg = 0.07 m) plus the noise of a 4 m return (0.08 m)
     reject_m: float = 0.15
     # map cells a point is matched against need this many fused frames (a cell seen once is still noisy)
     min_count: int = 3
     min_points: int = 300  # ~10 % of a 64 x 48 frame on settled ground; fewer and the frame is mapped as posed
-    # Smallest eigenvalue of the horizontal block of J^T W J (Schur complement of z) per unit weight: the mean
-    # squared slope along the worst direction. Below it (flat or one-way sloped ground, where a sideways shift
-    # is invisible) only the height offset is corrected. 0.0025 = 2.9 deg of texture.
-    min_texture: float = 0.0025
+    # The horizontal offset is estimated only where the ground shows it: its predicted std, 1 / sqrt of the
+    # smallest eigenvalue of the horizontal block of J^T W J (Schur complement of z; W = 1 / s^2), must be at
+    # most this. On flat or one-way sloped ground (a sideways shift invisible) only the height is corrected.
+    # 0.02 m: a fifth of a cell per frame, which the gain below averages down further.
+    max_horizontal_std_m: float = 0.02
     # a frame whose match moves it farther than this is not trusted (a wrong basin) and is mapped as posed
     max_correction_m: float = 0.15
     # share of each frame's match taken into the persistent correction (the frame itself is mapped fully
@@ -195,10 +201,8 @@ class RegistrationConfig:
     def __post_init__(self):
         check_bools(self, "enabled")
         check_integers(self, {"iterations": 1, "min_count": 1, "min_points": 3})
-        check_numbers(self, positive=("huber_m", "reject_m", "max_correction_m"), non_negative=("min_texture",),
+        check_numbers(self, positive=("map_sigma_m", "huber_k", "reject_m", "max_horizontal_std_m", "max_correction_m"),
                       unit_interval=("gain",))
-        if self.reject_m < self.huber_m:
-            raise ValueError(f"RegistrationConfig.reject_m={self.reject_m!r}: must be >= huber_m ({self.huber_m!r})")
         if self.gain == 0.0:
             raise ValueError("RegistrationConfig.gain=0.0: must be in (0, 1] (0 never corrects the pose)")
 

@@ -4,7 +4,8 @@ The paper registers every frame with ground-truth poses (its section V names thi
 noise and drift, a frame lands offset from what the map already holds, and re-visited ground fills with ghost
 steps that read as slope and roughness. Here each frame's translation error is estimated before it is fused:
 a Gauss-Newton fit of an offset t = (dx, dy, dz) that puts the frame's points p_i on the map's bilinear surface
-H, minimising sum_i w_i (p_iz + dz - H(p_ix + dx, p_iy + dy))^2 with Huber weights w_i (zero for residuals beyond reject_m). The rotation is taken
+H, minimising sum_i w_i (p_iz + dz - H(p_ix + dx, p_iy + dy))^2 with w_i = huber(r_i / s_i) / s_i^2: s_i the
+point's noise (depth model) and the map's own, Huber weights on the normalised residual, zero beyond reject_m. The rotation is taken
 as it comes (an IMU's roll and pitch are observable, and the ablation perturbs translation only).
 """
 from __future__ import annotations
@@ -24,8 +25,9 @@ class RegistrationResult:
     offset: np.ndarray
     ok: bool            # the match was used (enough points, converged inside max_correction_m)
     n_points: int       # points on settled map cells at the final offset
-    texture: float      # smallest horizontal eigenvalue of J^T W J per unit weight [slope^2]
-    horizontal: bool    # the horizontal offset was estimated (texture >= min_texture); else height only
+    texture: float      # smallest horizontal eigenvalue of J^T W J per unit weight: weighted mean slope^2
+    horizontal_std_m: float  # predicted std of the horizontal offset (inf where the ground cannot show it)
+    horizontal: bool    # the horizontal offset was estimated (horizontal_std_m <= max_horizontal_std_m)
     reason: str = ""    # why not ok
 
 
@@ -66,45 +68,54 @@ def huber_weights(residual, scale: float, reject: float = np.inf):
 
 
 def register_to_elevation(points_world, heights, counts, origin, resolution: float,
-                          config: RegistrationConfig = RegistrationConfig()) -> RegistrationResult:
+                          config: RegistrationConfig = RegistrationConfig(), sigma=None) -> RegistrationResult:
     """The offset that best puts `points_world` (N, 3; NaN rows skipped) on the map surface.
 
     `heights`, `counts`: the global map's elevation layer and its per-cell observation counts; cells with
-    counts >= config.min_count are matched against.
+    counts >= config.min_count are matched against. `sigma` (N,): each point's height noise std [m] (e.g.
+    depth_noise_std of its depth); None = equal weights (config.map_sigma_m alone).
     """
     p = np.asarray(points_world, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 3:
         raise ValueError(f"points_world must have shape (N, 3), got {p.shape}")
-    p = p[np.isfinite(p).all(axis=1)]
+    s2 = np.zeros(len(p)) if sigma is None else np.asarray(sigma, dtype=np.float64) ** 2
+    if s2.shape != (len(p),):
+        raise ValueError(f"sigma must have one value per point ({len(p)}), got shape {s2.shape}")
+    keep = np.isfinite(p).all(axis=1) & np.isfinite(s2)
+    p, s2 = p[keep], s2[keep] + config.map_sigma_m ** 2
     h, c = np.asarray(heights), np.asarray(counts)
     t = np.zeros(3)
-    texture, horizontal, n = 0.0, False, 0
+    texture, std, horizontal, n = 0.0, np.inf, False, 0
     for _ in range(config.iterations):
         surface, gx, gy, valid = bilinear_surface(h, c, config.min_count, origin, resolution, p[:, 0] + t[0], p[:, 1] + t[1])
         n = int(valid.sum())
         if n < config.min_points:
-            return RegistrationResult(np.zeros(3), False, n, texture, False, f"{n} points on settled cells")
-        gx, gy = gx[valid], gy[valid]
+            return RegistrationResult(np.zeros(3), False, n, texture, std, False, f"{n} points on settled cells")
+        gx, gy, var = gx[valid], gy[valid], s2[valid]
         r = p[valid, 2] + t[2] - surface[valid]
-        w = huber_weights(r, config.huber_m, config.reject_m)
-        if w.sum() < config.min_points:  # most points far off the map: no match to speak of
-            return RegistrationResult(np.zeros(3), False, n, texture, False, f"{n} points, {w.sum():.0f} within "
+        scale = np.sqrt(var)
+        w = huber_weights(r / scale, config.huber_k) / var
+        w[np.abs(r) > config.reject_m] = 0.0
+        n_kept = int(np.count_nonzero(w))
+        if n_kept < config.min_points:  # most points far off the map: no match to speak of
+            return RegistrationResult(np.zeros(3), False, n, texture, std, False, f"{n} points, {n_kept} within "
                                       f"{config.reject_m} m of the map")
         jx, jy = -gx, -gy  # d r / d (dx, dy, dz) = (-H_x, -H_y, 1)
         wx, wy = w * jx, w * jy
         a = np.array([[wx @ jx, wx @ jy, wx.sum()], [wx @ jy, wy @ jy, wy.sum()], [wx.sum(), wy.sum(), w.sum()]])
         b = -np.array([wx @ r, wy @ r, w @ r])
         schur = a[:2, :2] - np.outer(a[:2, 2], a[2, :2]) / a[2, 2]
-        texture = float(np.linalg.eigvalsh(schur)[0] / w.sum())
-        horizontal = texture >= config.min_texture
+        lam = float(np.linalg.eigvalsh(schur)[0])
+        texture, std = lam / float(w.sum()), (1.0 / np.sqrt(lam) if lam > 0 else np.inf)
+        horizontal = std <= config.max_horizontal_std_m
         if horizontal:
             step = np.linalg.solve(a, b)
         else:  # a sideways shift is invisible here: the height offset alone
             step = np.array([0.0, 0.0, b[2] / a[2, 2]])
         t = t + step
         if np.abs(t).max() > config.max_correction_m:
-            return RegistrationResult(np.zeros(3), False, n, texture, horizontal,
+            return RegistrationResult(np.zeros(3), False, n, texture, std, horizontal,
                                       f"offset {np.round(t, 3).tolist()} m beyond {config.max_correction_m} m")
         if np.abs(step).max() < 1e-4:
             break
-    return RegistrationResult(t, True, n, texture, horizontal)
+    return RegistrationResult(t, True, n, texture, std, horizontal)

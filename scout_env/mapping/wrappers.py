@@ -17,7 +17,7 @@ import numpy as np
 from scout_env.validation import check_numbers
 
 from .config import MappingConfig
-from .elevation import quat_wxyz_to_matrix, transform_points
+from .elevation import depth_noise_std, quat_wxyz_to_matrix, transform_points
 from .global_map import GlobalGridMap
 from .pipeline import TerrainMapper
 from .proprio import ProprioSample
@@ -120,8 +120,9 @@ class ElevationMappingWrapper(gym.Wrapper):
         frame_pos = pos + self.correction
         if points is not None:
             gm = self.mapper.global_map
+            sigma = depth_noise_std(info["depth"], self.mapping_config.elevation.depth_noise)
             res = register_to_elevation(transform_points(points, frame_pos, rot), gm["elevation"],
-                                        gm.counts_view("elevation"), gm.origin, gm.resolution, cfg)
+                                        gm.counts_view("elevation"), gm.origin, gm.resolution, cfg, sigma=sigma)
             info["registration"] = res
             if res.ok:
                 frame_pos = frame_pos + res.offset
