@@ -40,8 +40,8 @@ def test_mapper_on_env_info_stream():
 
 
 def test_pose_drift_and_noise_of_the_registration_pose():
-    """Ablation 3c's pose error: drift = drift_per_m x distance walked, in one horizontal direction; white noise
-    of std_m on every registration; the estimate is the true pose plus that error."""
+    """Ablation 3c's pose error: drift = drift_per_m x distance walked, in one horizontal direction, in the pose
+    estimate (the true pose plus the drift); white noise of std_m on every depth frame's registration."""
     from scout_env.envs.kinematic import KinematicScoutTestDouble
     from scout_env.mapping.wrappers import PoseEstimateWrapper, PoseNoiseConfig
 
@@ -62,8 +62,14 @@ def test_pose_drift_and_noise_of_the_registration_pose():
     np.testing.assert_allclose(np.array(errors) - errors[0], 0.0, atol=1e-12)  # one fixed direction
     env = PoseEstimateWrapper(KinematicScoutTestDouble(terrain), PoseNoiseConfig(std_m=0.02, drift_per_m=0.0))
     env.reset(seed=1, options={"pose": (-3.0, 0.0, 0.0)})
-    n = 2000
-    e = np.array([env.step(np.array([0.2, 0.0, 0.0]))[4]["pose_error"] for _ in range(n)])
+    infos = [env.step(np.array([0.2, 0.0, 0.5]))[4] for _ in range(20000)]  # circles: stays on the terrain
+    # the white noise is each depth frame's registration jitter: drawn on sensor frames only, never in the
+    # state estimate (navigation and the stance feet of eqs. 5-6 see the drift alone)
+    assert all(not i["pose_error"].any() for i in infos)
+    assert all(("frame_pose_noise" in i) == i["sensor_frame"] for i in infos)
+    e = np.array([i["frame_pose_noise"] for i in infos if i["sensor_frame"]])
+    n = len(e)
+    assert n == 2000  # 5 Hz frames of 50 Hz steps
     bound = 0.02 * 4 / np.sqrt(2 * n)  # 4 sigma of a sample std
     np.testing.assert_allclose(e.std(axis=0), 0.02, atol=bound)
     np.testing.assert_allclose(e.mean(axis=0), 0.0, atol=4 * 0.02 / np.sqrt(n))

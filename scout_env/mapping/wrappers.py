@@ -26,8 +26,13 @@ from .registration import register_to_elevation
 
 @dataclass(frozen=True)
 class PoseNoiseConfig:
-    """Registration error of the pose used for mapping (the paper uses ground truth; ablation 3c)."""
-    std_m: float = 0.0          # white noise on x, y, z of each registration (m)
+    """Registration error of the pose used for mapping (the paper uses ground truth; ablation 3c).
+
+    Drift is the state estimate's own error (navigation, proprioception and mapping all see it); the white
+    noise is each depth frame's registration jitter alone. (Until session 25 the noise was drawn every control
+    step into the state estimate: stance feet then appeared to jump ~7 cm a step, which the slip detector of
+    eqs. 5-6 read as slip on every trail.)"""
+    std_m: float = 0.0          # white noise on x, y, z of each depth frame's registration (m)
     drift_per_m: float = 0.0    # odometry-like drift: m of error per m travelled, in a random fixed direction
 
     def __post_init__(self):
@@ -35,7 +40,8 @@ class PoseNoiseConfig:
 
 
 class PoseEstimateWrapper(gym.Wrapper):
-    """Adds `info["pose_estimate"]` = (position (3,), rotation (3, 3)): ground truth plus drift and noise."""
+    """Adds `info["pose_estimate"]` = (position (3,), rotation (3, 3)) = ground truth plus drift, `info["pose_error"]`
+    (the drift), and on sensor frames `info["frame_pose_noise"]` (3,): the white registration noise of that frame."""
 
     def __init__(self, env, config: PoseNoiseConfig = PoseNoiseConfig()):
         super().__init__(env)
@@ -46,10 +52,11 @@ class PoseEstimateWrapper(gym.Wrapper):
     def _estimate(self, info):
         if self.noise.drift_per_m > 0:
             self._drift += self._drift_dir * self.noise.drift_per_m * float(info.get("distance_m", 0.0))
-        noise = self.env.unwrapped.np_random.standard_normal(3) * self.noise.std_m if self.noise.std_m > 0 else 0.0
-        err = self._drift + noise
+        if self.noise.std_m > 0 and info.get("sensor_frame"):
+            info["frame_pose_noise"] = self.env.unwrapped.np_random.standard_normal(3) * self.noise.std_m
+        err = self._drift.copy()
         info["pose_estimate"] = (info["base_pos"] + err, quat_wxyz_to_matrix(info["base_quat"]))
-        info["pose_error"] = err  # a new array every call (the sum above)
+        info["pose_error"] = err
         return info
 
     def reset(self, **kw):
@@ -87,7 +94,7 @@ class ElevationMappingWrapper(gym.Wrapper):
         frame_pos = self._register(info, points) if self.mapping_config.registration.enabled else None
         if frame:
             pos, rot = info["pose_estimate"]
-            pos = pos if frame_pos is None else frame_pos
+            pos = (pos + info.get("frame_pose_noise", 0.0)) if frame_pos is None else frame_pos
             self._count_frame(info, pos)
             info["elevation_update"] = self.mapper.update_depth(points, pos, rot, pos[:2], time=info["sim_time"],
                                                                 depth=info["depth"]).elevation
@@ -113,12 +120,14 @@ class ElevationMappingWrapper(gym.Wrapper):
 
     def _register(self, info, points) -> np.ndarray:
         """Scan-to-map registration (MappingConfig.registration): the pose estimate (and pose_error) of every step
-        gets the persistent correction; a sensor frame is first matched to the map and mapped at the matched pose,
-        and a share (gain) of its match joins the correction. Returns the position to map the frame at."""
+        gets the persistent correction; a sensor frame (at its noisy registration pose) is first matched to the map
+        and mapped at the matched pose, and a share (gain) of its match joins the correction. Returns the position
+        to map the frame at."""
         cfg = self.mapping_config.registration
         pos, rot = info["pose_estimate"]
         frame_pos = pos + self.correction
         if points is not None:
+            frame_pos = frame_pos + info.get("frame_pose_noise", 0.0)
             gm = self.mapper.global_map
             sigma = depth_noise_std(info["depth"], self.mapping_config.elevation.depth_noise)
             res = register_to_elevation(transform_points(points, frame_pos, rot), gm["elevation"],
