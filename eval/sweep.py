@@ -31,7 +31,9 @@ from eval.explore import DEFAULT_RUNNER, GRAVITIES, ROIS, add_protocol_arguments
 @dataclass(frozen=True)
 class SweepConfig:
     # Pose-noise ablation (paper section V: ground-truth poses were assumed). Values the paper leaves open:
-    pose_noise_std: float = 0.05    # m; half a 0.1 m map cell, the order of legged visual-inertial odometry jitter
+    # m, each depth frame's registration jitter (PoseNoiseConfig); half a 0.1 m map cell, the order of legged
+    # visual-inertial odometry jitter
+    pose_noise_std: float = 0.05
     pose_drift_per_m: float = 0.01  # 1 % of distance travelled, a common drift figure of legged-robot odometry
     # Regolith variants; None = RegolithConfig's defaults (scout_env.terrain.regolith, not imported here)
     regolith_friction: float | None = None
@@ -138,7 +140,12 @@ def finished(ep: Episode, runner: str = DEFAULT_RUNNER) -> bool:
     _, mission_config = load_runner(runner)
     wanted = json_clean(mission_config(**ep.kwargs), strict=False)
     default = json_clean(mission_config(), strict=False)
-    stored = json.loads(path.read_text()).get("config") or {}
+    summary = json.loads(path.read_text())
+    stored = summary.get("config") or {}
+    if isinstance(stored, dict) and (stored.get("pose_noise_std") or 0) > 0 and "pose_noise_model" not in summary:
+        raise ValueError(f"{path} was run with the pose-noise model before session 25 (white noise drawn into the "
+                         f"state estimate every control step, not into each depth frame's registration); "
+                         f"use another --out or delete that directory")
     legacy = {k: v for k, v in ABSENT_FIELD_MEANT.items() if k in default}  # a fake runner's config may lack them
     stored = {**default, **legacy, **stored} if isinstance(stored, dict) else stored
     diff = _differences(stored, wanted)

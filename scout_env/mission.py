@@ -20,6 +20,7 @@ from scout_env.terrain.regolith import RegolithConfig, on_regolith, regolith_pat
 from scout_env.validation import check_bools, check_choice, check_integers, check_numbers
 
 RENAV_COSTS = ("combined", "geometric")
+POSE_NOISE_MODEL = "white noise on each depth frame's registration, drift in the state estimate"
 STABILITY_REFERENCES = ("fixed", "gait")
 
 
@@ -362,6 +363,9 @@ def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, tim
         "policy": _policy_label(base, config), "renav_cost": config.renav_cost,
         "pose_noise_std": config.pose_noise_std, "pose_drift_per_m": config.pose_drift_per_m,
         "pose_registration": config.pose_registration,
+        # where the white pose noise goes (eval.sweep refuses to resume pose-noise episodes written without this key:
+        # before session 25 it was drawn into the state estimate every control step)
+        "pose_noise_model": POSE_NOISE_MODEL,
         # horizontal error of the pose each depth frame was mapped at (0 with ground truth), and registration's tally
         "pose_error_mean_m": reg["frame_pose_error_mean_m"], "pose_error_max_m": reg["frame_pose_error_max_m"],
         "registration": {k: reg[k] for k in ("frames", "matched", "matched_horizontal")},

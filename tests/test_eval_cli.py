@@ -234,6 +234,29 @@ def test_resume_reads_a_summary_without_renav_rescue_as_rescue_off(tmp_path):
     assert sweep.protocol_base(parsed)["renav_rescue_fallback"] is True
 
 
+def test_resume_refuses_pose_noise_episodes_of_the_old_noise_model(tmp_path):
+    """Before session 25 the white pose noise went into the state estimate every step; such an episode (no
+    pose_noise_model in its summary) is not today's posenoise run, whatever its config says."""
+    from eval.outputs import write_outputs
+    from test_eval_helpers import make_result
+
+    kw = {"roi": "A", "seed": 0, "pose_noise_std": 0.05, "pose_drift_per_m": 0.01}
+    old = tmp_path / "posenoise" / "A" / "seed0"
+    write_outputs(make_result(MissionConfig(**kw)), old)
+    assert sweep.finished(sweep.Episode("posenoise", "A", 0, kw, old))
+    s = json.loads((old / "summary.json").read_text())
+    del s["pose_noise_model"]
+    (old / "summary.json").write_text(json.dumps(s))
+    with pytest.raises(ValueError, match="pose-noise model before session 25"):
+        sweep.finished(sweep.Episode("posenoise", "A", 0, kw, old))
+    gt = tmp_path / "paper" / "A" / "seed0"  # without pose noise the model does not matter
+    write_outputs(make_result(MissionConfig(roi="A", seed=0)), gt)
+    s = json.loads((gt / "summary.json").read_text())
+    del s["pose_noise_model"]
+    (gt / "summary.json").write_text(json.dumps(s))
+    assert sweep.finished(sweep.Episode("paper", "A", 0, {"roi": "A", "seed": 0}, gt))
+
+
 def test_explore_summary_lines_show_the_pose_error_only_under_pose_noise():
     s = {"roi": "A", "seed": 1, "gravity": "moon", "coverage_pct": 98.5, "falls": 0, "pose_noise_std": 0.0,
          "pose_drift_per_m": 0.0, "pose_error_mean_m": 0.0, "pose_error_max_m": 0.0}

@@ -7,7 +7,7 @@ import os
 import numpy as np
 
 from eval.outputs import LAYER_NAMES, SUMMARY_KEYS, TRACE_KEYS
-from scout_env.mission import MissionConfig, MissionResult
+from scout_env.mission import POSE_NOISE_MODEL, MissionConfig, MissionResult
 
 AREA = {"A": 400.0, "B": 900.0, "C": 1600.0}
 FAIL_SEED = 13  # the fake mission raises for this seed (sweep failure handling)
@@ -64,6 +64,7 @@ def make_result(config: MissionConfig = MissionConfig(), rows: int = 40, cols: i
     if not config.renavigate:
         summary["cot_renav"] = float("nan")
     assert set(summary) == set(SUMMARY_KEYS)
+    summary["pose_noise_model"] = POSE_NOISE_MODEL  # beyond the contract, as the real mission writes it
     hill = np.clip(0.5 + 0.5 * np.sin(xx / 3.0) * np.cos(yy / 4.0), 0, 1)
     return MissionResult(config, summary, layers, roi_mask, res, origin, hill, trace, targets,
                          approach_s + m["time_s"] * np.array([0.3, 0.6, 0.95]))
