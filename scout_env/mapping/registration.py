@@ -4,9 +4,9 @@ The paper registers every frame with ground-truth poses (its section V names thi
 noise and drift, a frame lands offset from what the map already holds, and re-visited ground fills with ghost
 steps that read as slope and roughness. Here each frame's translation error is estimated before it is fused:
 a Gauss-Newton fit of an offset t = (dx, dy, dz) that puts the frame's points p_i on the map's bilinear surface
-H, minimising sum_i w_i (p_iz + dz - H(p_ix + dx, p_iy + dy))^2 with w_i = huber(r_i / s_i) / s_i^2: s_i the
-point's noise (depth model) and the map's own, Huber weights on the normalised residual, zero beyond reject_m. The rotation is taken
-as it comes (an IMU's roll and pitch are observable, and the ablation perturbs translation only).
+H, minimising sum_i w_i (p_iz + dz - H(p_ix + dx, p_iy + dy))^2 with w_i = huber(r_i / s_i) / s_i^2 (s_i: the
+point's depth noise and the map's own; Huber weights on the normalised residual, zero beyond reject_m). The
+rotation is taken as it comes (an IMU's roll and pitch are observable, and the ablation perturbs translation only).
 """
 from __future__ import annotations
 
