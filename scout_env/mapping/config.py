@@ -184,8 +184,12 @@ class RegistrationConfig:
     # drag the height by ~1 cm): above the largest true residual left by a 0.15 m correction on the 20-25 deg
     # ground the scout walks (0.15 * tan 25 deg = 0.07 m) plus the noise of a 4 m return (0.08 m)
     reject_m: float = 0.15
-    # map cells a point is matched against need this many fused frames (a cell seen once is still noisy)
-    min_count: int = 3
+    # map cells a point is matched against need this many fused frames (2 s of viewing at 5 Hz): a cell fused from
+    # a few frames carries those frames' own height errors, and where neighbouring cells were first seen by
+    # different frames the map holds height steps between them, which the fit reads partly as a sideways shift.
+    # With 3, white frame jitter alone (kinematic scout circling, 0.05 m) let the correction wander to 0.5 m
+    # (mean mapped-pose error 0.23 m against 0.065 m mapped as posed); with 10, 0.05 m (tests/test_registration.py).
+    min_count: int = 10
     min_points: int = 300  # ~10 % of a 64 x 48 frame on settled ground; fewer and the frame is mapped as posed
     # The horizontal offset is estimated only where the ground shows it: its predicted std, 1 / sqrt of the
     # smallest eigenvalue of the horizontal block of J^T W J (Schur complement of z; W = 1 / s^2), must be at
