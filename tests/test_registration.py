@@ -157,24 +157,27 @@ def test_registration_keeps_a_drifting_scouts_map_consistent():
                    float(np.percentile(map_err, 90)))
     (plain, err_plain, map_plain), (reg, err_reg, map_reg) = out[False], out[True]
     assert plain["frames"] == reg["frames"] == 61 and plain["matched"] == 0
-    assert reg["matched"] >= 40 and reg["matched_horizontal"] >= 30
+    assert reg["matched"] >= 50 and reg["matched_horizontal"] >= 30
     assert err_plain > 0.2 and err_reg < 0.25 * err_plain  # back where it started: the drift taken out
     assert reg["frame_pose_error_mean_m"] < 0.5 * plain["frame_pose_error_mean_m"]
     assert map_reg < 0.6 * map_plain
 
 
-def test_frame_jitter_is_mapped_as_drawn_and_registration_does_not_wander():
+def test_frame_jitter_is_mapped_as_drawn_and_settled_cells_keep_registration_from_wandering():
     """White registration noise alone (no drift): each frame lands where its noise puts it, mean horizontal error
     sigma sqrt(pi / 2) for 2-D Gaussian noise. Registered, frames come out no worse, and the persistent correction
-    stays within a few cm (it wandered to 0.5 m when cells fused from 3 frames were matched against)."""
+    stays within a few cm when matched against cells fused from >= 10 frames; from >= 3 (the default, what the
+    missions measured) it wanders: the known weakness RegistrationConfig.min_count describes."""
     from scout_env.envs.kinematic import KinematicScoutTestDouble
     from scout_env.mapping.wrappers import PoseNoiseConfig, mapping_stack
     from scout_env.terrain import TerrainConfig, generate_terrain
 
     terrain = generate_terrain(0, TerrainConfig(size=20.0))
     err, drift = {}, {}
-    for on in (False, True):
-        env = mapping_stack(KinematicScoutTestDouble(terrain), MappingConfig(registration=RegistrationConfig(enabled=on)),
+    configs = {"posed": RegistrationConfig(), "settled10": RegistrationConfig(enabled=True, min_count=10),
+               "default": RegistrationConfig(enabled=True)}
+    for on, reg in configs.items():
+        env = mapping_stack(KinematicScoutTestDouble(terrain), MappingConfig(registration=reg),
                             PoseNoiseConfig(std_m=0.05, drift_per_m=0.0))
         env.reset(seed=3, options={"pose": (-2.0, 0.0, 0.0)})
         drift[on] = 0.0
@@ -182,8 +185,9 @@ def test_frame_jitter_is_mapped_as_drawn_and_registration_does_not_wander():
             info = env.step(np.array([0.2, 0.0, 0.5]))[4]  # circles over ground already mapped
             drift[on] = max(drift[on], float(np.hypot(*info["pose_error"][:2])))
         err[on] = env.get_wrapper_attr("registration_stats")
-    assert err[False]["frames"] == err[True]["frames"] == 201 and drift[False] == 0.0
-    mean_plain = err[False]["frame_pose_error_mean_m"]
+    assert err["posed"]["frames"] == err["settled10"]["frames"] == 201 and drift["posed"] == 0.0
+    mean_plain = err["posed"]["frame_pose_error_mean_m"]
     assert abs(mean_plain - 0.05 * np.sqrt(np.pi / 2)) < 0.01  # 4 standard errors of a 201-frame mean
-    assert err[True]["matched"] > 100
-    assert err[True]["frame_pose_error_mean_m"] < mean_plain and drift[True] < 0.12
+    assert err["settled10"]["matched"] > 100
+    assert err["settled10"]["frame_pose_error_mean_m"] < mean_plain and drift["settled10"] < 0.12
+    assert drift["default"] > 0.3  # the weakness, pinned: if this starts to hold, revisit min_count's default

@@ -184,12 +184,14 @@ class RegistrationConfig:
     # drag the height by ~1 cm): above the largest true residual left by a 0.15 m correction on the 20-25 deg
     # ground the scout walks (0.15 * tan 25 deg = 0.07 m) plus the noise of a 4 m return (0.08 m)
     reject_m: float = 0.15
-    # map cells a point is matched against need this many fused frames (2 s of viewing at 5 Hz): a cell fused from
-    # a few frames carries those frames' own height errors, and where neighbouring cells were first seen by
-    # different frames the map holds height steps between them, which the fit reads partly as a sideways shift.
-    # With 3, white frame jitter alone (kinematic scout circling, 0.05 m) let the correction wander to 0.5 m
-    # (mean mapped-pose error 0.23 m against 0.065 m mapped as posed); with 10, 0.05 m (tests/test_registration.py).
-    min_count: int = 10
+    # map cells a point is matched against need this many fused frames (a cell seen once is still noisy). Known
+    # weakness: a cell fused from a few frames carries their own height errors, and where neighbouring cells were
+    # first seen by different frames the map holds height steps, which the fit reads partly as a sideways shift.
+    # With white frame jitter alone and the kinematic scout circling over the same ground, the correction wanders
+    # to 0.5 m with 3 (mean mapped-pose error 0.23 m against 0.065 m as posed), not with 10 (< 0.1 m;
+    # tests/test_registration.py). In the missions 3 is what was measured (eval/NOTES.md, session 25); 10 on two
+    # of their seeds did no better (6: CoT 4.65 vs 2.28 exploring, 19: the same), so the default stays 3.
+    min_count: int = 3
     min_points: int = 300  # ~10 % of a 64 x 48 frame on settled ground; fewer and the frame is mapped as posed
     # The horizontal offset is estimated only where the ground shows it: its predicted std, 1 / sqrt of the
     # smallest eigenvalue of the horizontal block of J^T W J (Schur complement of z; W = 1 / s^2), must be at
