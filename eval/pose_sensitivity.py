@@ -117,8 +117,9 @@ def sensitivity_figure(groups, roi: str):
     axes[0].legend(fontsize=8)
     axes[-1].axis("off")
     noise = sorted({n for n, _ in levels(groups)})
-    axes[-1].text(0.0, 0.5, f"RoI-{roi}; mean and 95 % CI over seeds.\nWhite pose noise {', '.join(f'{n:g}' for n in noise)} m "
-                  "on every step\nat drift > 0; drift 0 = ground truth (`paper`).", fontsize=9, va="center")
+    axes[-1].text(0.0, 0.5, f"RoI-{roi}; mean and 95 % CI over seeds.\nWhite registration noise "
+                  f"{', '.join(f'{n:g}' for n in noise)} m on each\ndepth frame at drift > 0; drift 0 = ground "
+                  "truth (`paper`).", fontsize=9, va="center")
     fig.suptitle("Exploration under registration drift: mapped as posed vs scan-to-map registration")
     return fig
 
