@@ -51,7 +51,7 @@ def add_mission_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--renav-cost", default="combined", choices=RENAV_COSTS,
                     help="costmap for re-navigation: combined (paper) or geometric (ablation)")
     ap.add_argument("--pose-noise", type=number(float, 0.0, True, "m, pose noise std"), default=0.0,
-                    help="white noise std [m] on the pose used for map registration")
+                    help="white noise std [m] on each depth frame's registration pose")
     ap.add_argument("--pose-drift", type=number(float, 0.0, True, "m per m travelled"), default=0.0,
                     help="registration drift [m per m travelled]")
     ap.add_argument("--pose-registration", action=argparse.BooleanOptionalAction, default=False,

@@ -33,7 +33,7 @@ class MissionConfig:
     v_max: float = 0.6              # m/s cap of the navigation commands (issue #5/#6 protocol)
     time_budget_s: float = 1200.0   # paper III-C
     renav_cost: str = "combined"    # re-navigation costmap: "combined" (paper) | "geometric" (no proprioception)
-    pose_noise_std: float = 0.0     # m, white noise on the registration pose (ablation)
+    pose_noise_std: float = 0.0     # m, white noise on each depth frame's registration pose (ablation)
     pose_drift_per_m: float = 0.0   # m of registration drift per m travelled (ablation)
     # scan-to-map registration of each depth frame (MappingConfig.registration, beyond the paper): the remedy for
     # pose noise and drift that the ablation measures; on here sets explore.mapping.registration.enabled
