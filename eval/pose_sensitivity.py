@@ -11,7 +11,6 @@ with the ground-truth `paper` episodes as the zero-drift point of both lines).
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
 import numpy as np
@@ -26,10 +25,11 @@ VARIANTS = {"posenoise": "mapped as posed", "posenoise_registered": "scan-to-map
 
 
 def _value(row: dict, key: str) -> float:
-    v = row.get(key)
-    if key == "pose_error_mean_m" and v is None and row["variant"] == "paper":
+    from eval.report import _num
+
+    if key == "pose_error_mean_m" and row.get(key) is None and row["variant"] == "paper":
         return 0.0  # ground truth: every frame mapped at the true pose (summaries before session 25 lack the key)
-    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else math.nan
+    return _num(row, key)
 
 
 def group_rows(rows, roi: str) -> dict:

@@ -94,8 +94,7 @@ def register_to_elevation(points_world, heights, counts, origin, resolution: flo
         gx, gy, var = gx[valid], gy[valid], s2[valid]
         r = p[valid, 2] + t[2] - surface[valid]
         scale = np.sqrt(var)
-        w = huber_weights(r / scale, config.huber_k) / var
-        w[np.abs(r) > config.reject_m] = 0.0
+        w = huber_weights(r / scale, config.huber_k, config.reject_m / scale) / var
         n_kept = int(np.count_nonzero(w))
         if n_kept < config.min_points:  # most points far off the map: no match to speak of
             return RegistrationResult(np.zeros(3), False, n, texture, std, False, f"{n} points, {n_kept} within "
