@@ -38,9 +38,14 @@ def add_protocol_arguments(ap: argparse.ArgumentParser) -> None:
                     help="stand the scout up at a reached waypoint when re-navigation finds it enclosed (no later "
                          "goal reachable); on by default (MissionConfig.renav_rescue); --no-renav-rescue "
                          "reproduces reports made before session 23")
-    ap.add_argument("--renav-rescue-fallback", action=argparse.BooleanOptionalAction, default=False,
+    ap.add_argument("--renav-rescue-fallback", action=argparse.BooleanOptionalAction, default=True,
                     help="when no reached waypoint is standable, let that rescue take the cheapest one below "
-                         "C_nav 252 (MissionConfig.renav_rescue_fallback; off by default, for maps under pose drift)")
+                         "C_nav 252 (MissionConfig.renav_rescue_fallback); on by default since session 26, "
+                         "--no-renav-rescue-fallback reproduces earlier reports")
+    ap.add_argument("--stuck-rescue-goals", type=int, default=3, metavar="N",
+                    help="stand the scout up (a counted rescue) when N drives in a row gave up after their "
+                         "recoveries within 1 m of one spot (MissionConfig.stuck_rescue_goals); 0 = off, as in "
+                         "reports made before session 26")
 
 
 def add_mission_arguments(ap: argparse.ArgumentParser) -> None:
@@ -98,7 +103,8 @@ def mission_kwargs(args: argparse.Namespace) -> dict:
               time_budget_s=args.budget, renav_cost=args.renav_cost, pose_noise_std=args.pose_noise,
               pose_drift_per_m=args.pose_drift, renavigate=not args.no_renav, renav_wz_max=args.renav_wz_max,
               stability_reference=args.stability_ref, renav_rescue=args.renav_rescue,
-              renav_rescue_fallback=args.renav_rescue_fallback, pose_registration=args.pose_registration)
+              renav_rescue_fallback=args.renav_rescue_fallback, pose_registration=args.pose_registration,
+              stuck_rescue_goals=args.stuck_rescue_goals)
     if args.regolith:  # only when asked: the paper protocol has no regolith
         from scout_env.terrain.regolith import RegolithConfig  # numpy: this module loads no simulator at import
 

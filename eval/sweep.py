@@ -43,8 +43,9 @@ class SweepConfig:
 VARIANTS = ("paper", "geometric", "earth", "posenoise", "posenoise_registered", "regolith", "regolith_geometric")
 # MissionConfig fields whose default changed after code without them wrote summaries: an episode whose stored
 # config lacks one ran as this value, not as today's default (the re-navigation rescue did not exist before
-# session 22 and was off until session 23; its fallback came in session 24, off)
-ABSENT_FIELD_MEANT = {"renav_rescue": False, "renav_rescue_fallback": False}
+# session 22 and was off until session 23; its fallback came in session 24, off until session 26; the rescue of a
+# scout stuck in place came in session 26)
+ABSENT_FIELD_MEANT = {"renav_rescue": False, "renav_rescue_fallback": False, "stuck_rescue_goals": 0}
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
               "NUMBA_NUM_THREADS": "1",
               "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"}
@@ -315,7 +316,7 @@ def protocol_base(args) -> dict:
     return dict(gravity=args.gravity, policy_path=args.policy, v_max=args.v_max, time_budget_s=args.budget,
                 renav_cost="combined", pose_noise_std=0.0, pose_drift_per_m=0.0, pose_registration=False, renavigate=True,
                 renav_wz_max=args.renav_wz_max, stability_reference=args.stability_ref, renav_rescue=args.renav_rescue,
-                renav_rescue_fallback=args.renav_rescue_fallback)
+                renav_rescue_fallback=args.renav_rescue_fallback, stuck_rescue_goals=args.stuck_rescue_goals)
 
 
 def _only_with_variants(given: dict, wanted: str, variants, noun: str, add: str) -> None:
@@ -405,6 +406,8 @@ def main(argv=None) -> dict:
     if base["renav_rescue"]:
         meta["re-navigation rescue"] += (", with the fallback to the cheapest waypoint (--renav-rescue-fallback)"
                                          if base["renav_rescue_fallback"] else ", no fallback")
+    meta["stuck-in-place rescue"] = (f"after {base['stuck_rescue_goals']} drives in a row gave up at one spot "
+                                     f"(--stuck-rescue-goals)" if base["stuck_rescue_goals"] else "off (--stuck-rescue-goals 0)")
     if "explore" in base:
         m = base["explore"].mapping
         meta["proprioceptive fusion"] = (f"eq. 8 weights w_s {m.proprio.w_s:g}, w_g {m.proprio.w_g:g}; T_p0 {m.fusion.t_p0:g}; "

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scout_env.envs.explore import STAGES, ExploreConfig, ScoutExploreEnv, check_roi
+from scout_env.envs.explore import STAGES, ExploreConfig, ScoutExploreEnv, check_roi, stand_up_order
 from scout_env.scene import GRAVITY
 from scout_env.terrain.regolith import RegolithConfig, on_regolith, regolith_patches
 from scout_env.validation import check_bools, check_choice, check_integers, check_numbers
@@ -59,9 +59,22 @@ class MissionConfig:
     renav_rescue: bool = True
     # ... and when no standable reached waypoint will do, the cheapest footprint <= explore.safe_pose_fallback_max_cost
     # from which the goal is reachable (the trap rescue's fallback): under pose drift every waypoint of pose-noise
-    # RoI-A seed 6 read C_nav 212-252, no rescue happened and 11 goals failed "no path" (session 24). Off until
-    # measured on every episode it can change (only pose-noise episodes so far, eval/NOTES.md session 24).
-    renav_rescue_fallback: bool = False
+    # RoI-A seed 6 read C_nav 212-252, no rescue happened and 11 goals failed "no path" (session 24); the
+    # registered 2 %-drift RoI-A seed 11 failed 28 goals "no path" with every waypoint at 115-252 (session 26).
+    # The same rule as exploration's stand-ups (`scout_env.envs.explore.stand_up_order`). On since session 26 (off
+    # before: eval.sweep --no-renav-rescue-fallback reproduces those reports).
+    renav_rescue_fallback: bool = True
+    # Stuck in place (beyond the paper): when this many drives in a row end with the navigator's recoveries spent
+    # (DriveResult.gave_up: "stuck: no motion" or "no progress along the path" after max_recoveries) within
+    # stuck_rescue_radius_m of where the first of them ended, the scout is trapped although the map shows a way
+    # out (a crater floor whose walls read passable and the policy cannot climb: the registered 2 %-drift RoI-A
+    # seed 11 gave up 8 re-navigation goals in a row at one spot, then fell twice there, session 25). It is
+    # stood up as after an enclosure (exploration: recover_from_trap; re-navigation: renav_rescue_pose with
+    # stuck=True), within max_rescues, counted in summary["rescues"] and summary["stuck_rescues"]. 3 goals = 9
+    # recoveries without leaving the spot; 1 m ~ the Go2's length plus a stride (as fall_keepout_radius_m).
+    # 0 = off (reports before session 26 ran without it).
+    stuck_rescue_goals: int = 3
+    stuck_rescue_radius_m: float = 1.0
     # eq. 8's gamma_bar normaliser (margin of the eq. 7 GIA): "fixed" = ProprioConfig.margin_ref; "gait" = the
     # policy's flat-ground margin for the commanded motion (the table beside the policy, `python -m
     # eval.gait_margin`; scout_env.mapping.gait_margin)
@@ -74,8 +87,8 @@ class MissionConfig:
     def __post_init__(self):
         check_roi("MissionConfig", self.roi)
         check_choice(self, "gravity", tuple(GRAVITY))
-        check_integers(self, {"seed": 0, "max_rescues": 0})
-        check_numbers(self, non_negative=("pose_noise_std", "pose_drift_per_m"))
+        check_integers(self, {"seed": 0, "max_rescues": 0, "stuck_rescue_goals": 0})
+        check_numbers(self, non_negative=("pose_noise_std", "pose_drift_per_m"), positive=("stuck_rescue_radius_m",))
         check_bools(self, "renavigate", "renav_rescue", "renav_rescue_fallback", "pose_registration")
         if self.policy_path is not None and not Path(self.policy_path).is_file():
             raise ValueError(f"MissionConfig.policy_path={self.policy_path!r}: no such file")
@@ -310,22 +323,45 @@ def _mission_timelapse(base, config: MissionConfig, video, coverage):
     return TimeLapse(base.model, base.data, video, caption_fn=lines)
 
 
-def _rescue_while_enclosed(env, config, info, rescues: int):
-    """Enclosed (no frontier reachable): stand the scout up at the last safe reached target, counted, until a
-    frontier is reachable or max_rescues is spent. Returns (info, rescues, whether a rescue was tried)."""
+def stuck_in_place(gave_up_ends, goals: int, radius_m: float) -> bool:
+    """True when the last `goals` (>= 1; 0 = never) consecutive drives that gave up (`ScoutExploreEnv.gave_up_ends`,
+    their end points) all ended within `radius_m` of where the first of them ended."""
+    if goals <= 0 or len(gave_up_ends) < goals:
+        return False
+    ends = np.asarray(gave_up_ends[-goals:], dtype=np.float64).reshape(goals, 2)
+    return bool((np.hypot(*(ends - ends[0]).T) <= radius_m).all())
+
+
+@dataclass
+class RescueTally:
+    """Rescues of one stage: all of them, and those because the scout was stuck in place (`stuck_in_place`)."""
+    rescues: int = 0
+    stuck: int = 0
+
+
+def _rescue_while_enclosed(env, config, info, tally: RescueTally) -> tuple[dict, bool]:
+    """Enclosed (no frontier reachable), or stuck in place (`stuck_in_place`) with frontiers left: stand the scout
+    up at the last safe reached target, counted in `tally`, until a frontier is reachable or max_rescues is spent.
+    Returns (info, whether a rescue was tried)."""
     tried = False
-    while env.decision.done and env.decision.reason == "unreachable" and rescues < config.max_rescues:
+    while tally.rescues < config.max_rescues:
+        enclosed = env.decision.done and env.decision.reason == "unreachable"
+        stuck = (not env.decision.done
+                 and stuck_in_place(env.gave_up_ends, config.stuck_rescue_goals, config.stuck_rescue_radius_m))
+        if not (enclosed or stuck):
+            break
         info, tried = env.recover_from_trap(), True
         if not info["rescued"]:
-            break  # no safe pose to stand it up at: the mission ends "unreachable"
-        rescues += 1
-    return info, rescues, tried
+            break  # no safe pose to stand it up at: the mission ends "unreachable" (or goes on, stuck)
+        tally.rescues += 1
+        tally.stuck += int(stuck)
+    return info, tried
 
 
 def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, timelapse) -> MissionResult:
     """Approach, exploration and re-navigation (run_mission's body once the envs exist)."""
     from scout_env.terrain import hillshade
-    info, rescues = _explore(env, config, progress)
+    info, tally = _explore(env, config, progress)
     explore_end_t = env.sim_time
     coverage = env.coverage_pct()
     stop_reason = info["stop_reason"] or ("fall" if env.falls else "")
@@ -336,7 +372,7 @@ def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, tim
     # the same target sequence, from where exploration began, on the accumulated map: the
     # targets the scout actually reached (not those abandoned, or cut short once mapped en route)
     renav = (_renavigate(env, config, np.vstack([env.explore_start_xy, targets[visited]]), progress) if renav_ran
-             else {"time": 0.0, "reached": 0, "falls": 0, "rescues": 0, "status": {}})
+             else {"time": 0.0, "reached": 0, "falls": 0, "rescues": 0, "stuck_rescues": 0, "status": {}})
     sim_s = env.sim_time
     wall = time.perf_counter() - wall0
     gm = env.global_map
@@ -346,7 +382,9 @@ def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, tim
         "roi": config.roi, "seed": config.seed, "gravity": config.gravity, "area_m2": env.roi.area_m2,
         "coverage_pct": coverage, "time_s": explore_end_t - env.explore_t0, "distance_m": float(rec.distance[e]),
         "targets": int(len(targets)), "targets_reached": int(sum(s_ in ("reached", "explored") for s_ in env.target_status)),
-        "cot_explore": rec.cot(e), "cot_renav": rec.cot(s), "rescues": rescues + renav["rescues"],
+        "cot_explore": rec.cot(e), "cot_renav": rec.cot(s), "rescues": tally.rescues + renav["rescues"],
+        # of the rescues, those of a scout stuck in place (MissionConfig.stuck_rescue_goals), both stages
+        "stuck_rescues": tally.stuck + renav["stuck_rescues"],
         # approach, exploration and re-navigation falls (sessions 1-4 left the approach's out: 1 in sweep 6)
         "falls": env.approach_falls + env.falls + renav["falls"], "approach_falls": env.approach_falls,
         "v_max": config.v_max, "v_max_commanded": rec.v_max_seen, "wall_s": wall, "sim_s": sim_s,
@@ -395,9 +433,9 @@ def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, tim
                          trace=rec.trace(), targets=targets, target_times=np.array(env.target_times))
 
 
-def _explore(env, config, progress) -> tuple[dict, int]:
-    """Reset (the approach) and the paper's frontier agent until the episode ends; falls and enclosures are
-    met with their stand-ups. Returns the last info and the number of rescues."""
+def _explore(env, config, progress) -> tuple[dict, RescueTally]:
+    """Reset (the approach) and the paper's frontier agent until the episode ends; falls, enclosures and a
+    scout stuck in place are met with their stand-ups. Returns the last info and the rescues."""
     from scout_env.agents import FrontierAgent
     agent = FrontierAgent()
     bar = None
@@ -408,7 +446,8 @@ def _explore(env, config, progress) -> tuple[dict, int]:
     obs, info = env.reset(seed=config.seed)
     # the episode can end in reset (the approach failed and nothing is reachable, or the goal is met);
     # enclosed at once, the scout gets the same rescues as after a step
-    info, rescues, _ = _rescue_while_enclosed(env, config, info, 0)
+    tally = RescueTally()
+    info, _ = _rescue_while_enclosed(env, config, info, tally)
     while not env.decision.done:
         obs, r, term, trunc, info = env.step(agent(obs, info))
         if bar is not None:
@@ -418,7 +457,7 @@ def _explore(env, config, progress) -> tuple[dict, int]:
         if recovered:  # counted in env.falls
             # a fall is reported and counted; the scout is stood up at its last reached target and goes on
             info = env.recover_from_fall()
-        info, rescues, tried = _rescue_while_enclosed(env, config, info, rescues)
+        info, tried = _rescue_while_enclosed(env, config, info, tally)
         recovered = recovered or tried
         if recovered:
             term = env.decision.done and env.decision.reason != "time_budget"
@@ -427,7 +466,7 @@ def _explore(env, config, progress) -> tuple[dict, int]:
             break
     if bar is not None:
         bar.close()
-    return info, rescues
+    return info, tally
 
 
 def reachable_goals(cost_nav, observed, start_xy, goals_xy, origin, resolution, nav) -> np.ndarray:
@@ -448,43 +487,45 @@ def reachable_goals(cost_nav, observed, start_xy, goals_xy, origin, resolution, 
     return out
 
 
-def renav_rescue_pose(env, route, reached, k: int, cost_source: str, skip=(), fallback_max_cost: int | None = None):
-    """Where re-navigation stands the scout up when it is enclosed at goal k: (waypoint index, (x, y, yaw)) of the
-    most recent reached waypoint (else the route's start) not in `skip` (those already tried for goal k), outside
-    a fall keep-out, standable, and from which goal k is reachable; when no standable one will do and
-    `fallback_max_cost` is given, the one with the cheapest footprint (`footprint_cost` <= it) that meets the rest;
-    None when the scout is not enclosed (goal k or a later one is reachable from where it stands) or no waypoint
-    will do."""
+def renav_rescue_pose(env, route, reached, k: int, cost_source: str, skip=(), fallback_max_cost: int | None = None,
+                      stuck: bool = False):
+    """Where re-navigation stands the scout up when it is enclosed at goal k (or, `stuck`, has given up goal
+    after goal in one place): (waypoint index, (x, y, yaw)) of the most recent reached waypoint (else the route's
+    start) not in `skip` (those already tried for goal k), outside a fall keep-out, from which goal k is
+    reachable, in `stand_up_order` (standable first, then with `fallback_max_cost` given the cheapest
+    footprints <= it). None when the scout is not enclosed (goal k or a later one is reachable from where it
+    stands; not asked when `stuck`) or no waypoint will do. When `stuck`, waypoints within
+    explore.trap_rescue_min_distance_m of the scout are left out: they lie in the trap."""
     gm, nav = env.global_map, env.navigator.config
     here = np.asarray(env.pose()[:2], dtype=np.float64)
-    if reachable_goals(env.costmap(cost_source), gm.observed, here, route[k:], gm.origin, gm.resolution, nav).any():
+    if not stuck and reachable_goals(env.costmap(cost_source), gm.observed, here, route[k:], gm.origin,
+                                     gm.resolution, nav).any():
         return None
     cost = env.costmap(cost_source, open_underfoot=False)  # the map the scout will plan on once stood up there
+    away = env.config.trap_rescue_min_distance_m if stuck else gm.resolution
     order = [*reversed(reached), 0]
-    candidates = [i for i in order if i not in skip and np.hypot(*(np.asarray(route[i], float) - here)) >= gm.resolution
+    candidates = [i for i in order if i not in skip and np.hypot(*(np.asarray(route[i], float) - here)) >= away
                   and not env.in_fall_keepout(route[i])]
-    tiers = [[i for i in candidates if env.standable(route[i], cost)]]
-    if fallback_max_cost is not None:
-        fp = {i: env.footprint_cost(route[i], cost) for i in candidates}
-        tiers.append(sorted((i for i in candidates if fp[i] <= fallback_max_cost and i not in tiers[0]),
-                            key=lambda i: fp[i]))  # stable: most recent first among equals
-    for tier in tiers:
-        for i in tier:
-            xy = np.asarray(route[i], dtype=np.float64)
-            if reachable_goals(cost, gm.observed, xy, route[k], gm.origin, gm.resolution, nav)[0]:
-                return i, (float(xy[0]), float(xy[1]), float(env.pose()[2]))
+    standable = [env.standable(route[i], cost) for i in candidates]
+    fp = None if fallback_max_cost is None else [env.footprint_cost(route[i], cost) for i in candidates]
+    for n in stand_up_order(standable, fp, fallback_max_cost):
+        i = candidates[n]
+        xy = np.asarray(route[i], dtype=np.float64)
+        if reachable_goals(cost, gm.observed, xy, route[k], gm.origin, gm.resolution, nav)[0]:
+            return i, (float(xy[0]), float(xy[1]), float(env.pose()[2]))
     return None
 
 
 def _renavigate(env, config, route, progress) -> dict:
     """Drive `route` ((K, 2) goals) on config.renav_cost's costmap: the re-navigation stage (paper III-C).
     Returns its time, the goals reached, falls, rescues (config.renav_rescue) and a count per drive status."""
-    t0, falls, rescues, status = env.sim_time, 0, 0, {}
+    t0, falls, rescues, stuck_rescues, status = env.sim_time, 0, 0, 0, {}
     w = config.renav_wz_max
     renav_nav = {} if w is None else {"wz_max": w, "rotate_to_heading_wz": min(w, env.navigator.config.rotate_to_heading_wz),
                                       "recovery_rotate_wz": min(w, env.navigator.config.recovery_rotate_wz)}
     behind: list[int] = []  # goals reached where a stand-up may go (not those inside an enclosure left by a rescue)
     tried: dict[int, set] = {}  # goal -> waypoints a rescue already stood the scout up at for it (not twice)
+    fallback = env.config.safe_pose_fallback_max_cost if config.renav_rescue_fallback else None
     k = 0
     while k < len(route):
         goal = route[k]
@@ -492,20 +533,23 @@ def _renavigate(env, config, route, progress) -> dict:
         res = env.drive(goal, "renav", cost_source=config.renav_cost, time_limit_s=env.config.step_time_limit_s,
                         goal_tolerance=env.config.target_tolerance_m, pass_through=k < len(route) - 1,
                         nav_overrides=renav_nav)
-        if (config.renav_rescue and res.status == "failed" and "no path" in res.reason
-                and rescues < config.max_rescues):
-            fallback = env.config.safe_pose_fallback_max_cost if config.renav_rescue_fallback else None
-            found = renav_rescue_pose(env, route, behind, k, config.renav_cost, tried.get(k, set()), fallback)
-            if found is not None:  # enclosed: stand up where goal k is reachable and retry it
+        enclosed = res.status == "failed" and "no path" in res.reason
+        stuck = stuck_in_place(env.gave_up_ends, config.stuck_rescue_goals, config.stuck_rescue_radius_m)
+        if config.renav_rescue and (enclosed or stuck) and rescues < config.max_rescues:
+            found = renav_rescue_pose(env, route, behind, k, config.renav_cost, tried.get(k, set()), fallback,
+                                      stuck=stuck)
+            if found is not None:  # stand up where goal k is reachable and retry it
                 i, pose = found
                 tried.setdefault(k, set()).add(i)
                 if progress:
-                    print(f"  renav goal {np.round(goal, 2).tolist()}: enclosed ({res.reason}); stood up at "
+                    why = f"stuck in place ({len(env.gave_up_ends)} goals given up)" if stuck else "enclosed"
+                    print(f"  renav goal {np.round(goal, 2).tolist()}: {why} ({res.reason}); stood up at "
                           f"waypoint {i} {np.round(pose[:2], 2).tolist()}")
                 env.respawn(pose)
                 # waypoints reached after i lie in the enclosure: a later fall must not stand the scout up there
                 behind = [j for j in behind if j <= i]
                 rescues += 1
+                stuck_rescues += int(stuck)
                 continue
         if res.status == "reached":
             behind.append(k)
@@ -519,4 +563,5 @@ def _renavigate(env, config, route, progress) -> dict:
                                            lambda xy: env.standable(xy, cost)))
         k += 1
     return {"time": env.sim_time - t0, "reached": status.get("reached", 0), "falls": falls, "rescues": rescues,
+            "stuck_rescues": stuck_rescues,
             "status": status}

@@ -776,10 +776,11 @@ def test_renavigate_retries_an_enclosed_goal_after_a_rescue_within_max_rescues()
 
         env = NS(sim_time=0.0, drive=drive, respawn=respawn, in_fall_keepout=lambda xy: False,
                  pose=lambda: np.array([*state["xy"], 0.0]), standable=lambda xy, c=None: True,
+                 footprint_cost=lambda xy, c=None: 0, gave_up_ends=[],
                  costmap=lambda src, open_underfoot=True: cost,
                  global_map=NS(observed=observed, origin=(0.0, 0.0), resolution=0.1),
                  navigator=NS(config=NavigationConfig()),
-                 config=NS(step_time_limit_s=60.0, target_tolerance_m=0.3))
+                 config=NS(step_time_limit_s=60.0, target_tolerance_m=0.3, safe_pose_fallback_max_cost=251))
         return env, state
 
     for rescue, max_rescues, want in ((False, 3, ({"reached": 2, "failed": 2}, 0)),

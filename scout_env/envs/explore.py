@@ -62,6 +62,18 @@ def fall_record(t: float, stage: str, pose, commands, terrain=None, reason: str 
     return rec
 
 
+def stand_up_order(standable, footprint_cost=None, fallback_max_cost: int | None = None, group=None) -> list[int]:
+    """The one rule of every stand-up after a trap: indices of candidate places, best first. The `standable`
+    ones (bools) in the given order, then, with `fallback_max_cost`, the others whose `footprint_cost` is <= it,
+    sorted by (`group(i)`, footprint cost), stable (the map's cost level may have risen, e.g. under pose drift)."""
+    first = [i for i, ok in enumerate(standable) if ok]
+    if fallback_max_cost is None:
+        return first
+    key = (lambda i: (group(i), footprint_cost[i])) if group is not None else (lambda i: footprint_cost[i])
+    return first + sorted((i for i, ok in enumerate(standable) if not ok and footprint_cost[i] <= fallback_max_cost),
+                          key=key)
+
+
 def check_roi(owner: str, roi) -> None:
     """A paper RoI name (A, B, C) or a positive side length in m; ValueError naming `owner`.roi otherwise."""
     if isinstance(roi, str):
@@ -182,6 +194,7 @@ class DriveResult:
     distance_m: float
     energy_J: float
     coverage_gain: float       # percentage points
+    gave_up: bool = False      # "failed" because the navigator spent its recoveries (stuck, or no progress)
 
 
 class ScoutExploreEnv(gym.Env):
@@ -243,6 +256,7 @@ class ScoutExploreEnv(gym.Env):
         self.navigator = Navigator(config.navigation)
         self.recorder = recorder
         self.fall_keepouts, self.hard_going_sites, self._cost_floor = [], [], None  # set per episode by reset()
+        self.gave_up_ends = []
         K = config.exploration.max_candidates
         n = config.crop_cells
         self.action_space = gym.spaces.Discrete(K)
@@ -482,7 +496,10 @@ class ScoutExploreEnv(gym.Env):
         nav = self.navigator.status  # this goal's recoveries (also after a fall, when the goal stays open)
         self.n_recoveries += nav.recoveries
         self.n_recoveries_no_progress += nav.no_progress
-        return DriveResult(status, reason, self.sim_time - t0, dist, energy, self.coverage_pct() - cov0)
+        gave_up = status == "failed" and nav.gave_up
+        # where consecutive drives gave up (the mission's stuck-in-place rescue reads them); any other end breaks it
+        self.gave_up_ends = [*self.gave_up_ends, self.pose()[:2].copy()] if gave_up else []
+        return DriveResult(status, reason, self.sim_time - t0, dist, energy, self.coverage_pct() - cov0, gave_up)
 
     def _clip_command(self, cmd) -> tuple[np.ndarray, bool]:
         """(cmd clipped to the action space as float32, whether clipping changed it by > 1e-6)."""
@@ -515,6 +532,7 @@ class ScoutExploreEnv(gym.Env):
         self._cost_floor = None  # uint8 floor of costmap(): 252 near falls, hard_going_cost where it laboured
         self._recent_commands = collections.deque(maxlen=max(1, int(round(FALL_CONTEXT_S / self.base.config.control_dt))))
         self.targets, self.target_times, self.target_status = [], [], []
+        self.gave_up_ends = []  # (x, y) where each of the latest consecutive drives gave up (DriveResult.gave_up)
         self.falls = 0  # exploration steps that ended in a fall (approach falls: approach_falls)
         for _ in range(1 + self.config.approach_retries):
             self.approach = self._approach()
@@ -635,26 +653,25 @@ class ScoutExploreEnv(gym.Env):
         return self._step_info(None)
 
     def recover_from_trap(self, max_tries: int = 10) -> dict:
-        """The robot is enclosed (decision "unreachable", e.g. in a crater whose walls are lethal):
-        stand it up at the most recent of `safe_poses()` from which a frontier is reachable again,
-        those farther than `trap_rescue_min_distance_m` from the trap first, and decide from there (the
-        mission counts it as one rescue). Of the first `max_tries` poses the `standable` ones are tried; when
-        there is none, up to `max_tries` of all whose `footprint_cost` is <= `safe_pose_fallback_max_cost`,
-        cheapest first (the map's cost level has risen, e.g. under pose drift).
+        """The robot is trapped (decision "unreachable", e.g. in a crater whose walls are lethal, or stuck in
+        one place goal after goal, `scout_env.mission`): stand it up at the most recent of `safe_poses()` from
+        which a frontier is reachable again, those farther than `trap_rescue_min_distance_m` from the trap
+        first, in `stand_up_order` (standable ones, then the cheapest footprints <=
+        `safe_pose_fallback_max_cost`), at most `max_tries` of them,
+        and decide from there (the mission counts it as one rescue).
         Frontier cells within `trap_blacklist_radius_m` of the trap are no targets any more.
         The step info's "rescued" says whether the scout was stood up anywhere: False when no safe
         pose is cheap enough (the scout stays where it is, still trapped)."""
         x, y = (float(v) for v in self.pose()[:2])
         self.explorer.blacklist.append((x, y, self.config.trap_blacklist_radius_m))
         cost = self.costmap()
-        near = lambda p: np.hypot(p[0] - x, p[1] - y) <= self.config.trap_rescue_min_distance_m
+        near = lambda p: bool(np.hypot(p[0] - x, p[1] - y) <= self.config.trap_rescue_min_distance_m)
         poses = sorted(self.safe_poses(cost), key=near)  # far ones first; stable: most recent first in each
         # e.g. a target reached on a crater rim is not standable: the scout would slide back in
-        tries = [p for p in poses[:max_tries] if self.standable(p[:2], cost)]
-        if not tries:
-            c_nav = lambda p: self.footprint_cost(p[:2], cost)
-            tries = sorted((p for p in poses if c_nav(p) <= self.config.safe_pose_fallback_max_cost),
-                           key=lambda p: (near(p), c_nav(p)))
+        fp = [self.footprint_cost(p[:2], cost) for p in poses]
+        order = stand_up_order([c <= self.config.safe_pose_max_cost for c in fp], fp,
+                               self.config.safe_pose_fallback_max_cost, group=lambda i: near(poses[i]))
+        tries = [poses[i] for i in order]
         for pose in tries[:max_tries]:
             self.respawn(pose)
             self._decide()
@@ -671,6 +688,7 @@ class ScoutExploreEnv(gym.Env):
         err = self._info.get("pose_error", np.zeros(3))
         info = self.base.respawn((float(x - err[0]), float(y - err[1]), float(yaw)))
         self.stack.get_wrapper_attr("mapper").proprio.break_continuity()  # not the fall site's contacts and path
+        self.gave_up_ends = []  # a new place: the streak of drives that gave up where it stood is over
         self._recent_commands.clear()  # a later fall's context starts at the respawn
         info["pose_estimate"] = (info["base_pos"] + err, quat_wxyz_to_matrix(info["base_quat"]))
         self._info = {**self._info, **info}

@@ -26,6 +26,7 @@ class NavStatus:
     recoveries: int = 0
     path_length_m: float = 0.0  # of the current plan
     no_progress: int = 0  # of the recoveries, those started by the progress checker (the rest: stuck)
+    gave_up: bool = False  # failed because max_recoveries were spent (not for want of a path or time)
 
 
 def arc_collides(pose, v, wz, horizon_m, cost_nav, observed, origin, resolution, lethal_cost) -> bool:
@@ -119,9 +120,10 @@ class Navigator:
                 self._progress.rebase(t, plan.length_m)
         return plan
 
-    def _finish(self, state, reason):
+    def _finish(self, state, reason, gave_up: bool = False):
         self._status = NavStatus(state, reason, max(self._replans, 0), self._recoveries,
-                                 self._plan_obj.length_m if self._plan_obj is not None else 0.0, self._no_progress)
+                                 self._plan_obj.length_m if self._plan_obj is not None else 0.0, self._no_progress,
+                                 gave_up)
         self._goal = None
         return self._status
 
@@ -202,7 +204,7 @@ class Navigator:
             self._no_progress += int(not stuck)
             if self._recoveries > cfg.max_recoveries:
                 what = "stuck: no motion" if stuck else "no progress along the path"
-                return zero, self._finish("failed", f"{what} after {cfg.max_recoveries} recoveries")
+                return zero, self._finish("failed", f"{what} after {cfg.max_recoveries} recoveries", gave_up=True)
             self._recovery_t0 = float(t)
             self._recovery_backup = self._backup_clear(cost_nav, observed, pose)
             return self._recovery_cmd(t), self._active("recovering")
