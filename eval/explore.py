@@ -42,7 +42,7 @@ def add_protocol_arguments(ap: argparse.ArgumentParser) -> None:
                     help="when no reached waypoint is standable, let that rescue take the cheapest one below "
                          "C_nav 252 (MissionConfig.renav_rescue_fallback); on by default since session 26, "
                          "--no-renav-rescue-fallback reproduces earlier reports")
-    ap.add_argument("--stuck-rescue-goals", type=int, default=3, metavar="N",
+    ap.add_argument("--stuck-rescue-goals", type=number(int, 0, what="drives given up in a row"), default=3, metavar="N",
                     help="stand the scout up (a counted rescue) when N drives in a row gave up after their "
                          "recoveries within 1 m of one spot (MissionConfig.stuck_rescue_goals); 0 = off, as in "
                          "reports made before session 26")
@@ -135,12 +135,14 @@ def summary_lines(summary: dict, wall_s: float) -> list[str]:
            "targets": p.targets} if p else {}
     rows = [("coverage_pct", "coverage [%]"), ("time_s", "time [s]"), ("distance_m", "distance [m]"),
             ("targets", "targets"), ("cot_explore", "CoT explore"), ("cot_renav", "CoT re-navigation"),
-            ("falls", "falls"), ("stop_reason", "stop reason"), ("approach_time_s", "approach [s]"),
+            ("falls", "falls"), ("rescues", "rescues"), ("stuck_rescues", "  of them stuck in place"),
+            ("stop_reason", "stop reason"), ("approach_time_s", "approach [s]"),
             ("renav_time_s", "re-navigation [s]"), ("renav_distance_m", "re-navigation [m]"),
             ("renav_targets_reached", "re-nav targets reached"), ("sim_s", "simulated [s]"),
             ("wall_s", "wall (mission) [s]"), ("realtime_factor", "real-time factor")]
     if summary.get("pose_noise_std") or summary.get("pose_drift_per_m"):  # how far off the map's poses were
-        rows[7:7] = [("pose_error_mean_m", "pose error mean [m]"), ("pose_error_max_m", "pose error max [m]")]
+        at = [k for k, _ in rows].index("stop_reason")
+        rows[at:at] = [("pose_error_mean_m", "pose error mean [m]"), ("pose_error_max_m", "pose error max [m]")]
     out = [f"RoI-{summary.get('roi')} seed {summary.get('seed')} ({summary.get('gravity')})",
            f"{'metric':<22}{'this run':>14}{'paper':>10}"]
     for key, name in rows:

@@ -51,6 +51,7 @@ ISSUE_TARGETS = IssueTargets()
 
 METRICS = ("coverage_pct", "time_s", "distance_m", "targets", "cot_explore", "cot_renav", "falls", "rescues",
            "renav_time_s", "renav_distance_m", "renav_targets", "renav_targets_reached", "renav_rescues",
+           "stuck_rescues",
            "approach_time_s", "wall_s", "sim_s", "realtime_factor",
            "renav_regolith_distance_m", "explore_regolith_distance_m", "renav_trail_share",
            "time_to_paper_coverage_s", "distance_to_paper_coverage_m", "pose_error_mean_m")

@@ -31,18 +31,20 @@ def test_explore_kwargs_and_run(tmp_path, capsys):
     args = explore.build_parser().parse_args(
         ["--roi", "B", "--seed", "4", "--out", str(tmp_path), "--gravity", "earth", "--v-max", "0.5",
          "--renav-cost", "geometric", "--pose-noise", "0.02", "--pose-drift", "0.01", "--no-renav", "--budget", "600",
-         "--stability-ref", "gait", "--no-renav-rescue", "--renav-rescue-fallback", "--pose-registration"])
+         "--stability-ref", "gait", "--no-renav-rescue", "--no-renav-rescue-fallback", "--pose-registration",
+         "--stuck-rescue-goals", "5"])
     kw = explore.mission_kwargs(args)
     assert kw == dict(roi="B", seed=4, gravity="earth", policy_path=None, v_max=0.5, time_budget_s=600.0,
                       renav_cost="geometric", pose_noise_std=0.02, pose_drift_per_m=0.01, renavigate=False,
-                      renav_wz_max=0.6, stability_reference="gait", renav_rescue=False, renav_rescue_fallback=True,
-                      pose_registration=True)
+                      renav_wz_max=0.6, stability_reference="gait", renav_rescue=False, renav_rescue_fallback=False,
+                      pose_registration=True, stuck_rescue_goals=5)
     MissionConfig(**kw)  # the kwargs fit the contract's MissionConfig
     from scout_env.mission import MissionConfig as RealMissionConfig
     assert explore.RENAV_WZ_MAX == RealMissionConfig().renav_wz_max  # the CLI default is the library's
     default = explore.build_parser().parse_args(["--roi", "A", "--seed", "0", "--out", "x"])
     assert explore.mission_kwargs(default)["renav_rescue"] is RealMissionConfig().renav_rescue is True
-    assert explore.mission_kwargs(default)["renav_rescue_fallback"] is RealMissionConfig().renav_rescue_fallback is False
+    assert explore.mission_kwargs(default)["renav_rescue_fallback"] is RealMissionConfig().renav_rescue_fallback is True
+    assert explore.mission_kwargs(default)["stuck_rescue_goals"] == RealMissionConfig().stuck_rescue_goals == 3
     assert explore.mission_kwargs(default)["pose_registration"] is RealMissionConfig().pose_registration is False
     registered = RealMissionConfig(pose_registration=True).explore_config().mapping.registration
     assert registered.enabled and RealMissionConfig().explore_config().mapping.registration.enabled is False
@@ -223,15 +225,25 @@ def test_resume_reads_a_summary_without_renav_rescue_as_rescue_off(tmp_path):
     with pytest.raises(ValueError, match=r"'renav_rescue': \(False, True\)"):
         sweep.finished(sweep.Episode("paper", "A", 0, {"roi": "A", "seed": 0}, old))
     assert sweep.finished(sweep.Episode("paper", "A", 0, {"roi": "A", "seed": 0, "renav_rescue": False}, old))
-    # the fallback (session 24) is off where the stored config lacks it, and a sweep asking for it re-runs
+    # the fallback (session 24) is off where the stored config lacks it, and a sweep asking for it (today's
+    # default) re-runs
     del s["config"]["renav_rescue_fallback"]
     (old / "summary.json").write_text(json.dumps(s))
-    assert sweep.finished(sweep.Episode("paper", "A", 0, {"roi": "A", "seed": 0, "renav_rescue": False}, old))
+    off = {"roi": "A", "seed": 0, "renav_rescue": False, "renav_rescue_fallback": False}
+    assert sweep.finished(sweep.Episode("paper", "A", 0, off, old))
     with pytest.raises(ValueError, match=r"'renav_rescue_fallback': \(False, True\)"):
-        sweep.finished(sweep.Episode("paper", "A", 0, {"roi": "A", "seed": 0, "renav_rescue": False,
-                                                       "renav_rescue_fallback": True}, old))
-    parsed = sweep.build_parser().parse_args(["--out", str(tmp_path), "--renav-rescue-fallback"])
-    assert sweep.protocol_base(parsed)["renav_rescue_fallback"] is True
+        sweep.finished(sweep.Episode("paper", "A", 0, {"roi": "A", "seed": 0, "renav_rescue": False}, old))
+    # so is the stuck-in-place rescue (session 26)
+    del s["config"]["stuck_rescue_goals"]
+    (old / "summary.json").write_text(json.dumps(s))
+    assert sweep.finished(sweep.Episode("paper", "A", 0, {**off, "stuck_rescue_goals": 0}, old))
+    with pytest.raises(ValueError, match=r"'stuck_rescue_goals': \(0, 3\)"):
+        sweep.finished(sweep.Episode("paper", "A", 0, off, old))
+    parsed = sweep.build_parser().parse_args(["--out", str(tmp_path), "--no-renav-rescue-fallback",
+                                              "--stuck-rescue-goals", "0"])
+    base = sweep.protocol_base(parsed)
+    assert base["renav_rescue_fallback"] is False and base["stuck_rescue_goals"] == 0
+    assert sweep.protocol_base(sweep.build_parser().parse_args(["--out", str(tmp_path)]))["stuck_rescue_goals"] == 3
 
 
 def test_resume_refuses_pose_noise_episodes_of_the_old_noise_model(tmp_path):
@@ -263,4 +275,9 @@ def test_explore_summary_lines_show_the_pose_error_only_under_pose_noise():
     assert not any("pose error" in line for line in explore.summary_lines(s, 1.0))
     lines = explore.summary_lines({**s, "pose_drift_per_m": 0.01, "pose_error_mean_m": 0.126}, 1.0)
     i = next(k for k, line in enumerate(lines) if line.startswith("pose error mean [m]"))
-    assert lines[i].split()[-1] == "0.126" and lines[i - 1].startswith("falls") and lines[i + 1].startswith("pose error max")
+    assert lines[i].split()[-1] == "0.126" and lines[i + 1].startswith("pose error max")
+    # after the falls: the rescues, and how many of them were of a scout stuck in place
+    assert lines[i - 3].startswith("falls") and lines[i - 2].split()[-1] == "n/a"  # an old summary: no rescues key
+    lines = explore.summary_lines({**s, "rescues": 2, "stuck_rescues": 1}, 1.0)
+    k = next(k for k, line in enumerate(lines) if line.startswith("rescues"))
+    assert lines[k].split()[-1] == "2" and "stuck in place" in lines[k + 1] and lines[k + 1].split()[-1] == "1"

@@ -818,3 +818,104 @@ def test_a_stand_up_under_pose_drift_lands_the_estimate_on_the_map_pose(terrain)
     p = plain.safe_pose()
     plain.respawn(p)  # ground-truth poses: the base itself goes there
     np.testing.assert_allclose(plain._info["base_pos"][:2], p[:2], atol=1e-9)
+
+
+def test_stand_up_order_standable_first_then_the_cheapest_fallback():
+    from scout_env.envs.explore import stand_up_order
+    ok, fp = [False, True, False, True, False], [200, 50, 120, 90, 252]
+    assert stand_up_order(ok, fp) == [1, 3]                  # no fallback: the standable ones, as given
+    assert stand_up_order(ok, fp, 251) == [1, 3, 2, 0]       # then cheapest first; 252 > 251 is left out
+    assert stand_up_order(ok, fp, 150) == [1, 3, 2]
+    assert stand_up_order(ok, fp, 251, group=lambda i: i == 2) == [1, 3, 0, 2]  # its group first, then cost
+    assert stand_up_order([False] * 3, [100] * 3, 251) == [0, 1, 2]  # ties keep the given (recency) order
+    assert stand_up_order([], [], 251) == []
+
+
+def test_stuck_in_place_counts_the_latest_drives_that_gave_up_at_one_spot():
+    from scout_env.mission import stuck_in_place
+    spot = [np.array([1.0, 2.0]), np.array([1.4, 2.3]), np.array([0.5, 2.0])]
+    assert stuck_in_place(spot, 3, 1.0)
+    assert not stuck_in_place(spot[:2], 3, 1.0)                          # only two so far
+    assert not stuck_in_place(spot, 0, 1.0)                              # 0 = off
+    assert not stuck_in_place(spot + [np.array([3.0, 2.0])], 3, 1.0)     # the last one ended elsewhere
+    assert stuck_in_place([np.array([9.0, 9.0]), *spot], 3, 1.0)         # only the latest 3 count
+    assert not stuck_in_place(spot, 3, 0.45)                             # (0.5, 2) is 0.5 m from the first
+    with pytest.raises(ValueError, match="stuck_rescue_goals=-1"):
+        MissionConfig(stuck_rescue_goals=-1)
+    with pytest.raises(ValueError, match="stuck_rescue_radius_m=0"):
+        MissionConfig(stuck_rescue_radius_m=0.0)
+
+
+def _pit_env(route_pit_xy, radius=1.5):
+    """A fake env for _renavigate on a free map: a drive from inside the pit around `route_pit_xy` gives up where
+    it stands (the navigator spent its recoveries: DriveResult.gave_up), any other drive reaches its goal."""
+    from types import SimpleNamespace as NS
+
+    from scout_env.navigation import NavigationConfig
+    cost, observed = np.zeros((60, 60), np.uint8), np.ones((60, 60), bool)
+    in_pit = lambda xy: np.hypot(*(np.asarray(xy, float) - route_pit_xy)) < radius
+    state = {"xy": np.array([0.55, 0.55]), "respawns": []}
+
+    def drive(goal, stage, **kw):
+        if in_pit(state["xy"]) and not in_pit(goal):
+            env.gave_up_ends = [*env.gave_up_ends, state["xy"].copy()]
+            return NS(status="failed", reason="stuck: no motion after 3 recoveries", gave_up=True)
+        env.gave_up_ends = []
+        state["xy"] = np.asarray(goal, dtype=float)
+        return NS(status="reached", reason="", gave_up=False)
+
+    def respawn(pose):
+        state["respawns"].append(pose)
+        state["xy"] = np.asarray(pose[:2], dtype=float)
+        env.gave_up_ends = []
+
+    env = NS(sim_time=0.0, drive=drive, respawn=respawn, in_fall_keepout=lambda xy: False,
+             pose=lambda: np.array([*state["xy"], 0.0]), standable=lambda xy, c=None: True,
+             footprint_cost=lambda xy, c=None: 0, gave_up_ends=[], costmap=lambda src, open_underfoot=True: cost,
+             global_map=NS(observed=observed, origin=(0.0, 0.0), resolution=0.1),
+             navigator=NS(config=NavigationConfig()),
+             config=NS(step_time_limit_s=60.0, target_tolerance_m=0.3, safe_pose_fallback_max_cost=251,
+                       trap_rescue_min_distance_m=1.5))
+    return env, state
+
+
+def test_renavigate_stands_up_a_scout_stuck_in_place_goal_after_goal():
+    from scout_env.mission import _renavigate
+    pit = np.array([3.35, 3.05])
+    # start, a waypoint in the pit (reached: the way in is downhill), then four goals out of it
+    route = np.array([[0.55, 0.55], pit, [5.45, 5.45], [5.45, 0.55], [0.55, 5.45], [2.0, 5.45]])
+    for goals, rescue, want in ((3, True, ({"reached": 4, "failed": 2}, 1)),
+                                (0, True, ({"reached": 2, "failed": 4}, 0)),
+                                (3, False, ({"reached": 2, "failed": 4}, 0)),   # renav_rescue off: none either
+                                (5, True, ({"reached": 2, "failed": 4}, 0))):   # only 4 goals give up
+        env, state = _pit_env(pit)
+        cfg = MissionConfig(stuck_rescue_goals=goals, renav_rescue=rescue)
+        out = _renavigate(env, cfg, route, progress=False)
+        assert (out["status"], out["stuck_rescues"]) == want, (goals, rescue)
+        assert out["rescues"] == out["stuck_rescues"]
+        if out["stuck_rescues"]:  # the pit's own waypoint is within trap_rescue_min_distance_m: the start it is
+            assert state["respawns"] == [(0.55, 0.55, 0.0)]
+
+
+def test_rescue_while_enclosed_also_rescues_a_scout_stuck_in_place():
+    from types import SimpleNamespace as NS
+
+    from scout_env.mission import RescueTally, _rescue_while_enclosed
+    spot = [np.array([1.0, 1.0])] * 3
+    for done, reason, ends, max_rescues, want in ((False, "", spot, 3, (1, 1)),
+                                                  (False, "", spot[:2], 3, (0, 0)),
+                                                  (True, "no_frontier", spot, 3, (0, 0)),  # over: nothing to rescue
+                                                  (True, "unreachable", [], 3, (1, 0)),   # enclosed, not stuck
+                                                  (False, "", spot, 0, (0, 0))):
+        calls = []
+        env = NS(decision=NS(done=done, reason=reason), gave_up_ends=list(ends))
+
+        def recover(env=env):
+            calls.append(1)
+            env.gave_up_ends, env.decision = [], NS(done=False, reason="")  # stood up where a frontier is reachable
+            return {"rescued": True}
+
+        env.recover_from_trap = recover
+        tally = RescueTally()
+        _, tried = _rescue_while_enclosed(env, MissionConfig(max_rescues=max_rescues), {}, tally)
+        assert (tally.rescues, tally.stuck) == want and tried == bool(calls) == (want[0] > 0), (done, reason, ends)

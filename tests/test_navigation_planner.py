@@ -147,7 +147,7 @@ def test_stuck_robot_recovers_then_fails():
         if st.state != "active":
             break
         t += dt
-    assert st.state == "failed" and "stuck" in st.reason, st
+    assert st.state == "failed" and "stuck" in st.reason and st.gave_up, st
     assert st.recoveries == CFG.max_recoveries + 1
     assert backups >= CFG.max_recoveries * int(CFG.recovery_backup_s / dt) - 1
     # first stuck detection after one window of commanded motion
@@ -175,6 +175,7 @@ def test_rocking_robot_fails_for_no_progress_not_by_timeout(progress_window_s):
             break
         t += dt
     assert st.state == "failed"
+    assert st.gave_up == (progress_window_s > 0)  # spent recoveries give up; a timeout is not giving up
     if progress_window_s > 0:
         assert "no progress along the path" in st.reason, st
         assert st.recoveries == st.no_progress == cfg.max_recoveries + 1
@@ -233,7 +234,7 @@ def test_navigator_no_path_and_timeout():
     cost[:, 50] = 252
     nav = Navigator(CFG)
     st = nav.set_goal((8.05, 3.05), cost, obs, ORIGIN, R, (1.05, 3.05, 0.0))
-    assert st.state == "failed" and "no path" in st.reason
+    assert st.state == "failed" and "no path" in st.reason and not st.gave_up
     cost[:, 50] = 20
     nav = Navigator(dataclasses.replace(CFG, goal_timeout_base_s=1.0, goal_timeout_factor=0.01))
     nav.set_goal((8.05, 3.05), cost, obs, ORIGIN, R, (1.05, 3.05, 0.0))
