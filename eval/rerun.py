@@ -4,7 +4,8 @@
     python -m eval.rerun --episodes eval/results/regolith_mu01/episodes.csv --out runs/fix21_mu01 -- --regolith-friction 0.1
 
 A stand-up (after a fall, or a rescue from a trap) is where the mission's state is rebuilt by hand, so fixes
-there change only the episodes that had one; the others stay bit-identical and need no re-run. Each episode
+there change only the episodes that had one; the others stay bit-identical and need no re-run. (A rule that adds
+stand-ups where there were none, as session 26's stuck-in-place rescue, can change any episode: re-run the sweep.) Each episode
 is planned as `eval.sweep` plans it (the row's variant, RoI and seed) into OUT/<variant>/<roi>/seed<k>/, with the
 sweep's protocol options after `--` (those of the command that made the report: --regolith-friction,
 --proprio-weights, ...; none = the sweep's defaults; a report made before session 23 also needs

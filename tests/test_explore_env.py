@@ -133,7 +133,10 @@ def explored(terrain, steps: int):
 def test_recovery_after_a_fall_keeps_map_and_clock_and_moves_to_a_reached_target(terrain):
     env, info = explored(terrain, 3)
     t, cov, n_black = info["sim_time"], info["coverage_pct"], len(env.explorer.blacklist)
+    assert env.gave_up_ends == []  # the kinematic double never gets stuck: no drive gave up
+    env.gave_up_ends = [np.zeros(2)] * 2
     info = env.recover_from_fall()
+    assert env.gave_up_ends == []  # a stand-up ends a streak of drives that gave up in one place
     assert info["sim_time"] == pytest.approx(t) and info["coverage_pct"] == pytest.approx(cov)
     assert len(env.explorer.blacklist) == n_black + 1                     # the failed target
     reached = [tg for tg, st in zip(env.targets, env.target_status) if st == "reached"]
