@@ -135,7 +135,7 @@ def summary_lines(summary: dict, wall_s: float) -> list[str]:
            "targets": p.targets} if p else {}
     rows = [("coverage_pct", "coverage [%]"), ("time_s", "time [s]"), ("distance_m", "distance [m]"),
             ("targets", "targets"), ("cot_explore", "CoT explore"), ("cot_renav", "CoT re-navigation"),
-            ("falls", "falls"), ("rescues", "rescues"), ("stuck_rescues", "  of them stuck in place"),
+            ("falls", "falls"), ("rescues", "rescues"), ("stuck_rescues", "  stuck in place"),
             ("stop_reason", "stop reason"), ("approach_time_s", "approach [s]"),
             ("renav_time_s", "re-navigation [s]"), ("renav_distance_m", "re-navigation [m]"),
             ("renav_targets_reached", "re-nav targets reached"), ("sim_s", "simulated [s]"),
