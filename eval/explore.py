@@ -40,12 +40,12 @@ def add_protocol_arguments(ap: argparse.ArgumentParser) -> None:
                          "reproduces reports made before session 23")
     ap.add_argument("--renav-rescue-fallback", action=argparse.BooleanOptionalAction, default=True,
                     help="when no reached waypoint is standable, let that rescue take the cheapest one below "
-                         "C_nav 252 (MissionConfig.renav_rescue_fallback); on by default since session 26, "
-                         "--no-renav-rescue-fallback reproduces earlier reports")
+                         "C_nav 252 (MissionConfig.renav_rescue_fallback); on by default since session 26: "
+                         "earlier reports' protocol is --no-renav-rescue-fallback --stuck-rescue-goals 0")
     ap.add_argument("--stuck-rescue-goals", type=number(int, 0, what="drives given up in a row"), default=3, metavar="N",
                     help="stand the scout up (a counted rescue) when N drives in a row gave up after their "
-                         "recoveries within 1 m of one spot (MissionConfig.stuck_rescue_goals); 0 = off, as in "
-                         "reports made before session 26")
+                         "recoveries within 1 m of one spot (MissionConfig.stuck_rescue_goals; in re-navigation "
+                         "only with --renav-rescue); 0 = off, as in reports made before session 26")
 
 
 def add_mission_arguments(ap: argparse.ArgumentParser) -> None:

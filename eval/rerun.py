@@ -9,7 +9,9 @@ stand-ups where there were none, as session 26's stuck-in-place rescue, can chan
 is planned as `eval.sweep` plans it (the row's variant, RoI and seed) into OUT/<variant>/<roi>/seed<k>/, with the
 sweep's protocol options after `--` (those of the command that made the report: --regolith-friction,
 --proprio-weights, ...; none = the sweep's defaults; a report made before session 23 also needs
---no-renav-rescue); then lay OUT over the sweep folders and run `eval.report`
+--no-renav-rescue, one made before session 26 --no-renav-rescue-fallback --stuck-rescue-goals 0: without them
+the re-run episodes follow another protocol than those they are laid over); then lay OUT over the sweep folders
+and run `eval.report`
 (README, Results).
 """
 from __future__ import annotations
@@ -27,7 +29,8 @@ _NOT_PROTOCOL = ("out", "rois", "seeds", "seed_start", "variants", "workers", "l
 def sweep_protocol(options=()) -> tuple:
     """(MissionConfig kwargs, SweepConfig, earth policy) of eval.sweep given `options` (its protocol flags, e.g.
     ["--regolith-friction", "0.1"]; none: eval.sweep's defaults, which since session 23 include the
-    re-navigation rescue: add "--no-renav-rescue" for a report made before), read from the sweep's own parser
+    re-navigation rescue: add "--no-renav-rescue" for a report made before; since session 26 its fallback and the
+    stuck-in-place rescue: "--no-renav-rescue-fallback", "--stuck-rescue-goals", "0"), read from the sweep's own parser
     (no copy to drift; an unknown flag exits with its usage message). ValueError for a setting that is not a
     protocol option (compared by value against the parser's defaults, whatever the spelling) or does not hold."""
     from eval import sweep

@@ -406,8 +406,10 @@ def main(argv=None) -> dict:
     if base["renav_rescue"]:
         meta["re-navigation rescue"] += (", with the fallback to the cheapest waypoint (--renav-rescue-fallback)"
                                          if base["renav_rescue_fallback"] else ", no fallback")
-    meta["stuck-in-place rescue"] = (f"after {base['stuck_rescue_goals']} drives in a row gave up at one spot "
-                                     f"(--stuck-rescue-goals)" if base["stuck_rescue_goals"] else "off (--stuck-rescue-goals 0)")
+    meta["stuck-in-place rescue"] = ((f"after {base['stuck_rescue_goals']} drives in a row gave up at one spot "
+                                      f"(--stuck-rescue-goals)"
+                                      + ("" if base["renav_rescue"] else "; exploration only (--no-renav-rescue)"))
+                                     if base["stuck_rescue_goals"] else "off (--stuck-rescue-goals 0)")
     if "explore" in base:
         m = base["explore"].mapping
         meta["proprioceptive fusion"] = (f"eq. 8 weights w_s {m.proprio.w_s:g}, w_g {m.proprio.w_g:g}; T_p0 {m.fusion.t_p0:g}; "

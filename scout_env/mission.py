@@ -62,15 +62,19 @@ class MissionConfig:
     # RoI-A seed 6 read C_nav 212-252, no rescue happened and 11 goals failed "no path" (session 24); the
     # registered 2 %-drift RoI-A seed 11 failed 28 goals "no path" with every waypoint at 115-252 (session 26).
     # The same rule as exploration's stand-ups (`scout_env.envs.explore.stand_up_order`). On since session 26 (off
-    # before: eval.sweep --no-renav-rescue-fallback reproduces those reports).
+    # before: with --no-renav-rescue-fallback --stuck-rescue-goals 0 eval.sweep runs those reports' protocol; the
+    # trap rescue's order changed with stand_up_order too, but its first choice only where none of the 10 most
+    # recent targets was standable: none of 161 episodes re-run in session 26 changed by it).
     renav_rescue_fallback: bool = True
     # Stuck in place (beyond the paper): when this many drives in a row end with the navigator's recoveries spent
     # (DriveResult.gave_up: "stuck: no motion" or "no progress along the path" after max_recoveries) within
     # stuck_rescue_radius_m of where the first of them ended, the scout is trapped although the map shows a way
     # out (a crater floor whose walls read passable and the policy cannot climb: the registered 2 %-drift RoI-A
     # seed 11 gave up 8 re-navigation goals in a row at one spot, then fell twice there, session 25). It is
-    # stood up as after an enclosure (exploration: recover_from_trap; re-navigation: renav_rescue_pose with
-    # stuck=True), within max_rescues, counted in summary["rescues"] and summary["stuck_rescues"]. 3 goals = 9
+    # stood up as after an enclosure (exploration: recover_from_trap(stuck=True); re-navigation, where
+    # renav_rescue is on: renav_rescue_pose with stuck=True; both leave out places within
+    # trap_rescue_min_distance_m), within max_rescues, counted in summary["rescues"] and
+    # summary["stuck_rescues"]. The streak spans stages (the scout is not moved between them). 3 goals = 9
     # recoveries without leaving the spot; 1 m ~ the Go2's length plus a stride (as fall_keepout_radius_m).
     # 0 = off (reports before session 26 ran without it).
     stuck_rescue_goals: int = 3
@@ -350,7 +354,7 @@ def _rescue_while_enclosed(env, config, info, tally: RescueTally) -> tuple[dict,
                  and stuck_in_place(env.gave_up_ends, config.stuck_rescue_goals, config.stuck_rescue_radius_m))
         if not (enclosed or stuck):
             break
-        info, tried = env.recover_from_trap(), True
+        info, tried = env.recover_from_trap(stuck=stuck), True
         if not info["rescued"]:
             break  # no safe pose to stand it up at: the mission ends "unreachable" (or goes on, stuck)
         tally.rescues += 1
@@ -542,7 +546,7 @@ def _renavigate(env, config, route, progress) -> dict:
                 i, pose = found
                 tried.setdefault(k, set()).add(i)
                 if progress:
-                    why = f"stuck in place ({len(env.gave_up_ends)} goals given up)" if stuck else "enclosed"
+                    why = f"stuck in place ({len(env.gave_up_ends)} drives in a row gave up here)" if stuck else "enclosed"
                     print(f"  renav goal {np.round(goal, 2).tolist()}: {why} ({res.reason}); stood up at "
                           f"waypoint {i} {np.round(pose[:2], 2).tolist()}")
                 env.respawn(pose)

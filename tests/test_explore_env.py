@@ -832,6 +832,48 @@ def test_stand_up_order_standable_first_then_the_cheapest_fallback():
     assert stand_up_order(ok, fp, 251, group=lambda i: i == 2) == [1, 3, 0, 2]  # its group first, then cost
     assert stand_up_order([False] * 3, [100] * 3, 251) == [0, 1, 2]  # ties keep the given (recency) order
     assert stand_up_order([], [], 251) == []
+    with pytest.raises(ValueError, match="footprint_cost"):
+        stand_up_order(ok, None, 251)
+
+
+class _ScriptedNavigator:
+    """A test double of the Navigator whose goals end at once with the given statuses (the drive loop is skipped)."""
+
+    def __init__(self, config, outcomes):
+        self.config, self._outcomes, self.status = config, iter(outcomes), None
+
+    def set_goal(self, *args, **kwargs):
+        self.status = next(self._outcomes)
+        return self.status
+
+
+def test_drive_records_where_consecutive_drives_gave_up_and_any_other_end_breaks_the_streak(terrain):
+    from scout_env.navigation.navigator import NavStatus
+    env, _ = explored(terrain, 1)
+    here = env.pose()[:2].copy()
+    gave_up = NavStatus("failed", "stuck: no motion after 3 recoveries", recoveries=3, gave_up=True)
+    no_path = NavStatus("failed", "no path to goal")
+    env.navigator = _ScriptedNavigator(env.navigator.config, [gave_up, gave_up, no_path, gave_up])
+    goal = here + 2.0
+    results = [env.drive(goal, "explore") for _ in range(2)]
+    assert [r.gave_up for r in results] == [True, True]
+    np.testing.assert_allclose(env.gave_up_ends, [here, here])
+    assert not env.drive(goal, "explore").gave_up and env.gave_up_ends == []  # failing for want of a path is not it
+    assert env.drive(goal, "explore").gave_up and len(env.gave_up_ends) == 1
+
+
+def test_stuck_trap_rescue_leaves_out_places_near_where_the_scout_was_stuck(terrain):
+    env, _ = explored(terrain, 3)
+    place = env.safe_pose()
+    near = (place[0] + 0.5, place[1], place[2])  # stuck 0.5 m from the only place to stand up (< 1.5 m)
+    env.safe_poses = lambda cost=None: [place]
+    env.respawn(near)
+    info = env.recover_from_trap(stuck=True)
+    assert not info["rescued"]
+    np.testing.assert_allclose(env.pose()[:2], near[:2], atol=1e-9)  # left where it was
+    env.respawn(near)
+    assert env.recover_from_trap()["rescued"]  # enclosed, not stuck: the near place is the last resort, still tried
+    np.testing.assert_allclose(env.pose()[:2], place[:2], atol=1e-9)
 
 
 def test_stuck_in_place_counts_the_latest_drives_that_gave_up_at_one_spot():
@@ -913,8 +955,8 @@ def test_rescue_while_enclosed_also_rescues_a_scout_stuck_in_place():
         calls = []
         env = NS(decision=NS(done=done, reason=reason), gave_up_ends=list(ends))
 
-        def recover(env=env):
-            calls.append(1)
+        def recover(env=env, stuck=False):
+            calls.append(stuck)
             env.gave_up_ends, env.decision = [], NS(done=False, reason="")  # stood up where a frontier is reachable
             return {"rescued": True}
 
@@ -922,3 +964,4 @@ def test_rescue_while_enclosed_also_rescues_a_scout_stuck_in_place():
         tally = RescueTally()
         _, tried = _rescue_while_enclosed(env, MissionConfig(max_rescues=max_rescues), {}, tally)
         assert (tally.rescues, tally.stuck) == want and tried == bool(calls) == (want[0] > 0), (done, reason, ends)
+        assert calls == [bool(want[1])] * len(calls)  # a stuck scout's stand-up leaves out places near the spot

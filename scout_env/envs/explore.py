@@ -69,6 +69,9 @@ def stand_up_order(standable, footprint_cost=None, fallback_max_cost: int | None
     first = [i for i, ok in enumerate(standable) if ok]
     if fallback_max_cost is None:
         return first
+    if footprint_cost is None or len(footprint_cost) != len(standable):
+        raise ValueError(f"stand_up_order: fallback_max_cost={fallback_max_cost} needs one footprint_cost per "
+                         f"place ({len(standable)}), got {None if footprint_cost is None else len(footprint_cost)}")
     key = (lambda i: (group(i), footprint_cost[i])) if group is not None else (lambda i: footprint_cost[i])
     return first + sorted((i for i, ok in enumerate(standable) if not ok and footprint_cost[i] <= fallback_max_cost),
                           key=key)
@@ -532,7 +535,10 @@ class ScoutExploreEnv(gym.Env):
         self._cost_floor = None  # uint8 floor of costmap(): 252 near falls, hard_going_cost where it laboured
         self._recent_commands = collections.deque(maxlen=max(1, int(round(FALL_CONTEXT_S / self.base.config.control_dt))))
         self.targets, self.target_times, self.target_status = [], [], []
-        self.gave_up_ends = []  # (x, y) where each of the latest consecutive drives gave up (DriveResult.gave_up)
+        # (x, y) where each of the latest consecutive drives gave up (DriveResult.gave_up); the streak runs on from
+        # the approach into exploration and from exploration into re-navigation (the scout is not moved between
+        # stages: three give-ups at one spot are stuck in place whichever stage they fall in)
+        self.gave_up_ends = []
         self.falls = 0  # exploration steps that ended in a fall (approach falls: approach_falls)
         for _ in range(1 + self.config.approach_retries):
             self.approach = self._approach()
@@ -652,13 +658,15 @@ class ScoutExploreEnv(gym.Env):
         self._decide()
         return self._step_info(None)
 
-    def recover_from_trap(self, max_tries: int = 10) -> dict:
+    def recover_from_trap(self, max_tries: int = 10, stuck: bool = False) -> dict:
         """The robot is trapped (decision "unreachable", e.g. in a crater whose walls are lethal, or stuck in
         one place goal after goal, `scout_env.mission`): stand it up at the most recent of `safe_poses()` from
         which a frontier is reachable again, those farther than `trap_rescue_min_distance_m` from the trap
         first, in `stand_up_order` (standable ones, then the cheapest footprints <=
         `safe_pose_fallback_max_cost`), at most `max_tries` of them,
-        and decide from there (the mission counts it as one rescue).
+        and decide from there (the mission counts it as one rescue). `stuck`: the scout is stuck in place, not
+        enclosed, so places within `trap_rescue_min_distance_m` are left out (they lie in the trap it could
+        not walk out of; as the re-navigation rescue, `scout_env.mission.renav_rescue_pose`).
         Frontier cells within `trap_blacklist_radius_m` of the trap are no targets any more.
         The step info's "rescued" says whether the scout was stood up anywhere: False when no safe
         pose is cheap enough (the scout stays where it is, still trapped)."""
@@ -667,6 +675,8 @@ class ScoutExploreEnv(gym.Env):
         cost = self.costmap()
         near = lambda p: bool(np.hypot(p[0] - x, p[1] - y) <= self.config.trap_rescue_min_distance_m)
         poses = sorted(self.safe_poses(cost), key=near)  # far ones first; stable: most recent first in each
+        if stuck:
+            poses = [p for p in poses if not near(p)]
         # e.g. a target reached on a crater rim is not standable: the scout would slide back in
         fp = [self.footprint_cost(p[:2], cost) for p in poses]
         order = stand_up_order([c <= self.config.safe_pose_max_cost for c in fp], fp,
