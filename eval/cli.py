@@ -118,8 +118,8 @@ def policy_gravity_error(path: str, gravity: str, flag: str = "--policy") -> str
     if trained is None:
         try:
             load_policy(path, gravity=gravity)
-        except ValueError as e:
-            return f"{flag} {path}: {e}"
+        except ValueError as e:  # load_policy's message starts with the path already
+            return f"{flag}: {e}" if str(e).startswith(str(path)) else f"{flag} {path}: {e}"
         return None
     if trained != gravity:
         return (f"{flag} {path} was trained for gravity {trained!r}, not {gravity!r}: "

@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import numbers
 import time
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,6 +22,10 @@ from scout_env.terrain.regolith import RegolithConfig, on_regolith, regolith_pat
 from scout_env.validation import check_bools, check_choice, check_integers, check_numbers
 
 RENAV_COSTS = ("combined", "geometric")
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, bool)
 POSE_NOISE_MODEL = "white noise on each depth frame's registration, drift in the state estimate"
 STABILITY_REFERENCES = ("fixed", "gait")
 
@@ -96,6 +102,9 @@ class MissionConfig:
         check_bools(self, "renavigate", "renav_rescue", "renav_rescue_fallback", "pose_registration")
         if self.policy_path is not None and not Path(self.policy_path).is_file():
             raise ValueError(f"MissionConfig.policy_path={self.policy_path!r}: no such file")
+        if self.policy_path is not None and not zipfile.is_zipfile(self.policy_path):  # both kinds of .pt are zips
+            raise ValueError(f"MissionConfig.policy_path={self.policy_path!r}: neither a TorchScript actor nor a "
+                             f"train.locomotion checkpoint (the .pt files)")
         if self.policy_path is not None:
             from scout_env.locomotion.policy import trained_gravity  # zip read only: no torch
             trained = trained_gravity(self.policy_path)
@@ -103,15 +112,17 @@ class MissionConfig:
                 raise ValueError(f"MissionConfig.policy_path={self.policy_path!r} was trained for gravity "
                                  f"{trained!r}, but gravity={self.gravity!r}: pass gravity={trained!r} "
                                  f"or a policy trained for {self.gravity!r}")
+        if not isinstance(self.explore, ExploreConfig):
+            raise ValueError(f"MissionConfig.explore={self.explore!r}: must be an ExploreConfig")
+        check_numbers(self, positive=("v_max", "time_budget_s"))
         self._check_explore_overrides()
         check_choice(self, "renav_cost", RENAV_COSTS)
-        if not 0 < self.v_max <= 0.8:
-            raise ValueError(f"v_max={self.v_max!r}: must be in (0, 0.8] m/s (the policy's vx limit)")
-        if not self.time_budget_s > 0:
-            raise ValueError(f"time_budget_s={self.time_budget_s!r}: must be > 0")
+        if not self.v_max <= 0.8:
+            raise ValueError(f"MissionConfig.v_max={self.v_max!r}: must be in (0, 0.8] m/s (the policy's vx limit)")
         w = self.renav_wz_max
-        if w is not None and not (np.isfinite(w) and 0 < w <= 1.0):
-            raise ValueError(f"renav_wz_max={w!r}: must be None or in (0, 1.0] rad/s (the policy's wz limit)")
+        if w is not None and not (_is_number(w) and np.isfinite(w) and 0 < w <= 1.0):
+            raise ValueError(f"MissionConfig.renav_wz_max={w!r}: must be None or in (0, 1.0] rad/s (the policy's "
+                             f"wz limit)")
         check_choice(self, "stability_reference", STABILITY_REFERENCES)
         if self.regolith is not None and not isinstance(self.regolith, RegolithConfig):
             raise ValueError(f"MissionConfig.regolith={self.regolith!r}: must be None or a RegolithConfig")

@@ -6,6 +6,7 @@ surface agree (up to MuJoCo's triangle vs our bilinear interpolation inside a ce
 """
 from __future__ import annotations
 
+import numbers
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -49,6 +50,8 @@ def resolve_gravity(gravity: str | float) -> float:
         if gravity not in GRAVITY:
             raise ValueError(f"gravity={gravity!r}: expected one of {sorted(GRAVITY)} or a positive number")
         return GRAVITY[gravity]
+    if not isinstance(gravity, numbers.Real) or isinstance(gravity, bool):
+        raise ValueError(f"gravity={gravity!r}: expected one of {sorted(GRAVITY)} or a positive number in m/s^2")
     g = float(gravity)
     if not np.isfinite(g) or g <= 0:
         raise ValueError(f"gravity={gravity!r}: must be a finite positive magnitude in m/s^2")

@@ -167,6 +167,9 @@ def test_command_must_have_shape_three():
             check_command(bad)
     with pytest.raises(ValueError, match=r"vx in \[-0.6, 0.8\]"):  # limits printed without float32 digits
         check_command([2.0, 0.0, 0.0])
+    for bad in ("abc", {"vx": 0.5}, ["0.5", "0", "0"], [0.5, None, 0.0]):  # not silently converted either
+        with pytest.raises(ValueError, match=r"expected three numbers \(vx, vy, wz\)"):
+            check_command(bad)
 
 
 def test_env_reward_yaw_rate_is_the_world_frame_one_as_in_training(terrain):
@@ -193,6 +196,20 @@ def test_locomotion_config_names_the_field_for_non_numbers():
         LocomotionConfig(fall_tilt_deg="60")
     with pytest.raises(ValueError, match="control_dt=0.03"):
         LocomotionConfig(control_dt=0.03)  # 5 Hz depth is not every k-th step of 0.03 s
+
+
+def test_env_arguments_of_the_wrong_type_name_the_argument(terrain):
+    from scout_env.envs.locomotion import LocomotionConfig
+    for kw, msg in ((dict(sensor_noise="no"), "sensor_noise='no': must be True or False"),
+                    (dict(gravity=None), "gravity=None: expected one of"),
+                    (dict(terrain="flat"), "terrain='flat': must be a scout_env.terrain.Terrain"),
+                    (dict(terrain_config={"size": 30}), "terrain_config=.*TerrainConfig"),
+                    (dict(config={"control_dt": 0.02}), "config=.*must be a LocomotionConfig")):
+        kw = {"terrain": terrain, **kw} if "terrain" not in kw and "terrain_config" not in kw else kw
+        with pytest.raises(ValueError, match=msg):
+            ScoutLocomotionEnv(controller="stance", **kw)
+    with pytest.raises(ValueError, match=r"fall_contact_geoms='trunk': must be a tuple of geom names"):
+        LocomotionConfig(fall_contact_geoms="trunk")
 
 
 def test_a_policy_of_the_other_gravity_warns_and_ignored_terrain_arguments_raise(terrain):

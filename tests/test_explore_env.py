@@ -1,6 +1,8 @@
 """ScoutExplore-v0 plumbing on the kinematic TEST DOUBLE (fast); full physics runs in test_explore_physics."""
 import dataclasses
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
@@ -499,6 +501,12 @@ def test_registered_explore_env_is_not_cut_short_of_the_budget():
 @pytest.mark.parametrize("kw, msg", [(dict(roi="D"), "MissionConfig.roi='D'"), (dict(gravity="mars"), "gravity='mars'"),
                                      (dict(pose_noise_std=float("nan")), "pose_noise_std=nan"),
                                      (dict(policy_path="nope.pt"), "no such file"),
+                                     (dict(policy_path=str(Path(__file__).parents[1] / "README.md")), "README.md'.*neither a TorchScript"),
+                                     (dict(v_max="0.5"), "MissionConfig.v_max='0.5'"),
+                                     (dict(v_max=2.0), r"MissionConfig.v_max=2.0: must be in \(0, 0.8\]"),
+                                     (dict(time_budget_s=float("inf")), "MissionConfig.time_budget_s=inf"),
+                                     (dict(renav_wz_max="0.6"), "MissionConfig.renav_wz_max='0.6'"),
+                                     (dict(explore=None), "MissionConfig.explore=None: must be an ExploreConfig"),
                                      (dict(gravity="earth", policy_path=str(__import__(
                                          "scout_env.locomotion.policy", fromlist=["POLICY_DIR"]).POLICY_DIR / "go2_moon.pt")),
                                       "trained for gravity .moon."),
@@ -583,6 +591,16 @@ def test_arguments_a_given_base_env_or_config_would_override_raise(terrain):
     with pytest.raises(ValueError, match="roi='A' and config.roi=6.0 disagree"):
         ScoutExploreEnv(ExploreConfig(roi=6.0), base_env=base, roi="A")
     assert ScoutExploreEnv(ExploreConfig(roi=6.0), base_env=base, roi=6.0).config.roi == 6.0
+    with pytest.raises(ValueError, match="roi='C' and config.roi='A' disagree"):  # an explicit config, default or not
+        ScoutExploreEnv(ExploreConfig(roi="A"), base_env=base, roi="C")
+    with pytest.raises(ValueError, match="config=.*must be an ExploreConfig"):
+        ScoutExploreEnv({"roi": "A"}, base_env=base)
+    # too large for the terrain: the message gives the largest RoI that fits with the start west of it
+    extent = terrain.extent
+    side = float(extent[1] - extent[0])
+    with pytest.raises(ValueError, match=rf"largest roi that fits .* is {side - 2 * 3.0:g} m"):
+        ScoutExploreEnv(ExploreConfig(roi=side, roi_center=(0.5 * (extent[0] + extent[1]), 0.5 * (extent[2] + extent[3]))),
+                        base_env=base)
 
 
 def test_slope_lethal_marks_steep_mapped_cells_lethal_and_leaves_unknown_alone(terrain):

@@ -178,10 +178,14 @@ def test_load_policy_checks_the_trained_gravity_and_the_file_kind():
     for other in ("go2_moon.onnx", "go2_moon.json"):
         with pytest.raises(ValueError, match="neither a TorchScript actor nor a train.locomotion checkpoint"):
             load_policy(POLICY_DIR / other)
+    with pytest.raises(ValueError, match=r"is a folder; give a \.pt file in it \(go2_earth\.pt, go2_moon\.pt"):
+        load_policy(POLICY_DIR)
 
 
 def test_shipped_policy_is_picked_by_gravity_magnitude():
     from scout_env.locomotion.policy import shipped_policy_for
     assert (shipped_policy_for(1.62), shipped_policy_for(9.81), shipped_policy_for(9.8)) == ("moon", "earth", "earth")
+    with pytest.raises(ValueError, match=r"3.7 m/s\^2 matches no shipped policy.*load_policy\(PATH, gravity=None\)"):
+        shipped_policy_for(3.7)
     with pytest.raises(ValueError, match="5.5 m/s\\^2 matches no shipped policy"):
         shipped_policy_for(5.5)

@@ -162,7 +162,7 @@ class ExploreConfig:
                               "safe_pose_max_cost": 0, "safe_pose_fallback_max_cost": 0},
                        {"hard_going_cost": 254, "safe_pose_max_cost": 252, "safe_pose_fallback_max_cost": 252})
         if self.safe_pose_fallback_max_cost < self.safe_pose_max_cost:
-            raise ValueError(f"safe_pose_fallback_max_cost={self.safe_pose_fallback_max_cost} is below "
+            raise ValueError(f"ExploreConfig.safe_pose_fallback_max_cost={self.safe_pose_fallback_max_cost} is below "
                              f"safe_pose_max_cost={self.safe_pose_max_cost}; allowed: >= it (equal = no fallback)")
         # 0 = off for the keep-out and the hard-going memory
         check_numbers(self, positive=("start_offset_m", "step_time_limit_s", "target_tolerance_m", "en_route_check_s",
@@ -216,7 +216,7 @@ class ScoutExploreEnv(gym.Env):
     """
     metadata = {"render_modes": ["rgb_array"], "render_fps": 1}
 
-    def __init__(self, config: ExploreConfig = ExploreConfig(), terrain_seed: int = 0, terrain=None,
+    def __init__(self, config: ExploreConfig | None = None, terrain_seed: int = 0, terrain=None,
                  terrain_config=None, gravity="moon", controller="policy", base_env=None, recorder=None,
                  regolith_patches=(), roi: str | float | None = None, render_mode: str | None = None):
         """`base_env`: a ScoutLocomotion-v0 instance (default: built here) or, in fast tests only,
@@ -229,10 +229,13 @@ class ScoutExploreEnv(gym.Env):
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"render_mode={render_mode!r}: expected None or one of {self.metadata['render_modes']}")
         self.render_mode = render_mode
+        if config is not None and not isinstance(config, ExploreConfig):
+            raise ValueError(f"config={config!r}: must be an ExploreConfig (or None for the defaults)")
         if roi is not None:
-            if config.roi != ExploreConfig.roi and config.roi != roi:
+            if config is not None and config.roi != roi:
                 raise ValueError(f"roi={roi!r} and config.roi={config.roi!r} disagree; give the RoI once")
-            config = dataclasses.replace(config, roi=roi)
+            config = dataclasses.replace(config or ExploreConfig(), roi=roi)
+        config = config or ExploreConfig()
         self.config = config
         if base_env is not None:
             given = {k: v for k, v, default in (("terrain_seed", terrain_seed, 0), ("terrain", terrain, None),
@@ -250,12 +253,20 @@ class ScoutExploreEnv(gym.Env):
         self.stack = mapping_stack(base_env, config.mapping, config.pose_noise)
         terrain = base_env.terrain
         self.roi = RegionOfInterest(tuple(config.roi_center), config.roi_side)
-        self.roi.check_inside(terrain.extent)
         x0, _, y0, _ = self.roi.bounds
         self.start_pose = (x0 - config.start_offset_m, self.roi.center_xy[1], 0.0)
-        if not bool(terrain.contains(np.array([self.start_pose[0]]), np.array([self.start_pose[1]]))[0]):
-            raise ValueError(f"start {self.start_pose[:2]} ({config.start_offset_m} m west of RoI {self.roi.bounds}) "
-                             f"is outside the terrain {terrain.extent}")
+        try:
+            self.roi.check_inside(terrain.extent)
+            if not bool(terrain.contains(np.array([self.start_pose[0]]), np.array([self.start_pose[1]]))[0]):
+                raise ValueError(f"start {self.start_pose[:2]} ({config.start_offset_m} m west of RoI "
+                                 f"{self.roi.bounds}) is outside the terrain {terrain.extent}")
+        except ValueError as e:  # say what would fit: the RoI and the start west of it
+            (ex0, ex1, ey0, ey1), (cx, cy) = terrain.extent, self.roi.center_xy
+            largest = 2 * min(cx - ex0 - config.start_offset_m, ex1 - cx, cy - ey0, ey1 - cy)
+            fits = (f"the largest roi that fits around centre {(cx, cy)} with the start {config.start_offset_m} m "
+                    f"west of it (ExploreConfig.start_offset_m) is {largest:g} m" if largest > 0
+                    else f"centre {(cx, cy)} leaves no room for a RoI and the start west of it")
+            raise ValueError(f"roi={config.roi!r} (side {self.roi.side:g} m): {str(e).split('; ')[0]}; {fits}") from None
         self.navigator = Navigator(config.navigation)
         self.recorder = recorder
         self.fall_keepouts, self.hard_going_sites, self._cost_floor = [], [], None  # set per episode by reset()

@@ -51,6 +51,10 @@ class LocomotionConfig:
     def __post_init__(self):
         check_numbers(self, positive=("control_dt", "spawn_radius", "fall_tilt_deg", "spawn_max_slope_deg"),
                       non_negative=("spawn_clearance",))
+        g = self.fall_contact_geoms
+        if isinstance(g, str) or not all(isinstance(n, str) for n in g):  # "trunk" would be read letter by letter
+            raise ValueError(f"LocomotionConfig.fall_contact_geoms={g!r}: must be a tuple of geom names, "
+                             f"e.g. ('trunk', 'head')")
         for name, hi in (("fall_tilt_deg", 180.0), ("spawn_max_slope_deg", 90.0)):
             v = getattr(self, name)
             if not v <= hi:
@@ -69,7 +73,13 @@ _DEFAULT_BOUNDS = ((COMMAND_LOW - 1e-6).tolist(), (COMMAND_HIGH + 1e-6).tolist()
 
 def check_command(command, low=COMMAND_LOW, high=COMMAND_HIGH) -> np.ndarray:
     """Validate a (vx, vy, wz) command; raise ValueError naming the bad value and the limits."""
-    c = np.asarray(command, dtype=np.float64)
+    if isinstance(command, (str, bytes, dict)) or (isinstance(command, (list, tuple))
+                                                    and any(v is None or isinstance(v, (str, bytes)) for v in command)):
+        raise ValueError(f"command {command!r}: expected three numbers (vx, vy, wz) in m/s, m/s, rad/s")
+    try:
+        c = np.asarray(command, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"command {command!r}: expected three numbers (vx, vy, wz) in m/s, m/s, rad/s") from e
     if c.shape != (3,):
         raise ValueError(f"command {command!r}: expected shape (3,) = (vx, vy, wz), got shape {c.shape}")
     if low is COMMAND_LOW and high is COMMAND_HIGH:  # every control step: one test in Python floats
@@ -165,8 +175,18 @@ class ScoutLocomotionEnv(gym.Env):
         self.render_mode = render_mode
         self._render_config = render_config
         self._chase_camera = None  # made at the first render(): the GL context costs seconds
+        if not isinstance(config, LocomotionConfig):
+            raise ValueError(f"config={config!r}: must be a LocomotionConfig")
+        if not isinstance(sensor_noise, (bool, np.bool_)):  # a string "no" would read as True
+            raise ValueError(f"sensor_noise={sensor_noise!r}: must be True or False")
         self.config = config
         self.gravity = resolve_gravity(gravity)
+        from scout_env.terrain import Terrain
+        if terrain is not None and not isinstance(terrain, Terrain):
+            raise ValueError(f"terrain={terrain!r}: must be a scout_env.terrain.Terrain (generate_terrain(seed)) "
+                             f"or None (then terrain_seed and terrain_config make one)")
+        if terrain_config is not None and not isinstance(terrain_config, TerrainConfig):
+            raise ValueError(f"terrain_config={terrain_config!r}: must be a scout_env.terrain.TerrainConfig or None")
         if terrain is not None and (terrain_seed != 0 or terrain_config is not None):
             raise ValueError(f"terrain= was given, so terrain_seed={terrain_seed!r} / terrain_config would be ignored; "
                              f"pass either a Terrain or the seed and config to generate one")

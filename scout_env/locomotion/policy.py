@@ -234,7 +234,8 @@ def shipped_policy_for(gravity: float, tol: float = 0.05) -> str:
             return name
     raise ValueError(f"gravity {gravity!r} m/s^2 matches no shipped policy ("
                      + ", ".join(f"{k} {v}" for k, v in GRAVITY.items())
-                     + "); pass controller=load_policy(PATH) with a policy trained for it")
+                     + "); pass controller=load_policy(PATH, gravity=None) with a policy trained for it "
+                       "(gravity=None: its card names no such gravity)")
 
 
 def _check_gravity(card: dict, gravity: str | None, path) -> None:
@@ -280,6 +281,9 @@ def load_policy(path: str | Path | None = None, gravity: str | None = "moon", ba
             raise ValueError(f"gravity={gravity!r}: expected one of {sorted(SHIPPED)}")
         path = POLICY_DIR / SHIPPED[gravity]
     path = Path(path)
+    if path.is_dir():
+        found = sorted(p.name for p in path.glob("*.pt"))
+        raise ValueError(f"policy path {path} is a folder; give a .pt file" + (f" in it ({', '.join(found)})" if found else ""))
     if not path.is_file():
         raise FileNotFoundError(f"policy file {path} not found (shipped policies live in {POLICY_DIR})")
     not_a_policy = ValueError(f"{path}: neither a TorchScript actor nor a train.locomotion checkpoint "
