@@ -886,9 +886,14 @@ def test_stuck_trap_rescue_leaves_out_places_near_where_the_scout_was_stuck(terr
     near = (place[0] + 0.5, place[1], place[2])  # stuck 0.5 m from the only place to stand up (< 1.5 m)
     env.safe_poses = lambda cost=None: [place]
     env.respawn(near)
+    env._decide()
+    r = env.config.trap_blacklist_radius_m
+    inside = lambda cand: sum(np.hypot(*(cand.xy[k] - near[:2])) < r for k in np.flatnonzero(cand.mask))
+    assert inside(env.decision.candidates) > 0  # this terrain has candidates within the blacklist radius
     info = env.recover_from_trap(stuck=True)
     assert not info["rescued"]
     np.testing.assert_allclose(env.pose()[:2], near[:2], atol=1e-9)  # left where it was
+    assert inside(env.decision.candidates) == 0  # decided again without the trap's blacklisted frontiers
     env.respawn(near)
     assert env.recover_from_trap()["rescued"]  # enclosed, not stuck: the near place is the last resort, still tried
     np.testing.assert_allclose(env.pose()[:2], place[:2], atol=1e-9)

@@ -680,7 +680,8 @@ class ScoutExploreEnv(gym.Env):
         not walk out of; as the re-navigation rescue, `scout_env.mission.renav_rescue_pose`).
         Frontier cells within `trap_blacklist_radius_m` of the trap are no targets any more.
         The step info's "rescued" says whether the scout was stood up anywhere: False when no safe
-        pose is cheap enough (the scout stays where it is, still trapped)."""
+        pose is cheap enough (the scout stays where it is, still trapped; its candidates are decided again
+        without the blacklisted frontiers)."""
         x, y = (float(v) for v in self.pose()[:2])
         self.explorer.blacklist.append((x, y, self.config.trap_blacklist_radius_m))
         cost = self.costmap()
@@ -698,6 +699,8 @@ class ScoutExploreEnv(gym.Env):
             self._decide()
             if self.decision.reason != "unreachable":
                 break
+        if not tries:
+            self._decide()  # where it stands, without the frontiers just blacklisted around the trap
         return {**self._step_info(None), "rescued": bool(tries)}
 
     def respawn(self, pose=None) -> None:
