@@ -229,6 +229,7 @@ def run_sweep(episodes, workers: int, runner: str = DEFAULT_RUNNER, progress: bo
                 res = fut.result()
             except BrokenProcessPool as e:  # a worker died (segfault, OOM kill): record, do not hide
                 res = {"name": ep.name, "ok": False, "error": f"worker process died: {e!r}"}
+                ep.out_dir.mkdir(parents=True, exist_ok=True)  # it may have died before run_episode made it
                 (ep.out_dir / "error.txt").write_text(res["error"] + "\n")
             out["ran"] += 1
             out["wall_s"][ep.name] = res.get("wall_s")

@@ -144,6 +144,30 @@ def test_sweep_variants_and_bad_input(capsys):
         sweep.run_sweep([], workers=0)
 
 
+def test_sweep_records_a_worker_that_died_before_its_episode_began(tmp_path, monkeypatch):
+    from concurrent.futures import Future
+    from concurrent.futures.process import BrokenProcessPool
+
+    class DeadPool:  # every worker dies at start-up, before run_episode makes the episode's folder
+        def __init__(self, *a, **k):
+            pass
+
+        def submit(self, fn, *a):
+            fut = Future()
+            fut.set_exception(BrokenProcessPool("spawn failed"))
+            return fut
+
+        def shutdown(self, wait=True):
+            pass
+
+    monkeypatch.setattr(sweep, "ProcessPoolExecutor", DeadPool)
+    eps = sweep.plan_episodes(["A"], [0, 1], ["paper"], {}, tmp_path)
+    res = sweep.run_sweep(eps, workers=2, runner=FAKE, progress=False)
+    assert res["ran"] == 2 and len(res["failures"]) == 2
+    for seed in (0, 1):
+        assert "worker process died" in (tmp_path / "paper" / "A" / f"seed{seed}" / "error.txt").read_text()
+
+
 def test_sweep_interrupt_keeps_finished_and_stops_workers(tmp_path, monkeypatch):
     import multiprocessing as mp
 
