@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import math
 import os
 import time
 
@@ -62,6 +63,11 @@ def add_mission_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--pose-registration", action=argparse.BooleanOptionalAction, default=False,
                     help="match each depth frame to the global map before fusing it (scan-to-map registration, "
                          "MissionConfig.pose_registration; beyond the paper, the remedy for --pose-noise/--pose-drift)")
+    ap.add_argument("--pose-yaw-drift", type=number(float, 0.0, True, "deg per min"), default=0.0,
+                    help="heading drift of the state estimate [deg per minute] (a gyro bias, random sign; "
+                         "MissionConfig.pose_yaw_drift_rad_per_s)")
+    ap.add_argument("--pose-registration-yaw", action=argparse.BooleanOptionalAction, default=False,
+                    help="with --pose-registration: estimate each frame's yaw too (RegistrationConfig.estimate_yaw)")
     ap.add_argument("--no-renav", action="store_true", help="skip the re-navigation stage")
     ap.add_argument("--regolith", action="store_true",
                     help="add loose-regolith patches (low friction, invisible to geometry) to the terrain")
@@ -97,6 +103,11 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def yaw_drift_rad_per_s(deg_per_min: float) -> float:
+    """The CLI's heading drift [deg/min] in MissionConfig's unit [rad/s]."""
+    return math.radians(deg_per_min) / 60.0
+
+
 def mission_kwargs(args: argparse.Namespace) -> dict:
     """MissionConfig keyword arguments from parsed options."""
     kw = dict(roi=args.roi, seed=args.seed, gravity=args.gravity, policy_path=args.policy, v_max=args.v_max,
@@ -104,7 +115,9 @@ def mission_kwargs(args: argparse.Namespace) -> dict:
               pose_drift_per_m=args.pose_drift, renavigate=not args.no_renav, renav_wz_max=args.renav_wz_max,
               stability_reference=args.stability_ref, renav_rescue=args.renav_rescue,
               renav_rescue_fallback=args.renav_rescue_fallback, pose_registration=args.pose_registration,
-              stuck_rescue_goals=args.stuck_rescue_goals)
+              stuck_rescue_goals=args.stuck_rescue_goals,
+              pose_yaw_drift_rad_per_s=yaw_drift_rad_per_s(args.pose_yaw_drift),
+              pose_registration_yaw=args.pose_registration_yaw)
     if args.regolith:  # only when asked: the paper protocol has no regolith
         from scout_env.terrain.regolith import RegolithConfig  # numpy: this module loads no simulator at import
 
@@ -143,6 +156,9 @@ def summary_lines(summary: dict, wall_s: float) -> list[str]:
     if summary.get("pose_noise_std") or summary.get("pose_drift_per_m"):  # how far off the map's poses were
         at = [k for k, _ in rows].index("stop_reason")
         rows[at:at] = [("pose_error_mean_m", "pose error mean [m]"), ("pose_error_max_m", "pose error max [m]")]
+    if summary.get("pose_yaw_drift_rad_per_s"):
+        at = [k for k, _ in rows].index("stop_reason")
+        rows[at:at] = [("pose_yaw_error_mean_rad", "yaw error mean [rad]"), ("pose_yaw_error_max_rad", "yaw error max [rad]")]
     out = [f"RoI-{summary.get('roi')} seed {summary.get('seed')} ({summary.get('gravity')})",
            f"{'metric':<22}{'this run':>14}{'paper':>10}"]
     for key, name in rows:

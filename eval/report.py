@@ -54,7 +54,7 @@ METRICS = ("coverage_pct", "time_s", "distance_m", "targets", "cot_explore", "co
            "stuck_rescues",
            "approach_time_s", "wall_s", "sim_s", "realtime_factor",
            "renav_regolith_distance_m", "explore_regolith_distance_m", "renav_trail_share",
-           "time_to_paper_coverage_s", "distance_to_paper_coverage_m", "pose_error_mean_m")
+           "time_to_paper_coverage_s", "distance_to_paper_coverage_m", "pose_error_mean_m", "pose_yaw_error_mean_rad")
 TABLE_METRICS = ("coverage_pct", "time_s", "distance_m", "targets", "cot_explore", "cot_renav", "falls",
                  "rescues", "realtime_factor")
 HEADERS = {"coverage_pct": "Coverage (%)", "time_s": "Time (s)", "distance_m": "Distance (m)",

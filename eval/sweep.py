@@ -25,7 +25,8 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from eval.cli import DefaultsFormatter, existing_file, number, output_dir, policy_gravity_error
-from eval.explore import DEFAULT_RUNNER, GRAVITIES, ROIS, add_protocol_arguments, gait_table_error, load_runner
+from eval.explore import (DEFAULT_RUNNER, GRAVITIES, ROIS, add_protocol_arguments, gait_table_error, load_runner,
+                          yaw_drift_rad_per_s)
 
 
 @dataclass(frozen=True)
@@ -35,6 +36,10 @@ class SweepConfig:
     # visual-inertial odometry jitter
     pose_noise_std: float = 0.05
     pose_drift_per_m: float = 0.01  # 1 % of distance travelled, a common drift figure of legged-robot odometry
+    # heading drift [rad/s] (a gyro bias; session 28, beyond the paper): 0 = translation errors only, as measured
+    # until then; --pose-yaw-drift sets it (in deg/min), --registration-yaw lets the registered variant fit the yaw
+    pose_yaw_drift_rad_per_s: float = 0.0
+    registration_yaw: bool = False
     # Regolith variants; None = RegolithConfig's defaults (scout_env.terrain.regolith, not imported here)
     regolith_friction: float | None = None
     regolith_area_fraction: float | None = None
@@ -76,7 +81,9 @@ def variant_kwargs(variant: str, base: dict, cfg: SweepConfig = SweepConfig(),
         kw.update(gravity="earth", policy_path=earth_policy)
     elif variant in ("posenoise", "posenoise_registered"):  # the same pose errors; mapped as posed / registered
         kw.update(pose_noise_std=cfg.pose_noise_std, pose_drift_per_m=cfg.pose_drift_per_m,
-                  pose_registration=variant == "posenoise_registered")
+                  pose_registration=variant == "posenoise_registered",
+                  pose_yaw_drift_rad_per_s=cfg.pose_yaw_drift_rad_per_s,
+                  pose_registration_yaw=cfg.registration_yaw and variant == "posenoise_registered")
     elif variant in ("regolith", "regolith_geometric"):  # loose-regolith patches; renav combined / T_g only
         from scout_env.terrain.regolith import RegolithConfig  # numpy: not at module level (THREAD_ENV)
 
@@ -291,6 +298,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--pose-drift", type=number(float, 0.0, True, "m per m"), default=None,
                     help=f"posenoise variants: registration drift [m per m travelled] "
                          f"(default {SweepConfig.pose_drift_per_m})")
+    ap.add_argument("--pose-yaw-drift", type=number(float, 0.0, True, "deg per min"), default=None,
+                    help="posenoise variants: heading drift [deg per minute] (a gyro bias; default 0)")
+    ap.add_argument("--registration-yaw", action="store_true", default=None,
+                    help="posenoise_registered: the registration estimates each frame's yaw too")
     ap.add_argument("--regolith-friction", type=number(float, 0.0, False, "Coulomb mu"), default=None,
                     help="regolith variants: patch friction, in (0, 0.8] (the feet's mu on ordinary ground; "
                          "default RegolithConfig.friction, 0.2)")
@@ -334,6 +345,9 @@ def protocol(args) -> tuple[dict, SweepConfig]:
     ValueError for a fusion setting that does not hold."""
     cfg = SweepConfig(pose_noise_std=SweepConfig.pose_noise_std if args.pose_noise is None else args.pose_noise,
                       pose_drift_per_m=SweepConfig.pose_drift_per_m if args.pose_drift is None else args.pose_drift,
+                      pose_yaw_drift_rad_per_s=(SweepConfig.pose_yaw_drift_rad_per_s if args.pose_yaw_drift is None
+                                                else yaw_drift_rad_per_s(args.pose_yaw_drift)),
+                      registration_yaw=bool(args.registration_yaw),
                       regolith_friction=args.regolith_friction, regolith_area_fraction=args.regolith_fraction)
     base = protocol_base(args)
     fusion = (args.proprio_weights, args.t_p0, args.proprio_spread, args.beta_minus)
@@ -355,8 +369,11 @@ def main(argv=None) -> dict:
     rois = list(dict.fromkeys(args.rois))  # '--rois A A' would plan (and list) every episode twice
     _only_with_variants({"--regolith-friction": args.regolith_friction, "--regolith-fraction": args.regolith_fraction},
                         "regolith", variants, "regolith variants", "regolith regolith_geometric")
-    _only_with_variants({"--pose-noise": args.pose_noise, "--pose-drift": args.pose_drift}, "posenoise", variants,
-                        "posenoise variants", "posenoise")
+    _only_with_variants({"--pose-noise": args.pose_noise, "--pose-drift": args.pose_drift,
+                         "--pose-yaw-drift": args.pose_yaw_drift}, "posenoise", variants, "posenoise variants",
+                        "posenoise")
+    _only_with_variants({"--registration-yaw": args.registration_yaw}, "posenoise_registered", variants,
+                        "posenoise_registered variant", "posenoise_registered")
     if args.policy is not None and all(v == "earth" for v in variants):
         build_parser().error("--policy drives the lunar variants; the earth variant takes --earth-policy")
     episodes = plan_episodes(rois, seeds, variants, base, args.out, cfg, args.earth_policy)
@@ -397,7 +414,10 @@ def main(argv=None) -> dict:
                         + (" - INTERRUPTED before the end (re-run the same command to resume)"
                            if res.get("interrupted") else ""),
             "sweep wall time": f"{wall:.1f} s with {args.workers} worker(s) on {os.cpu_count()} CPU core(s)",
-            "pose-noise variant": f"{cfg.pose_noise_std} m std, {cfg.pose_drift_per_m} m/m drift"}
+            "pose-noise variant": f"{cfg.pose_noise_std} m std, {cfg.pose_drift_per_m} m/m drift"
+                                  + (f", heading drift {cfg.pose_yaw_drift_rad_per_s:.3g} rad/s" if cfg.pose_yaw_drift_rad_per_s
+                                     else "")
+                                  + ("; registered with the yaw estimated" if cfg.registration_yaw else "")}
     n_folder = sum(1 for _ in Path(args.out).glob("*/*/seed*/summary.json"))
     if n_folder > len(episodes):  # earlier commands' episodes in the same folder: the report pools them all
         meta["report scope"] = (f"all {n_folder} finished episode(s) under {args.out}, of which this command planned "

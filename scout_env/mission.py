@@ -44,6 +44,11 @@ class MissionConfig:
     # scan-to-map registration of each depth frame (MappingConfig.registration, beyond the paper): the remedy for
     # pose noise and drift that the ablation measures; on here sets explore.mapping.registration.enabled
     pose_registration: bool = False
+    # heading drift of the state estimate (PoseNoiseConfig.yaw_drift_rad_per_s, a gyro bias; beyond the paper,
+    # session 28) and registration that estimates the yaw too (RegistrationConfig.estimate_yaw; needs
+    # pose_registration)
+    pose_yaw_drift_rad_per_s: float = 0.0
+    pose_registration_yaw: bool = False
     renavigate: bool = True
     # turn-rate cap (rad/s) of the navigator during re-navigation only (also its rotate-to-heading rate);
     # None = the exploration settings. Half of sweep 18's falls came re-navigating on tight pivot arcs
@@ -98,8 +103,13 @@ class MissionConfig:
         check_roi("MissionConfig", self.roi)
         check_choice(self, "gravity", tuple(GRAVITY))
         check_integers(self, {"seed": 0, "max_rescues": 0, "stuck_rescue_goals": 0})
-        check_numbers(self, non_negative=("pose_noise_std", "pose_drift_per_m"), positive=("stuck_rescue_radius_m",))
-        check_bools(self, "renavigate", "renav_rescue", "renav_rescue_fallback", "pose_registration")
+        check_numbers(self, non_negative=("pose_noise_std", "pose_drift_per_m", "pose_yaw_drift_rad_per_s"),
+                      positive=("stuck_rescue_radius_m",))
+        check_bools(self, "renavigate", "renav_rescue", "renav_rescue_fallback", "pose_registration",
+                    "pose_registration_yaw")
+        if self.pose_registration_yaw and not self.pose_registration:
+            raise ValueError("MissionConfig.pose_registration_yaw=True needs pose_registration=True (the yaw is a "
+                             "fourth parameter of the registration)")
         if self.policy_path is not None and not Path(self.policy_path).is_file():
             raise ValueError(f"MissionConfig.policy_path={self.policy_path!r}: no such file")
         if self.policy_path is not None and not zipfile.is_zipfile(self.policy_path):  # both kinds of .pt are zips
@@ -130,25 +140,24 @@ class MissionConfig:
     def _check_explore_overrides(self) -> None:
         """explore_config() sets these ExploreConfig fields from the mission's own; a different value set on
         `explore` would be overwritten, so it is an error rather than silently dropped."""
-        from scout_env.mapping.wrappers import PoseNoiseConfig
         e, d = self.explore, ExploreConfig()
         owned = [("explore.roi", e.roi, d.roi, self.roi, "roi"),
                  ("explore.exploration.time_budget_s", e.exploration.time_budget_s, d.exploration.time_budget_s,
                   self.time_budget_s, "time_budget_s"),
                  ("explore.navigation.v_max", e.navigation.v_max, d.navigation.v_max, self.v_max, "v_max"),
                  ("explore.pose_noise", e.pose_noise, d.pose_noise,
-                  PoseNoiseConfig(self.pose_noise_std, self.pose_drift_per_m), "pose_noise_std / pose_drift_per_m")]
+                  self._pose_noise(), "pose_noise_std / pose_drift_per_m / pose_yaw_drift_rad_per_s")]
         for where, value, default, mine, field_name in owned:
             if value != default and value != mine:
                 raise ValueError(f"MissionConfig.{where}={value!r} would be replaced by the mission's own "
                                  f"{field_name} ({mine!r}); set MissionConfig.{field_name} instead")
 
     def explore_config(self) -> ExploreConfig:
-        from scout_env.mapping.wrappers import PoseNoiseConfig
         e = self.explore
         if self.pose_registration:
+            yaw = {"estimate_yaw": True} if self.pose_registration_yaw else {}
             e = dataclasses.replace(e, mapping=dataclasses.replace(e.mapping, registration=dataclasses.replace(
-                e.mapping.registration, enabled=True)))
+                e.mapping.registration, enabled=True, **yaw)))
         if self.stability_reference == "gait":
             e = dataclasses.replace(e, mapping=dataclasses.replace(e.mapping, proprio=dataclasses.replace(
                 e.mapping.proprio, gait_margin=self.gait_margin_table())))
@@ -156,7 +165,11 @@ class MissionConfig:
             e, roi=self.roi,
             exploration=dataclasses.replace(e.exploration, time_budget_s=self.time_budget_s),
             navigation=dataclasses.replace(e.navigation, v_max=self.v_max),
-            pose_noise=PoseNoiseConfig(self.pose_noise_std, self.pose_drift_per_m))
+            pose_noise=self._pose_noise())
+
+    def _pose_noise(self):
+        from scout_env.mapping.wrappers import PoseNoiseConfig
+        return PoseNoiseConfig(self.pose_noise_std, self.pose_drift_per_m, self.pose_yaw_drift_rad_per_s)
 
 
     def gait_margin_table(self):
@@ -416,12 +429,14 @@ def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, tim
         "policy": _policy_label(base, config), "renav_cost": config.renav_cost,
         "pose_noise_std": config.pose_noise_std, "pose_drift_per_m": config.pose_drift_per_m,
         "pose_registration": config.pose_registration,
+        "pose_yaw_drift_rad_per_s": config.pose_yaw_drift_rad_per_s, "pose_registration_yaw": config.pose_registration_yaw,
         # where the white pose noise goes (eval.sweep refuses to resume pose-noise episodes written without this key:
         # before session 25 it was drawn into the state estimate every control step)
         "pose_noise_model": POSE_NOISE_MODEL,
         # horizontal error of the pose each depth frame was mapped at (0 with ground truth), and registration's tally
         "pose_error_mean_m": reg["frame_pose_error_mean_m"], "pose_error_max_m": reg["frame_pose_error_max_m"],
-        "registration": {k: reg[k] for k in ("frames", "matched", "matched_horizontal")},
+        "pose_yaw_error_mean_rad": reg["frame_yaw_error_mean_rad"], "pose_yaw_error_max_rad": reg["frame_yaw_error_max_rad"],
+        "registration": {k: reg[k] for k in ("frames", "matched", "matched_horizontal", "matched_yaw")},
         "clipped_commands": env.n_clipped_commands,
         "recoveries": env.n_recoveries, "recoveries_no_progress": env.n_recoveries_no_progress,
         # every fall (exploration and re-navigation): time, stage, pose, the last second of commands, slope

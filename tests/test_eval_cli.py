@@ -3,6 +3,7 @@ import csv
 import json
 import time
 
+import numpy as np
 import pytest
 
 from eval import explore, report, slope_envelope, sweep
@@ -32,12 +33,13 @@ def test_explore_kwargs_and_run(tmp_path, capsys):
         ["--roi", "B", "--seed", "4", "--out", str(tmp_path), "--gravity", "earth", "--v-max", "0.5",
          "--renav-cost", "geometric", "--pose-noise", "0.02", "--pose-drift", "0.01", "--no-renav", "--budget", "600",
          "--stability-ref", "gait", "--no-renav-rescue", "--no-renav-rescue-fallback", "--pose-registration",
-         "--stuck-rescue-goals", "5"])
+         "--stuck-rescue-goals", "5", "--pose-yaw-drift", "3"])
     kw = explore.mission_kwargs(args)
     assert kw == dict(roi="B", seed=4, gravity="earth", policy_path=None, v_max=0.5, time_budget_s=600.0,
                       renav_cost="geometric", pose_noise_std=0.02, pose_drift_per_m=0.01, renavigate=False,
                       renav_wz_max=0.6, stability_reference="gait", renav_rescue=False, renav_rescue_fallback=False,
-                      pose_registration=True, stuck_rescue_goals=5)
+                      pose_registration=True, stuck_rescue_goals=5,
+                      pose_yaw_drift_rad_per_s=pytest.approx(np.radians(3) / 60), pose_registration_yaw=False)
     MissionConfig(**kw)  # the kwargs fit the contract's MissionConfig
     from scout_env.mission import MissionConfig as RealMissionConfig
     assert explore.RENAV_WZ_MAX == RealMissionConfig().renav_wz_max  # the CLI default is the library's
@@ -135,6 +137,20 @@ def test_sweep_variants_and_bad_input(capsys):
     assert sweep.variant_kwargs("posenoise", base, cfg)["pose_registration"] is False
     registered = sweep.variant_kwargs("posenoise_registered", base, cfg)
     assert (registered["pose_noise_std"], registered["pose_drift_per_m"], registered["pose_registration"]) == (0.1, 0.02, True)
+    assert registered["pose_yaw_drift_rad_per_s"] == 0.0 and registered["pose_registration_yaw"] is False
+    yaw_cfg = sweep.SweepConfig(pose_yaw_drift_rad_per_s=1e-3, registration_yaw=True)
+    assert sweep.variant_kwargs("posenoise", base, yaw_cfg)["pose_yaw_drift_rad_per_s"] == 1e-3
+    assert sweep.variant_kwargs("posenoise", base, yaw_cfg)["pose_registration_yaw"] is False
+    assert sweep.variant_kwargs("posenoise_registered", base, yaw_cfg)["pose_registration_yaw"] is True
+    args = sweep.build_parser().parse_args(["--out", "x", "--variants", "posenoise", "posenoise_registered",
+                                            "--pose-yaw-drift", "2", "--registration-yaw"])
+    _, parsed = sweep.protocol(args)
+    assert parsed.pose_yaw_drift_rad_per_s == pytest.approx(np.radians(2) / 60) and parsed.registration_yaw
+    for argv, flag in ((["--variants", "posenoise", "--registration-yaw"], "--registration-yaw"),
+                       (["--variants", "paper", "--pose-yaw-drift", "1"], "--pose-yaw-drift")):
+        with pytest.raises(SystemExit):
+            sweep.main(["--out", "x", *argv, "--runner", FAKE])
+        assert f"{flag} applies only to the posenoise" in capsys.readouterr().err
     with pytest.raises(ValueError, match="variant 'lidar'"):
         sweep.variant_kwargs("lidar", base, cfg)
     with pytest.raises(SystemExit):

@@ -841,6 +841,25 @@ def test_a_stand_up_under_pose_drift_lands_the_estimate_on_the_map_pose(terrain)
     np.testing.assert_allclose(plain._info["base_pos"][:2], p[:2], atol=1e-9)
 
 
+def test_a_stand_up_under_heading_drift_faces_the_map_yaw(terrain):
+    """With a heading error the base turns by minus that error, so the estimate faces the chosen yaw; the
+    estimate keeps its position error too. Registered with the yaw, a stand-up keeps the correction."""
+    from scout_env.mapping import MappingConfig, RegistrationConfig
+    from scout_env.mapping.wrappers import PoseNoiseConfig, yaw_error_of
+    for mapping in (MappingConfig(), MappingConfig(registration=RegistrationConfig(enabled=True, estimate_yaw=True))):
+        env = make(terrain, pose_noise=PoseNoiseConfig(yaw_drift_rad_per_s=0.01), mapping=mapping)
+        env.reset(seed=0)
+        yaw_err, err = yaw_error_of(env._info), np.asarray(env._info["pose_error"])
+        assert abs(yaw_err) > 0.01  # the approach took seconds
+        target = env.safe_pose()
+        env.respawn((target[0], target[1], 0.7))
+        np.testing.assert_allclose(env.pose(), (target[0], target[1], 0.7), atol=1e-9)
+        assert abs(env._info["base_yaw"] - (0.7 - yaw_err)) < 1e-9
+        np.testing.assert_allclose(env._info["base_pos"][:2], np.asarray(target[:2]) - err[:2], atol=1e-9)
+        env.step(0)  # on from there, navigating: the error goes on from where it was
+        assert abs(yaw_error_of(env._info) - yaw_err) < 0.05
+
+
 def test_stand_up_order_standable_first_then_the_cheapest_fallback():
     from scout_env.envs.explore import stand_up_order
     ok, fp = [False, True, False, True, False], [200, 50, 120, 90, 252]

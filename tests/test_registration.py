@@ -191,3 +191,101 @@ def test_frame_jitter_is_mapped_as_drawn_and_settled_cells_keep_registration_fro
     assert err["settled10"]["matched"] > 100
     assert err["settled10"]["frame_pose_error_mean_m"] < mean_plain and drift["settled10"] < 0.12
     assert drift["default"] > 0.3  # the weakness, pinned: if this starts to hold, revisit min_count's default
+
+
+def _turned_frame(f, offset, yaw, center, n=3000, seed=0):
+    """Points on f in a forward sector of a frame at `center` (0.5-5 m, +-45 deg), displaced so that turning them
+    by `yaw` about center and then shifting by `offset` puts them back."""
+    from scout_env.mapping.registration import rotate_about
+
+    rng = np.random.default_rng(seed)
+    rng_d, ang = rng.uniform(0.5, 5.0, n), rng.uniform(-np.pi / 4, np.pi / 4, n)
+    xy = center[:2] + np.c_[rng_d * np.cos(ang), rng_d * np.sin(ang)]
+    z = f(xy[:, 0], xy[:, 1])
+    back = rotate_about(xy - offset[:2], center[:2], -yaw)  # the inverse of turn-then-shift
+    return np.c_[back, z - offset[2]]
+
+
+def test_a_known_yaw_and_offset_are_recovered_about_the_frame_base():
+    h, c = _grid(_wavy)
+    center, true, yaw = np.array([-2.0, 0.5, 0.3]), np.array([0.03, -0.02, 0.01]), 0.02
+    cfg = RegistrationConfig(estimate_yaw=True)
+    res = register_to_elevation(_turned_frame(_wavy, true, yaw, center), h, c, ORIGIN, RES, cfg, center=center)
+    assert res.ok and res.yaw_estimated and res.yaw_std_rad < 0.002
+    assert abs(res.yaw - yaw) < 5e-4
+    np.testing.assert_allclose(res.offset, true, atol=2e-3)
+    # translation alone cannot take the turn out: a shift is left that is no answer
+    plain = register_to_elevation(_turned_frame(_wavy, true, yaw, center), h, c, ORIGIN, RES, center=center)
+    assert plain.yaw == 0.0 and not plain.yaw_estimated and np.abs(plain.offset - true)[:2].max() > 0.01
+
+
+def test_yaw_is_left_alone_where_the_ground_cannot_show_it():
+    h, c = _grid(lambda x, y: 0.2 * x)  # one-way slope: neither a sideways shift nor a turn is visible
+    center = np.array([0.0, 0.0])
+    cfg = RegistrationConfig(estimate_yaw=True)
+    res = register_to_elevation(_turned_frame(lambda x, y: 0.2 * x, np.array([0.0, 0.0, 0.05]), 0.0, center),
+                                h, c, ORIGIN, RES, cfg, center=center)
+    assert res.ok and not res.horizontal and not res.yaw_estimated and res.yaw == 0.0
+    assert abs(res.offset[2] - 0.05) < 1e-3
+    with pytest.raises(ValueError, match="center="):
+        register_to_elevation(np.zeros((10, 3)), h, c, ORIGIN, RES, cfg)
+    far = register_to_elevation(_turned_frame(_wavy, np.zeros(3), 0.2, center), *_grid(_wavy), ORIGIN, RES, cfg,
+                                center=center)
+    assert not far.ok and far.yaw == 0.0 and np.all(far.offset == 0)
+
+
+@pytest.mark.parametrize("kw, message", [({"max_yaw_std_rad": 0.0}, "max_yaw_std_rad=0.0"),
+                                         ({"max_yaw_correction_rad": -1.0}, "max_yaw_correction_rad=-1.0"),
+                                         ({"estimate_yaw": 1}, "estimate_yaw")])
+def test_bad_yaw_settings_name_the_value(kw, message):
+    with pytest.raises(ValueError, match=message):
+        RegistrationConfig(**kw)
+
+
+def test_heading_drift_walks_the_estimate_off_as_dead_reckoning_does():
+    """A gyro bias k: after a straight walk at v for T the heading is off by k T, and the position by
+    v (sin(kT)/k - T, (1 - cos kT)/k) in the walking frame (the integral of each step's motion turned by k t)."""
+    from scout_env.envs.kinematic import KinematicScoutTestDouble
+    from scout_env.mapping.wrappers import PoseEstimateWrapper, PoseNoiseConfig, yaw_error_of
+    from scout_env.terrain import TerrainConfig, generate_terrain
+
+    k_abs, v, steps = 0.01, 0.5, 1000  # 20 s: 0.2 rad, 10 m
+    env = PoseEstimateWrapper(KinematicScoutTestDouble(generate_terrain(0, TerrainConfig(size=30.0))),
+                              PoseNoiseConfig(yaw_drift_rad_per_s=k_abs))
+    info = env.reset(seed=1, options={"pose": (-5.0, 0.0, 0.0)})[1]
+    assert yaw_error_of(info) == 0.0 and np.all(info["pose_error"] == 0)
+    for _ in range(steps):
+        info = env.step(np.array([v, 0.0, 0.0]))[4]
+    t = steps * 0.02
+    k = yaw_error_of(info) / t
+    assert abs(abs(k) - k_abs) < 1e-9  # the sign is the episode's draw
+    expected = v * np.array([np.sin(k * t) / k - t, (1 - np.cos(k * t)) / k])
+    np.testing.assert_allclose(info["pose_error"][:2], expected, atol=0.01)  # the sum of steps against the integral
+    np.testing.assert_allclose(info["pose_estimate"][0], info["base_pos"] + info["pose_error"], atol=1e-12)
+    with pytest.raises(ValueError, match="yaw_drift_rad_per_s=-0.1"):
+        PoseNoiseConfig(yaw_drift_rad_per_s=-0.1)
+
+
+def test_yaw_registration_keeps_a_heading_drift_out_of_the_map():
+    """Kinematic test double, a gyro bias of 1.5 deg/s walking out, turning and back: translation-only registration
+    cannot follow the heading; with the yaw estimated the frames are mapped near the true heading and position."""
+    from scout_env.envs.kinematic import KinematicScoutTestDouble
+    from scout_env.mapping.wrappers import PoseNoiseConfig, mapping_stack
+    from scout_env.terrain import TerrainConfig, generate_terrain
+
+    terrain = generate_terrain(0, TerrainConfig(size=20.0))
+    out = {}
+    for name, reg in {"posed": RegistrationConfig(), "shift": RegistrationConfig(enabled=True),
+                      "yaw": RegistrationConfig(enabled=True, estimate_yaw=True)}.items():
+        env = mapping_stack(KinematicScoutTestDouble(terrain), MappingConfig(registration=reg),
+                            PoseNoiseConfig(yaw_drift_rad_per_s=np.radians(1.5)))
+        env.reset(seed=0, options={"pose": (-3.0, 0.0, 0.0)})
+        for k in range(600):
+            _, _, _, _, info = env.step(np.array([0.0, 0.0, 1.0] if 250 <= k < 407 else [0.5, 0.0, 0.0]))
+            np.testing.assert_allclose(info["pose_estimate"][0], info["base_pos"] + info["pose_error"], atol=1e-12)
+        out[name] = env.get_wrapper_attr("registration_stats")
+    posed, shift, yaw = out["posed"], out["shift"], out["yaw"]
+    assert posed["frames"] == yaw["frames"] == 61 and shift["matched_yaw"] == 0 and yaw["matched_yaw"] >= 40
+    assert posed["frame_yaw_error_max_rad"] > np.radians(15)  # 12 s x 1.5 deg/s at the end
+    assert yaw["frame_yaw_error_mean_rad"] < 0.3 * shift["frame_yaw_error_mean_rad"]
+    assert yaw["frame_pose_error_mean_m"] < 0.5 * shift["frame_pose_error_mean_m"]

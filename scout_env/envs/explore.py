@@ -22,7 +22,7 @@ import numpy as np
 
 from scout_env.exploration import ROIS, ExplorationConfig, FrontierExplorer, RegionOfInterest
 from scout_env.mapping import MappingConfig, cost_from_traversability, quat_wxyz_to_matrix
-from scout_env.mapping.wrappers import PoseNoiseConfig, mapping_stack
+from scout_env.mapping.wrappers import PoseNoiseConfig, mapping_stack, rot_z, yaw_error_of
 from scout_env.envs.locomotion import reset_pose_option
 from scout_env.navigation import Navigator, NavigationConfig, world_to_cell
 from scout_env.validation import check_integers, check_numbers
@@ -710,11 +710,15 @@ class ScoutExploreEnv(gym.Env):
         ground-truth poses the two are the same)."""
         x, y, yaw = self.safe_pose() if pose is None else pose
         err = self._info.get("pose_error", np.zeros(3))
-        info = self.base.respawn((float(x - err[0]), float(y - err[1]), float(yaw)))
+        # a heading drift: the base turns so that the estimate faces `yaw` (without one, exactly 0: no round-off)
+        heading = self.config.pose_noise.yaw_drift_rad_per_s > 0 or self.config.mapping.registration.estimate_yaw
+        yaw_err = yaw_error_of(self._info) if heading else 0.0
+        info = self.base.respawn((float(x - err[0]), float(y - err[1]), float(yaw - yaw_err)))
         self.stack.get_wrapper_attr("mapper").proprio.break_continuity()  # not the fall site's contacts and path
         self.gave_up_ends = []  # a new place: the streak of drives that gave up where it stood is over
         self._recent_commands.clear()  # a later fall's context starts at the respawn
-        info["pose_estimate"] = (info["base_pos"] + err, quat_wxyz_to_matrix(info["base_quat"]))
+        rot = quat_wxyz_to_matrix(info["base_quat"])
+        info["pose_estimate"] = (info["base_pos"] + err, rot_z(yaw_err) @ rot if yaw_err else rot)
         self._info = {**self._info, **info}
 
     @property

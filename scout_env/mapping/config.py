@@ -203,11 +203,25 @@ class RegistrationConfig:
     # share of each frame's match taken into the persistent correction (the frame itself is mapped fully
     # corrected): white pose noise averages out, drift (mm per frame) is followed with a lag of a few frames
     gain: float = 0.3
+    # Heading too (session 28): the frame's yaw about its base position, a fourth Gauss-Newton parameter. An
+    # IMU's roll and pitch are observable from gravity, its yaw is not: a gyro bias drifts it
+    # (PoseNoiseConfig.yaw_drift_rad_per_s). Off by default, so translation-only results stay as measured.
+    estimate_yaw: bool = False
+    # the yaw is estimated only where the frame's texture pins it: predicted std (as max_horizontal_std_m, from
+    # the Schur complement of z) at most 0.01 rad, 5 cm of lever at the 5 m a frame's far points lie, in line
+    # with max_horizontal_std_m; the gain averages it down. On the kinematic test (tests/test_registration.py)
+    # a frame's yaw std is 0.004-0.011 rad: 0.005 matched 10 of 61 frames and left the mean heading error at
+    # 0.045 rad (0.5 deg/s drift; 0.052 unregistered), 0.01 matched 51 and left 0.019.
+    max_yaw_std_rad: float = 0.01
+    # a larger yaw match is not trusted (a wrong basin): 0.05 rad (2.9 deg) moves a 5 m point 0.25 m, about
+    # max_correction_m; a gyro bias of degrees per minute drifts ~1e-4 rad between two 5 Hz frames
+    max_yaw_correction_rad: float = 0.05
 
     def __post_init__(self):
-        check_bools(self, "enabled")
+        check_bools(self, "enabled", "estimate_yaw")
         check_integers(self, {"iterations": 1, "min_count": 1, "min_points": 3})
-        check_numbers(self, positive=("map_sigma_m", "huber_k", "reject_m", "max_horizontal_std_m", "max_correction_m"),
+        check_numbers(self, positive=("map_sigma_m", "huber_k", "reject_m", "max_horizontal_std_m", "max_correction_m",
+                                      "max_yaw_std_rad", "max_yaw_correction_rad"),
                       unit_interval=("gain",))
         if self.gain == 0.0:
             raise ValueError("RegistrationConfig.gain=0.0: must be in (0, 1] (0 never corrects the pose)")

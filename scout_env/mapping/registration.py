@@ -5,8 +5,10 @@ noise and drift, a frame lands offset from what the map already holds, and re-vi
 steps that read as slope and roughness. Here each frame's translation error is estimated before it is fused:
 a Gauss-Newton fit of an offset t = (dx, dy, dz) that puts the frame's points p_i on the map's bilinear surface
 H, minimising sum_i w_i (p_iz + dz - H(p_ix + dx, p_iy + dy))^2 with w_i = huber(r_i / s_i) / s_i^2 (s_i: the
-point's depth noise and the map's own; Huber weights on the normalised residual, zero beyond reject_m). The
-rotation is taken as it comes (an IMU's roll and pitch are observable, and the ablation perturbs translation only).
+point's depth noise and the map's own; Huber weights on the normalised residual, zero beyond reject_m). Roll
+and pitch are taken as they come (an IMU observes them from gravity); the yaw, which a gyro bias drifts, is a
+fourth parameter when RegistrationConfig.estimate_yaw is on: the points turn by dpsi about the frame's base
+position c before the shift, x' = c + Rz(dpsi) (x - c) + t.
 """
 from __future__ import annotations
 
@@ -29,6 +31,9 @@ class RegistrationResult:
     horizontal_std_m: float  # predicted std of the horizontal offset (inf where the ground cannot show it)
     horizontal: bool    # the horizontal offset was estimated (horizontal_std_m <= max_horizontal_std_m)
     reason: str = ""    # why not ok
+    yaw: float = 0.0    # rad, the turn about the frame's base position to apply before `offset` (estimate_yaw)
+    yaw_std_rad: float = float("inf")  # its predicted std (inf where not computed)
+    yaw_estimated: bool = False  # yaw_std_rad <= max_yaw_std_rad and the yaw was fitted
 
 
 def bilinear_surface(heights, counts, min_count: int, origin, resolution: float, x, y):
@@ -67,9 +72,18 @@ def huber_weights(residual, scale: float, reject: float = np.inf):
     return np.where(a <= reject, w, 0.0)
 
 
+def rotate_about(xy, center, yaw: float):
+    """Points (N, 2) turned by `yaw` [rad] about `center` (2,)."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    d = np.asarray(xy, dtype=np.float64) - center
+    return np.c_[center[0] + c * d[:, 0] - s * d[:, 1], center[1] + s * d[:, 0] + c * d[:, 1]]
+
+
 def register_to_elevation(points_world, heights, counts, origin, resolution: float,
-                          config: RegistrationConfig = RegistrationConfig(), sigma=None) -> RegistrationResult:
-    """The offset that best puts `points_world` (N, 3; NaN rows skipped) on the map surface.
+                          config: RegistrationConfig = RegistrationConfig(), sigma=None,
+                          center=None) -> RegistrationResult:
+    """The offset (and with config.estimate_yaw the yaw about `center`, the frame's base position (2,) or (3,))
+    that best puts `points_world` (N, 3; NaN rows skipped) on the map surface.
 
     `heights`, `counts`: the global map's elevation layer and its per-cell observation counts; cells with
     counts >= config.min_count are matched against. `sigma` (N,): each point's height noise std [m] (e.g.
@@ -78,6 +92,11 @@ def register_to_elevation(points_world, heights, counts, origin, resolution: flo
     p = np.asarray(points_world, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 3:
         raise ValueError(f"points_world must have shape (N, 3), got {p.shape}")
+    if config.estimate_yaw:
+        if center is None:
+            raise ValueError("register_to_elevation with estimate_yaw needs center= (the frame's base position)")
+        return _register_with_yaw(p, heights, counts, origin, resolution, config, sigma,
+                                  np.asarray(center, dtype=np.float64)[:2])
     s2 = np.zeros(len(p)) if sigma is None else np.asarray(sigma, dtype=np.float64) ** 2
     if s2.shape != (len(p),):
         raise ValueError(f"sigma must have one value per point ({len(p)}), got shape {s2.shape}")
@@ -118,3 +137,64 @@ def register_to_elevation(points_world, heights, counts, origin, resolution: flo
         if np.abs(step).max() < 1e-4:
             break
     return RegistrationResult(t, True, n, texture, std, horizontal)
+
+
+def _register_with_yaw(p, heights, counts, origin, resolution, config, sigma, center) -> RegistrationResult:
+    """register_to_elevation's four-parameter fit (dx, dy, dz, dpsi): where the yaw is not pinned by the frame
+    (yaw_std_rad > max_yaw_std_rad) a step is the three-parameter one, where the shift is not, the height's."""
+    s2 = np.zeros(len(p)) if sigma is None else np.asarray(sigma, dtype=np.float64) ** 2
+    if s2.shape != (len(p),):
+        raise ValueError(f"sigma must have one value per point ({len(p)}), got shape {s2.shape}")
+    keep = np.isfinite(p).all(axis=1) & np.isfinite(s2)
+    p, s2 = p[keep], s2[keep] + config.map_sigma_m ** 2
+    h, c = np.asarray(heights), np.asarray(counts)
+    t, yaw = np.zeros(3), 0.0
+    texture, std, yaw_std, horizontal, yawed, n = 0.0, np.inf, np.inf, False, False, 0
+
+    def failed(reason):
+        return RegistrationResult(np.zeros(3), False, n, texture, std, horizontal, reason, 0.0, yaw_std, False)
+
+    for _ in range(config.iterations):
+        xy = rotate_about(p[:, :2], center, yaw) + t[:2]
+        surface, gx, gy, valid = bilinear_surface(h, c, config.min_count, origin, resolution, xy[:, 0], xy[:, 1])
+        n = int(valid.sum())
+        if n < config.min_points:
+            return failed(f"{n} points on settled cells")
+        gx, gy, var = gx[valid], gy[valid], s2[valid]
+        r = p[valid, 2] + t[2] - surface[valid]
+        scale = np.sqrt(var)
+        w = huber_weights(r / scale, config.huber_k, config.reject_m / scale) / var
+        n_kept = int(np.count_nonzero(w))
+        if n_kept < config.min_points:
+            return failed(f"{n} points, {n_kept} within {config.reject_m} m of the map")
+        arm = xy[valid] - t[:2] - center  # d x' / d psi = (-arm_y, arm_x)
+        jac = np.c_[-gx, -gy, np.ones(n), gx * arm[:, 1] - gy * arm[:, 0]]  # d r / d (dx, dy, dz, dpsi)
+        a = jac.T @ (w[:, None] * jac)
+        b = -jac.T @ (w * r)
+        hz = [0, 1, 3]  # the Schur complement of z: what the frame says of the shift and the turn
+        schur = a[np.ix_(hz, hz)] - np.outer(a[hz, 2], a[2, hz]) / a[2, 2]
+        lam = float(np.linalg.eigvalsh(schur[:2, :2])[0])
+        texture, std = lam / float(w.sum()), (1.0 / np.sqrt(lam) if lam > 0 else np.inf)
+        horizontal = std <= config.max_horizontal_std_m
+        yaw_std = np.inf
+        if horizontal:
+            try:
+                cov = np.linalg.inv(schur)
+                yaw_std = float(np.sqrt(cov[2, 2])) if cov[2, 2] > 0 else np.inf
+            except np.linalg.LinAlgError:
+                pass
+        yawed = horizontal and yaw_std <= config.max_yaw_std_rad
+        if yawed:
+            step = np.linalg.solve(a, b)
+        elif horizontal:
+            step = np.r_[np.linalg.solve(a[:3, :3], b[:3]), 0.0]
+        else:
+            step = np.array([0.0, 0.0, b[2] / a[2, 2], 0.0])
+        t, yaw = t + step[:3], yaw + float(step[3])
+        if np.abs(t).max() > config.max_correction_m:
+            return failed(f"offset {np.round(t, 3).tolist()} m beyond {config.max_correction_m} m")
+        if abs(yaw) > config.max_yaw_correction_rad:
+            return failed(f"yaw {yaw:.4f} rad beyond {config.max_yaw_correction_rad} rad")
+        if np.abs(step[:3]).max() < 1e-4 and abs(step[3]) < 1e-5:
+            break
+    return RegistrationResult(t, True, n, texture, std, horizontal, "", yaw, yaw_std, yawed)

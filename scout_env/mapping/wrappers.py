@@ -34,28 +34,61 @@ class PoseNoiseConfig:
     eqs. 5-6 read as slip on every trail.)"""
     std_m: float = 0.0          # white noise on x, y, z of each depth frame's registration (m)
     drift_per_m: float = 0.0    # odometry-like drift: m of error per m travelled, in a random fixed direction
+    # heading drift (session 28): a gyro bias of this many rad/s with a random sign; the estimate's yaw is off by
+    # it times the time since reset, and dead reckoning walks each step's motion in that wrong heading
+    yaw_drift_rad_per_s: float = 0.0
 
     def __post_init__(self):
-        check_numbers(self, non_negative=("std_m", "drift_per_m"))
+        check_numbers(self, non_negative=("std_m", "drift_per_m", "yaw_drift_rad_per_s"))
+
+
+def rot_z(yaw: float) -> np.ndarray:
+    """(3, 3) rotation about the world z axis."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def yaw_error_of(info) -> float:
+    """The pose estimate's heading error [rad]: its yaw minus the true base yaw, wrapped to (-pi, pi]."""
+    rot = info["pose_estimate"][1]
+    d = np.arctan2(rot[1, 0], rot[0, 0]) - float(info["base_yaw"])
+    return float(np.arctan2(np.sin(d), np.cos(d)))
+
+
+def _world_velocity_xy(info) -> np.ndarray:
+    """The base's horizontal velocity in the world frame (from the yaw-frame velocity both base envs report)."""
+    v, yaw = info["base_vel_yaw_frame"], float(info["base_yaw"])
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1]])
 
 
 class PoseEstimateWrapper(gym.Wrapper):
     """Adds `info["pose_estimate"]` = (position (3,), rotation (3, 3)) = ground truth plus drift, `info["pose_error"]`
-    (the drift), and on sensor frames `info["frame_pose_noise"]` (3,): the white registration noise of that frame."""
+    (the drift), and on sensor frames `info["frame_pose_noise"]` (3,): the white registration noise of that frame.
+    With a heading drift the rotation is the true one turned by the yaw error (`yaw_error_of(info)`)."""
 
     def __init__(self, env, config: PoseNoiseConfig = PoseNoiseConfig()):
         super().__init__(env)
         self.noise = config
         self._drift = np.zeros(3)
         self._drift_dir = np.zeros(3)
+        self._yaw_rate = 0.0  # signed gyro bias [rad/s]
+        self._t0 = 0.0
 
     def _estimate(self, info):
         if self.noise.drift_per_m > 0:
             self._drift += self._drift_dir * self.noise.drift_per_m * float(info.get("distance_m", 0.0))
+        yaw_err = self._yaw_rate * (float(info["sim_time"]) - self._t0) if self._yaw_rate else 0.0
+        if yaw_err:  # this step's motion dead-reckoned in the wrong heading (a stand-up's jump is no motion)
+            dt = self.env.unwrapped.config.control_dt
+            c, s = np.cos(yaw_err) - 1.0, np.sin(yaw_err)
+            vx, vy = _world_velocity_xy(info) * dt
+            self._drift[:2] += (c * vx - s * vy, s * vx + c * vy)
         if self.noise.std_m > 0 and info.get("sensor_frame"):
             info["frame_pose_noise"] = self.env.unwrapped.np_random.standard_normal(3) * self.noise.std_m
         err = self._drift.copy()
-        info["pose_estimate"] = (info["base_pos"] + err, quat_wxyz_to_matrix(info["base_quat"]))
+        rot = quat_wxyz_to_matrix(info["base_quat"])
+        info["pose_estimate"] = (info["base_pos"] + err, rot_z(yaw_err) @ rot if yaw_err else rot)
         info["pose_error"] = err
         return info
 
@@ -63,6 +96,9 @@ class PoseEstimateWrapper(gym.Wrapper):
         obs, info = self.env.reset(**kw)
         a = self.env.unwrapped.np_random.uniform(-np.pi, np.pi)
         self._drift, self._drift_dir = np.zeros(3), np.array([np.cos(a), np.sin(a), 0.0])
+        if self.noise.yaw_drift_rad_per_s > 0:  # drawn after the drift direction: without it the draws are as before
+            self._yaw_rate = self.noise.yaw_drift_rad_per_s * (1.0 if self.env.unwrapped.np_random.random() < 0.5 else -1.0)
+        self._t0 = float(info["sim_time"])
         return obs, self._estimate(info)
 
     def step(self, action):
@@ -82,7 +118,10 @@ class ElevationMappingWrapper(gym.Wrapper):
         self.mapping_config = config
         self.mapper: TerrainMapper | None = None
         self.correction = np.zeros(3)  # registration's persistent correction of the pose estimate [m]
-        self._frame_stats = np.zeros(5)  # sensor frames, matched, matched horizontally, sum and max |pose error xy|
+        self.yaw_correction = 0.0      # and of its heading [rad] (RegistrationConfig.estimate_yaw)
+        # sensor frames, matched, matched horizontally, sum and max |pose error xy|, matched in yaw, sum and max
+        # |yaw error| of the frames
+        self._frame_stats = np.zeros(8)
 
     @property
     def global_map(self) -> GlobalGridMap | None:
@@ -91,54 +130,77 @@ class ElevationMappingWrapper(gym.Wrapper):
     def _update(self, info):
         frame = info.get("sensor_frame") and "points_body" in info
         points = np.asarray(info["points_body"], dtype=np.float64) if frame else None
-        frame_pos = self._register(info, points) if self.mapping_config.registration.enabled else None
+        frame_pose = self._register(info, points) if self.mapping_config.registration.enabled else None
         if frame:
             pos, rot = info["pose_estimate"]
-            pos = (pos + info.get("frame_pose_noise", 0.0)) if frame_pos is None else frame_pos
-            self._count_frame(info, pos)
+            if frame_pose is None:
+                pos = pos + info.get("frame_pose_noise", 0.0)
+            else:
+                pos, rot = frame_pose
+            self._count_frame(info, pos, rot)
             info["elevation_update"] = self.mapper.update_depth(points, pos, rot, pos[:2], time=info["sim_time"],
                                                                 depth=info["depth"]).elevation
         return info
 
-    def _count_frame(self, info, frame_pos) -> None:
+    def _count_frame(self, info, frame_pos, frame_rot) -> None:
         st = self._frame_stats
         err = float(np.hypot(*(frame_pos[:2] - info["base_pos"][:2])))  # the frame's registration error
+        yaw_err = abs(yaw_error_of({"pose_estimate": (frame_pos, frame_rot), "base_yaw": info["base_yaw"]}))
         res = info.get("registration")
         st[0] += 1
         st[1] += res is not None and res.ok
         st[2] += res is not None and res.ok and res.horizontal
         st[3] += err
         st[4] = max(st[4], err)
+        st[5] += res is not None and res.ok and res.yaw_estimated
+        st[6] += yaw_err
+        st[7] = max(st[7], yaw_err)
 
     @property
     def registration_stats(self) -> dict:
-        """Sensor frames since reset, how many registration matched (in x, y too), and the horizontal error of
-        the position each frame was mapped at (with or without registration; 0 with ground-truth poses)."""
-        n, matched, horizontal, err_sum, err_max = self._frame_stats.tolist()
+        """Sensor frames since reset, how many registration matched (in x, y, in yaw too), and the horizontal
+        and heading errors of the pose each frame was mapped at (with or without registration; 0 with
+        ground-truth poses)."""
+        n, matched, horizontal, err_sum, err_max, yawed, yaw_sum, yaw_max = self._frame_stats.tolist()
         return {"frames": int(n), "matched": int(matched), "matched_horizontal": int(horizontal),
-                "frame_pose_error_mean_m": err_sum / n if n else 0.0, "frame_pose_error_max_m": err_max}
+                "frame_pose_error_mean_m": err_sum / n if n else 0.0, "frame_pose_error_max_m": err_max,
+                "matched_yaw": int(yawed), "frame_yaw_error_mean_rad": yaw_sum / n if n else 0.0,
+                "frame_yaw_error_max_rad": yaw_max}
 
-    def _register(self, info, points) -> np.ndarray:
+    def _register(self, info, points) -> tuple[np.ndarray, np.ndarray]:
         """Scan-to-map registration (MappingConfig.registration): the pose estimate (and pose_error) of every step
         gets the persistent correction; a sensor frame (at its noisy registration pose) is first matched to the map
-        and mapped at the matched pose, and a share (gain) of its match joins the correction. Returns the position
-        to map the frame at."""
+        and mapped at the matched pose, and a share (gain) of its match joins the correction. With the yaw
+        estimated, the heading correction turns the estimate's rotation and each step's dead-reckoned motion.
+        Returns the (position, rotation) to map the frame at."""
         cfg = self.mapping_config.registration
         pos, rot = info["pose_estimate"]
-        frame_pos = pos + self.correction
+        if self.yaw_correction:  # this step's dead-reckoned motion, turned by the heading correction
+            yaw_est = float(info["base_yaw"]) + yaw_error_of(info)
+            v = _world_velocity_xy({"base_vel_yaw_frame": info["base_vel_yaw_frame"], "base_yaw": yaw_est})
+            v = v * self.env.unwrapped.config.control_dt
+            c, s = np.cos(self.yaw_correction) - 1.0, np.sin(self.yaw_correction)
+            self.correction[:2] += (c * v[0] - s * v[1], s * v[0] + c * v[1])
+            rot = rot_z(self.yaw_correction) @ rot
+        frame_pos, frame_rot = pos + self.correction, rot
         if points is not None:
             frame_pos = frame_pos + info.get("frame_pose_noise", 0.0)
             gm = self.mapper.global_map
             sigma = depth_noise_std(info["depth"], self.mapping_config.elevation.depth_noise)
             res = register_to_elevation(transform_points(points, frame_pos, rot), gm["elevation"],
-                                        gm.counts_view("elevation"), gm.origin, gm.resolution, cfg, sigma=sigma)
+                                        gm.counts_view("elevation"), gm.origin, gm.resolution, cfg, sigma=sigma,
+                                        center=frame_pos)
             info["registration"] = res
             if res.ok:
                 frame_pos = frame_pos + res.offset
                 self.correction = self.correction + cfg.gain * res.offset
+                if res.yaw:
+                    frame_rot = rot_z(res.yaw) @ rot
+                    self.yaw_correction += cfg.gain * res.yaw
+                    rot = rot_z(cfg.gain * res.yaw) @ rot
         info["pose_estimate"] = (pos + self.correction, rot)
         info["pose_error"] = info["pose_error"] + self.correction
-        return frame_pos
+        return frame_pos, frame_rot
 
     def reset(self, **kw):
         obs, info = self.env.reset(**kw)
@@ -148,7 +210,8 @@ class ElevationMappingWrapper(gym.Wrapper):
         extent = (np.floor(xmin / r) * r, np.ceil(xmax / r) * r, np.floor(ymin / r) * r, np.ceil(ymax / r) * r)
         self.mapper = TerrainMapper(extent, config=self.mapping_config, center_xy=info["pose_estimate"][0][:2])
         self.correction = np.zeros(3)
-        self._frame_stats = np.zeros(5)
+        self.yaw_correction = 0.0
+        self._frame_stats = np.zeros(8)
         return obs, self._update(info)
 
     def step(self, action):
@@ -164,7 +227,8 @@ class ProprioceptiveMappingWrapper(gym.Wrapper):
         if info.get("proprio_valid", True):
             mapper = self.env.get_wrapper_attr("mapper")
             sample = ProprioSample.from_info(info, self.env.unwrapped.config.control_dt)
-            # register with the estimated pose: shift the stance feet by the registration error
+            # register with the estimated pose: shift the stance feet by the registration error (a heading error
+            # would also turn them about the base: 0.3 m x 0.1 rad = 3 cm, under a third of a cell, left out)
             sample.foot_pos_world = sample.foot_pos_world + info["pose_error"]
             sample.qpos = sample.qpos.copy()
             sample.qpos[:3] += info["pose_error"]
