@@ -757,6 +757,8 @@ def write_report(root, failures=None, meta: dict | None = None, alpha: float = S
     md = ["# Evaluation results", ""]
     for k, v in (meta or {}).items():
         md.append(f"- {k}: {v}")
+    if rows:
+        md += environments_md(rows)
     for path in include:
         n = sum(r.get("from_csv") == str(Path(path)) for r in rows)
         md.append(f"- pooled: {n} episode(s) from `{path}` (run elsewhere; no trace here, checks as reported there)")
@@ -790,14 +792,34 @@ def write_report(root, failures=None, meta: dict | None = None, alpha: float = S
     return paths
 
 
+def environment_label(row) -> str:
+    """The episode's run environment (CPU and package versions, scout_env.provenance) as one label; an
+    episodes.csv row holds it already as text; 'unrecorded' for summaries written before session 28."""
+    from scout_env.provenance import environment_key
+
+    env = row.get("environment")
+    return environment_key(env) if isinstance(env, dict) else (env or "unrecorded")
+
+
+def environments_md(rows) -> list[str]:
+    """Lines for results.md: the environment the episodes ran in, or how many were pooled (a seed follows another
+    trajectory in another one, so only whole-distribution comparisons hold across them)."""
+    counts = collections.Counter(environment_label(r) for r in rows)
+    if len(counts) == 1:
+        (label, n), = counts.items()
+        return [f"- run environment (CPU; packages) of all {n} episode(s): {label}"]
+    return ([f"- {len(counts)} run environments pooled: a seed's trajectory differs between them, so compare "
+             f"distributions, not seeds, across them:"] + [f"  - {n} episode(s): {label}" for label, n in counts.most_common()])
+
+
 def _write_episodes_csv(path, rows) -> None:
     keys = ["variant", "roi", "seed", *METRICS, *REGOLITH_LAYER_KEYS, "gravity", "v_max", "stop_reason", "renav_cost",
-            "pose_noise_std", "pose_drift_per_m", "dir"]
+            "pose_noise_std", "pose_drift_per_m", "dir", "environment"]
     with Path(path).open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=keys, extrasaction="ignore")
         w.writeheader()
         for r in rows:
-            w.writerow({k: r.get(k) for k in keys})
+            w.writerow({**{k: r.get(k) for k in keys}, "environment": environment_label(r)})
 
 
 def main(argv=None) -> None:

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from scout_env.envs.explore import STAGES, ExploreConfig, ScoutExploreEnv, check_roi, stand_up_order
+from scout_env.provenance import runtime_environment
 from scout_env.scene import GRAVITY
 from scout_env.terrain.regolith import RegolithConfig, on_regolith, regolith_patches
 from scout_env.validation import check_bools, check_choice, check_integers, check_numbers
@@ -427,6 +428,8 @@ def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, tim
         "approach_time_s": float(env.explore_t0),
         "approach_distance_m": float(rec.distance[STAGES["approach"]]), "approach_status": env.approach.status,
         "policy": _policy_label(base, config), "renav_cost": config.renav_cost,
+        # the CPU and package versions: per-seed comparisons hold only within one (scout_env.provenance)
+        "environment": runtime_environment(),
         "pose_noise_std": config.pose_noise_std, "pose_drift_per_m": config.pose_drift_per_m,
         "pose_registration": config.pose_registration,
         "pose_yaw_drift_rad_per_s": config.pose_yaw_drift_rad_per_s, "pose_registration_yaw": config.pose_registration_yaw,

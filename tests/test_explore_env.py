@@ -109,6 +109,8 @@ def test_mission_plumbing_writes_all_stages(terrain):
     assert np.all(np.diff(cov) >= 0.0) and s["coverage_pct"] - 2.0 < explore[-1] <= s["coverage_pct"]
     assert res.layers["elevation"].shape == res.roi_mask.shape
     assert res.roi_mask.sum() * res.resolution ** 2 == pytest.approx(400.0)
+    assert s["environment"]["packages"]["numpy"] == np.__version__  # where it ran (scout_env.provenance)
+    assert s["pose_yaw_error_mean_rad"] < 1e-12 and s["registration"]["matched_yaw"] == 0  # ground-truth poses
 
 
 def test_mission_ends_cleanly_when_the_episode_ends_in_reset():
