@@ -79,6 +79,15 @@ def rotate_about(xy, center, yaw: float):
     return np.c_[center[0] + c * d[:, 0] - s * d[:, 1], center[1] + s * d[:, 0] + c * d[:, 1]]
 
 
+def _finite_points(p, sigma, map_sigma_m: float):
+    """The points with a finite position and noise, and each one's height variance (its own plus the map's)."""
+    s2 = np.zeros(len(p)) if sigma is None else np.asarray(sigma, dtype=np.float64) ** 2
+    if s2.shape != (len(p),):
+        raise ValueError(f"sigma must have one value per point ({len(p)}), got shape {s2.shape}")
+    keep = np.isfinite(p).all(axis=1) & np.isfinite(s2)
+    return p[keep], s2[keep] + map_sigma_m ** 2
+
+
 def register_to_elevation(points_world, heights, counts, origin, resolution: float,
                           config: RegistrationConfig = RegistrationConfig(), sigma=None,
                           center=None) -> RegistrationResult:
@@ -97,11 +106,7 @@ def register_to_elevation(points_world, heights, counts, origin, resolution: flo
             raise ValueError("register_to_elevation with estimate_yaw needs center= (the frame's base position)")
         return _register_with_yaw(p, heights, counts, origin, resolution, config, sigma,
                                   np.asarray(center, dtype=np.float64)[:2])
-    s2 = np.zeros(len(p)) if sigma is None else np.asarray(sigma, dtype=np.float64) ** 2
-    if s2.shape != (len(p),):
-        raise ValueError(f"sigma must have one value per point ({len(p)}), got shape {s2.shape}")
-    keep = np.isfinite(p).all(axis=1) & np.isfinite(s2)
-    p, s2 = p[keep], s2[keep] + config.map_sigma_m ** 2
+    p, s2 = _finite_points(p, sigma, config.map_sigma_m)
     h, c = np.asarray(heights), np.asarray(counts)
     t = np.zeros(3)
     texture, std, horizontal, n = 0.0, np.inf, False, 0
@@ -142,11 +147,7 @@ def register_to_elevation(points_world, heights, counts, origin, resolution: flo
 def _register_with_yaw(p, heights, counts, origin, resolution, config, sigma, center) -> RegistrationResult:
     """register_to_elevation's four-parameter fit (dx, dy, dz, dpsi): where the yaw is not pinned by the frame
     (yaw_std_rad > max_yaw_std_rad) a step is the three-parameter one, where the shift is not, the height's."""
-    s2 = np.zeros(len(p)) if sigma is None else np.asarray(sigma, dtype=np.float64) ** 2
-    if s2.shape != (len(p),):
-        raise ValueError(f"sigma must have one value per point ({len(p)}), got shape {s2.shape}")
-    keep = np.isfinite(p).all(axis=1) & np.isfinite(s2)
-    p, s2 = p[keep], s2[keep] + config.map_sigma_m ** 2
+    p, s2 = _finite_points(p, sigma, config.map_sigma_m)
     h, c = np.asarray(heights), np.asarray(counts)
     t, yaw = np.zeros(3), 0.0
     texture, std, yaw_std, horizontal, yawed, n = 0.0, np.inf, np.inf, False, False, 0
