@@ -153,7 +153,7 @@ def summary_lines(summary: dict, wall_s: float) -> list[str]:
             ("renav_time_s", "re-navigation [s]"), ("renav_distance_m", "re-navigation [m]"),
             ("renav_targets_reached", "re-nav targets reached"), ("sim_s", "simulated [s]"),
             ("wall_s", "wall (mission) [s]"), ("realtime_factor", "real-time factor")]
-    if summary.get("pose_noise_std") or summary.get("pose_drift_per_m"):  # how far off the map's poses were
+    if summary.get("pose_noise_std") or summary.get("pose_drift_per_m") or summary.get("pose_yaw_drift_rad_per_s"):
         at = [k for k, _ in rows].index("stop_reason")
         rows[at:at] = [("pose_error_mean_m", "pose error mean [m]"), ("pose_error_max_m", "pose error max [m]")]
     if summary.get("pose_yaw_drift_rad_per_s"):
@@ -180,6 +180,8 @@ def main(argv=None) -> dict:
     run_mission, MissionConfig = load_runner(args.runner)
     if args.policy is not None and (why := policy_gravity_error(args.policy, args.gravity)):
         ap.error(why)
+    if args.pose_registration_yaw and not args.pose_registration:
+        ap.error("--pose-registration-yaw needs --pose-registration (the yaw is a fourth parameter of the registration)")
     try:
         config = MissionConfig(**mission_kwargs(args))
     except ValueError as e:  # the mission's own limits (e.g. v_max within the policy's range)

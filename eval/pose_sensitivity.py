@@ -39,6 +39,8 @@ def group_rows(rows, roi: str) -> dict:
     for r in rows:
         if str(r.get("roi")) != roi or r["variant"] not in ("paper", *VARIANTS):
             continue
+        if float(r.get("pose_yaw_drift_rad_per_s") or 0.0) > 0 or str(r.get("pose_registration_yaw")) == "True":
+            continue  # the heading-drift study's episodes: not a drift level of this one
         key = (r["variant"], float(r.get("pose_noise_std") or 0.0), float(r.get("pose_drift_per_m") or 0.0))
         seeds = groups.setdefault(key, {})
         if r["seed"] in seeds:

@@ -6,6 +6,7 @@ CPU with other vector units, another numpy or MuJoCo build). Episodes are compar
 """
 from __future__ import annotations
 
+import copy
 import importlib.metadata
 import platform
 from functools import lru_cache
@@ -35,9 +36,13 @@ def cpu_description(cpuinfo: str | None = None) -> dict:
             "family": first.get("cpu family"), "model_id": first.get("model"), "vector": vector}
 
 
-@lru_cache(maxsize=1)
 def runtime_environment() -> dict:
-    """The CPU, Python and the versions of PACKAGES (None for one not installed)."""
+    """The CPU, Python and the versions of PACKAGES (None for one not installed); a fresh dict each call."""
+    return copy.deepcopy(_runtime_environment())
+
+
+@lru_cache(maxsize=1)
+def _runtime_environment() -> dict:
     versions = {}
     for name in PACKAGES:
         try:
@@ -53,6 +58,7 @@ def environment_key(env: dict | None) -> str:
         return "unrecorded"
     cpu = env.get("cpu") or {}
     pk = env.get("packages") or {}
-    parts = [str(cpu.get("model")), f"family {cpu.get('family')} model {cpu.get('model_id')}", str(cpu.get("vector"))]
+    parts = [str(cpu.get("model")), f"family {cpu.get('family')} model {cpu.get('model_id')}", str(cpu.get("vector")),
+             f"Python {env.get('python')}"]
     parts += [f"{k} {v}" for k, v in sorted(pk.items())]
     return "; ".join(parts)

@@ -154,6 +154,9 @@ def test_sweep_variants_and_bad_input(capsys):
     with pytest.raises(ValueError, match="variant 'lidar'"):
         sweep.variant_kwargs("lidar", base, cfg)
     with pytest.raises(SystemExit):
+        explore.main(["--roi", "A", "--seed", "0", "--out", "x", "--pose-registration-yaw", "--runner", FAKE])
+    assert "--pose-registration-yaw needs --pose-registration" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
         sweep.build_parser().parse_args(["--out", "x", "--variants", "lidar"])
     assert "'lidar'" in capsys.readouterr().err
     with pytest.raises(ValueError, match="workers=0"):

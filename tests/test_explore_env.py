@@ -852,7 +852,10 @@ def test_a_stand_up_under_heading_drift_faces_the_map_yaw(terrain):
         env = make(terrain, pose_noise=PoseNoiseConfig(yaw_drift_rad_per_s=0.01), mapping=mapping)
         env.reset(seed=0)
         yaw_err, err = yaw_error_of(env._info), np.asarray(env._info["pose_error"])
-        assert abs(yaw_err) > 0.01  # the approach took seconds
+        if mapping.registration.enabled:  # the registration has turned the estimate already
+            assert env.stack.get_wrapper_attr("yaw_correction") != 0.0 and abs(yaw_err) > 1e-4
+        else:
+            assert abs(yaw_err) > 0.01  # the approach took seconds
         target = env.safe_pose()
         env.respawn((target[0], target[1], 0.7))
         np.testing.assert_allclose(env.pose(), (target[0], target[1], 0.7), atol=1e-9)

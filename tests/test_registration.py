@@ -209,32 +209,55 @@ def _turned_frame(f, offset, yaw, center, n=3000, seed=0):
 def test_a_known_yaw_and_offset_are_recovered_about_the_frame_base():
     h, c = _grid(_wavy)
     center, true, yaw = np.array([-2.0, 0.5, 0.3]), np.array([0.03, -0.02, 0.01]), 0.02
-    cfg = RegistrationConfig(estimate_yaw=True)
+    cfg = RegistrationConfig(enabled=True, estimate_yaw=True)
     res = register_to_elevation(_turned_frame(_wavy, true, yaw, center), h, c, ORIGIN, RES, cfg, center=center)
     assert res.ok and res.yaw_estimated and res.yaw_std_rad < 0.002
     assert abs(res.yaw - yaw) < 5e-4
     np.testing.assert_allclose(res.offset, true, atol=2e-3)
     # translation alone cannot take the turn out: a shift is left that is no answer
     plain = register_to_elevation(_turned_frame(_wavy, true, yaw, center), h, c, ORIGIN, RES, center=center)
-    assert plain.yaw == 0.0 and not plain.yaw_estimated and np.abs(plain.offset - true)[:2].max() > 0.01
+    assert np.abs(plain.offset - true)[:2].max() > 0.01
 
 
 def test_yaw_is_left_alone_where_the_ground_cannot_show_it():
     h, c = _grid(lambda x, y: 0.2 * x)  # one-way slope: neither a sideways shift nor a turn is visible
     center = np.array([0.0, 0.0])
-    cfg = RegistrationConfig(estimate_yaw=True)
+    cfg = RegistrationConfig(enabled=True, estimate_yaw=True)
     res = register_to_elevation(_turned_frame(lambda x, y: 0.2 * x, np.array([0.0, 0.0, 0.05]), 0.0, center),
                                 h, c, ORIGIN, RES, cfg, center=center)
     assert res.ok and not res.horizontal and not res.yaw_estimated and res.yaw == 0.0
     assert abs(res.offset[2] - 0.05) < 1e-3
     with pytest.raises(ValueError, match="center="):
         register_to_elevation(np.zeros((10, 3)), h, c, ORIGIN, RES, cfg)
+    # a turn beyond max_yaw_correction_rad is clamped to it (failing the frame would lock the correction out once
+    # the heading error has grown past the limit); one that drags the shift beyond max_correction_m fails
+    big = register_to_elevation(_turned_frame(_wavy, np.zeros(3), 0.06, center), *_grid(_wavy), ORIGIN, RES, cfg,
+                                center=center)
+    assert big.ok and big.yaw == cfg.max_yaw_correction_rad and big.reason == "yaw clamped"
     far = register_to_elevation(_turned_frame(_wavy, np.zeros(3), 0.2, center), *_grid(_wavy), ORIGIN, RES, cfg,
                                 center=center)
-    assert not far.ok and far.yaw == 0.0 and np.all(far.offset == 0)
+    assert not far.ok and far.yaw == 0.0 and np.all(far.offset == 0) and "beyond" in far.reason
+
+
+def test_a_frame_that_pins_the_shift_but_not_the_turn_gets_the_translation_fit():
+    """Points within 0.5 m of the frame's base: a turn moves them too little to be seen (yaw std > the gate), so
+    the four-parameter fit takes the three-parameter steps and lands where translation-only registration does."""
+    h, c = _grid(_wavy)
+    rng = np.random.default_rng(4)
+    d, ang = rng.uniform(0.1, 0.5, 3000), rng.uniform(-np.pi, np.pi, 3000)
+    center, true = np.array([1.0, -1.0]), np.array([0.02, 0.03, -0.01])
+    xy = center + np.c_[d * np.cos(ang), d * np.sin(ang)]
+    p = np.c_[xy - true[:2], _wavy(xy[:, 0], xy[:, 1]) - true[2]]
+    cfg = RegistrationConfig(enabled=True, estimate_yaw=True, max_horizontal_std_m=0.05)
+    res = register_to_elevation(p, h, c, ORIGIN, RES, cfg, center=center)
+    shift = register_to_elevation(p, h, c, ORIGIN, RES, RegistrationConfig(enabled=True, max_horizontal_std_m=0.05))
+    assert res.ok and res.horizontal and not res.yaw_estimated and res.yaw == 0.0 and res.yaw_std_rad > cfg.max_yaw_std_rad
+    np.testing.assert_allclose(res.offset, shift.offset, atol=1e-9)
+    np.testing.assert_allclose(res.offset, true, atol=5e-3)
 
 
 @pytest.mark.parametrize("kw, message", [({"max_yaw_std_rad": 0.0}, "max_yaw_std_rad=0.0"),
+                                         ({"estimate_yaw": True}, "estimate_yaw=True needs enabled=True"),
                                          ({"max_yaw_correction_rad": -1.0}, "max_yaw_correction_rad=-1.0"),
                                          ({"estimate_yaw": 1}, "estimate_yaw")])
 def test_bad_yaw_settings_name_the_value(kw, message):

@@ -342,7 +342,8 @@ class ScoutExploreEnv(gym.Env):
                 f"the pose estimate ({pose[0]:.2f}, {pose[1]:.2f}) m left the global map "
                 f"(x {x0:g}..{x1:g}, y {y0:g}..{y1:g} m) at t = {self.sim_time:.1f} s, registration error "
                 f"{float(np.hypot(err[0], err[1])):.2f} m (pose_noise: std {self.config.pose_noise.std_m:g} m, "
-                f"drift {self.config.pose_noise.drift_per_m:g} m per m travelled); use less drift or a smaller RoI")
+                f"drift {self.config.pose_noise.drift_per_m:g} m per m travelled, heading drift "
+                f"{self.config.pose_noise.yaw_drift_rad_per_s:g} rad/s); use less drift or a smaller RoI")
         return pose
 
     def costmap(self, source: str = "combined", open_underfoot: bool = True) -> np.ndarray:
@@ -711,7 +712,8 @@ class ScoutExploreEnv(gym.Env):
         x, y, yaw = self.safe_pose() if pose is None else pose
         err = self._info.get("pose_error", np.zeros(3))
         # a heading drift: the base turns so that the estimate faces `yaw` (without one, exactly 0: no round-off)
-        heading = self.config.pose_noise.yaw_drift_rad_per_s > 0 or self.config.mapping.registration.estimate_yaw
+        reg = self.config.mapping.registration
+        heading = self.config.pose_noise.yaw_drift_rad_per_s > 0 or (reg.enabled and reg.estimate_yaw)
         yaw_err = yaw_error_of(self._info) if heading else 0.0
         info = self.base.respawn((float(x - err[0]), float(y - err[1]), float(yaw - yaw_err)))
         self.stack.get_wrapper_attr("mapper").proprio.break_continuity()  # not the fall site's contacts and path

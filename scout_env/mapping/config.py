@@ -209,12 +209,14 @@ class RegistrationConfig:
     estimate_yaw: bool = False
     # the yaw is estimated only where the frame's texture pins it: predicted std (as max_horizontal_std_m, from
     # the Schur complement of z) at most 0.01 rad, 5 cm of lever at the 5 m a frame's far points lie, in line
-    # with max_horizontal_std_m; the gain averages it down. On the kinematic test (tests/test_registration.py)
-    # a frame's yaw std is 0.004-0.011 rad: 0.005 matched 10 of 61 frames and left the mean heading error at
-    # 0.045 rad (0.5 deg/s drift; 0.052 unregistered), 0.01 matched 51 and left 0.019.
+    # with max_horizontal_std_m; the gain averages it down. On the kinematic test route of
+    # tests/test_registration.py at 0.5 deg/s of drift (session 28) a frame's yaw std was 0.004-0.011 rad: 0.005
+    # matched 10 of 61 frames and left a mean heading error of 0.045 rad (0.052 unregistered), 0.01 matched 51
+    # and left 0.019.
     max_yaw_std_rad: float = 0.01
-    # a larger yaw match is not trusted (a wrong basin): 0.05 rad (2.9 deg) moves a 5 m point 0.25 m, about
-    # max_correction_m; a gyro bias of degrees per minute drifts ~1e-4 rad between two 5 Hz frames
+    # a larger yaw match is clamped to this (a wrong basin is not trusted further; failing the frame instead
+    # would lock the correction out once the heading error has grown past it): 0.05 rad (2.9 deg) moves a 5 m
+    # point 0.25 m, about max_correction_m; a gyro bias of degrees per minute drifts ~1e-4 rad per 5 Hz frame
     max_yaw_correction_rad: float = 0.05
 
     def __post_init__(self):
@@ -225,6 +227,9 @@ class RegistrationConfig:
                       unit_interval=("gain",))
         if self.gain == 0.0:
             raise ValueError("RegistrationConfig.gain=0.0: must be in (0, 1] (0 never corrects the pose)")
+        if self.estimate_yaw and not self.enabled:
+            raise ValueError("RegistrationConfig.estimate_yaw=True needs enabled=True (it is a fourth parameter of "
+                             "the registration)")
 
 
 @dataclass(frozen=True)

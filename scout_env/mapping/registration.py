@@ -33,7 +33,7 @@ class RegistrationResult:
     reason: str = ""    # why not ok
     yaw: float = 0.0    # rad, the turn about the frame's base position to apply before `offset` (estimate_yaw)
     yaw_std_rad: float = float("inf")  # its predicted std (inf where not computed)
-    yaw_estimated: bool = False  # yaw_std_rad <= max_yaw_std_rad and the yaw was fitted
+    yaw_estimated: bool = False  # the yaw was fitted in some iteration (yaw_std_rad <= max_yaw_std_rad there)
 
 
 def bilinear_surface(heights, counts, min_count: int, origin, resolution: float, x, y):
@@ -146,11 +146,13 @@ def register_to_elevation(points_world, heights, counts, origin, resolution: flo
 
 def _register_with_yaw(p, heights, counts, origin, resolution, config, sigma, center) -> RegistrationResult:
     """register_to_elevation's four-parameter fit (dx, dy, dz, dpsi): where the yaw is not pinned by the frame
-    (yaw_std_rad > max_yaw_std_rad) a step is the three-parameter one, where the shift is not, the height's."""
+    (yaw_std_rad > max_yaw_std_rad, or the shift's std with the turn fitted too > max_horizontal_std_m) a step is
+    the three-parameter one, where the shift is not, the height's. A yaw beyond max_yaw_correction_rad is clamped
+    to it (reason "yaw clamped")."""
     p, s2 = _finite_points(p, sigma, config.map_sigma_m)
     h, c = np.asarray(heights), np.asarray(counts)
     t, yaw = np.zeros(3), 0.0
-    texture, std, yaw_std, horizontal, yawed, n = 0.0, np.inf, np.inf, False, False, 0
+    texture, std, yaw_std, horizontal, yawed_any, clamped, n = 0.0, np.inf, np.inf, False, False, False, 0
 
     def failed(reason):
         return RegistrationResult(np.zeros(3), False, n, texture, std, horizontal, reason, 0.0, yaw_std, False)
@@ -177,14 +179,16 @@ def _register_with_yaw(p, heights, counts, origin, resolution, config, sigma, ce
         lam = float(np.linalg.eigvalsh(schur[:2, :2])[0])
         texture, std = lam / float(w.sum()), (1.0 / np.sqrt(lam) if lam > 0 else np.inf)
         horizontal = std <= config.max_horizontal_std_m
-        yaw_std = np.inf
+        yaw_std, joint_std = np.inf, np.inf
         if horizontal:
             try:
                 cov = np.linalg.inv(schur)
                 yaw_std = float(np.sqrt(cov[2, 2])) if cov[2, 2] > 0 else np.inf
+                joint_std = float(np.sqrt(max(np.linalg.eigvalsh(cov[:2, :2])[-1], 0.0)))  # the shift, turn fitted too
             except np.linalg.LinAlgError:
                 pass
-        yawed = horizontal and yaw_std <= config.max_yaw_std_rad
+        yawed = horizontal and yaw_std <= config.max_yaw_std_rad and joint_std <= config.max_horizontal_std_m
+        yawed_any = yawed_any or yawed
         if yawed:
             step = np.linalg.solve(a, b)
         elif horizontal:
@@ -195,7 +199,11 @@ def _register_with_yaw(p, heights, counts, origin, resolution, config, sigma, ce
         if np.abs(t).max() > config.max_correction_m:
             return failed(f"offset {np.round(t, 3).tolist()} m beyond {config.max_correction_m} m")
         if abs(yaw) > config.max_yaw_correction_rad:
-            return failed(f"yaw {yaw:.4f} rad beyond {config.max_yaw_correction_rad} rad")
+            # clamped, not failed: a heading error beyond the limit (after frames that could not fit the yaw)
+            # would otherwise fail every later frame and never be pulled back
+            yaw = float(np.clip(yaw, -config.max_yaw_correction_rad, config.max_yaw_correction_rad))
+            clamped = True
         if np.abs(step[:3]).max() < 1e-4 and abs(step[3]) < 1e-5:
             break
-    return RegistrationResult(t, True, n, texture, std, horizontal, "", yaw, yaw_std, yawed)
+    return RegistrationResult(t, True, n, texture, std, horizontal, "yaw clamped" if clamped else "", yaw, yaw_std,
+                              yawed_any)

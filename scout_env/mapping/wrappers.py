@@ -227,8 +227,10 @@ class ProprioceptiveMappingWrapper(gym.Wrapper):
         if info.get("proprio_valid", True):
             mapper = self.env.get_wrapper_attr("mapper")
             sample = ProprioSample.from_info(info, self.env.unwrapped.config.control_dt)
-            # register with the estimated pose: shift the stance feet by the registration error (a heading error
-            # would also turn them about the base: 0.3 m x 0.1 rad = 3 cm, under a third of a cell, left out)
+            # register with the estimated pose: shift the stance feet by the registration error. A heading error
+            # would also turn them about the base, by ~0.3 m x the error: 5 cm at the 0.17 rad that 1 deg/min
+            # reaches in a 10-minute RoI-A mission unregistered, half a cell; left out (slip and the GIA margin
+            # do not depend on the heading)
             sample.foot_pos_world = sample.foot_pos_world + info["pose_error"]
             sample.qpos = sample.qpos.copy()
             sample.qpos[:3] += info["pose_error"]
