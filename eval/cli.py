@@ -125,3 +125,32 @@ def policy_gravity_error(path: str, gravity: str, flag: str = "--policy") -> str
         return (f"{flag} {path} was trained for gravity {trained!r}, not {gravity!r}: "
                 f"{'pass --gravity ' + trained + ' or ' if flag == '--policy' else 'give '}a policy trained for {gravity!r}")
     return None
+
+
+# ---------------------------------------------------------------- studies over sweep folders
+def sweep_study_parser(prog: str, description: str, stem: str) -> argparse.ArgumentParser:
+    """The command line of a study that reads eval.sweep folders and writes STEM.md / STEM.png into --out."""
+    ap = argparse.ArgumentParser(prog=prog, description=description, formatter_class=DefaultsFormatter)
+    ap.add_argument("sweeps", nargs="+", type=Path, help="eval.sweep output folders (episodes under VARIANT/ROI/seedN)")
+    ap.add_argument("--out", required=True, type=output_dir, help=f"where {stem}.md / .png go")
+    ap.add_argument("--roi", default="A", choices=("A", "B", "C"), help="RoI to read")
+    return ap
+
+
+def read_sweeps(ap: argparse.ArgumentParser, sweeps) -> list[dict]:
+    """Every finished episode under the folders (eval.report.load_episodes); a usage error names missing ones."""
+    from eval.report import load_episodes
+
+    missing = [str(p) for p in sweeps if not Path(p).is_dir()]
+    if missing:
+        ap.error(f"not a directory: {', '.join(missing)}")
+    return [r for p in sweeps for r in load_episodes(p)]
+
+
+def write_study(out: Path, stem: str, md: str, fig) -> None:
+    """OUT/STEM.md and OUT/STEM.png, and the table on stdout."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / f"{stem}.md").write_text(md)
+    fig.savefig(out / f"{stem}.png", dpi=110)
+    print(md)
+    print(f"wrote {out / f'{stem}.md'} and {out / f'{stem}.png'}")

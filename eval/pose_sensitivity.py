@@ -11,11 +11,10 @@ with the ground-truth `paper` episodes as the zero-drift point of both lines).
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 import numpy as np
 
-from eval.cli import DefaultsFormatter, output_dir
+from eval.cli import read_sweeps, sweep_study_parser, write_study
 
 METRICS = ("coverage_pct", "time_s", "distance_m", "cot_explore", "cot_renav", "falls", "pose_error_mean_m")
 LABELS = {"coverage_pct": "coverage [%]", "time_s": "exploration time [s]", "distance_m": "exploration distance [m]",
@@ -127,36 +126,20 @@ def sensitivity_figure(groups, roi: str):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m eval.pose_sensitivity", description=__doc__.splitlines()[0],
-                                 formatter_class=DefaultsFormatter)
-    ap.add_argument("sweeps", nargs="+", type=Path, help="eval.sweep output folders (episodes under VARIANT/ROI/seedN)")
-    ap.add_argument("--out", required=True, type=output_dir, help="where pose_sensitivity.md / .png go")
-    ap.add_argument("--roi", default="A", choices=("A", "B", "C"), help="RoI to read")
-    return ap
+    return sweep_study_parser("python -m eval.pose_sensitivity", __doc__.splitlines()[0], "pose_sensitivity")
 
 
 def main(argv=None) -> dict:
-    from eval.report import load_episodes
-
     ap = build_parser()
     args = ap.parse_args(argv)
-    missing = [str(p) for p in args.sweeps if not p.is_dir()]
-    if missing:
-        ap.error(f"not a directory: {', '.join(missing)}")
-    rows = [r for p in args.sweeps for r in load_episodes(p)]
+    rows = read_sweeps(ap, args.sweeps)
     try:
         groups = group_rows(rows, args.roi)
     except ValueError as e:
         ap.error(str(e))
     if not levels(groups):
         ap.error(f"no posenoise / posenoise_registered episodes of RoI-{args.roi} under {', '.join(map(str, args.sweeps))}")
-    args.out.mkdir(parents=True, exist_ok=True)
-    md = sensitivity_md(groups, args.roi)
-    (args.out / "pose_sensitivity.md").write_text(md)
-    fig = sensitivity_figure(groups, args.roi)
-    fig.savefig(args.out / "pose_sensitivity.png", dpi=110)
-    print(md)
-    print(f"wrote {args.out / 'pose_sensitivity.md'} and {args.out / 'pose_sensitivity.png'}")
+    write_study(args.out, "pose_sensitivity", sensitivity_md(groups, args.roi), sensitivity_figure(groups, args.roi))
     return groups
 
 

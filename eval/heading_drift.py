@@ -1,0 +1,155 @@
+"""Exploration under a heading drift: mapped as posed, registered in translation, registered with the yaw.
+
+    python -m eval.heading_drift SWEEP_DIR [SWEEP_DIR ...] --out DIR [--roi A]
+
+Reads eval.sweep folders made with `--pose-yaw-drift` (variants `posenoise`, `posenoise_registered`, the latter with
+and without `--registration-yaw`) and ground-truth `paper` episodes of the same seeds, sorts the episodes into four
+arms, and writes DIR/heading_drift.md (mean +- std per arm; paired tests, by terrain seed, of registration with the
+yaw against each other arm) and DIR/heading_drift.png (each metric per arm, mean and 95 % CI).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+
+from eval.cli import read_sweeps, sweep_study_parser, write_study
+
+ARMS = {"truth": "ground-truth poses", "posed": "mapped as posed", "shift": "registered (translation)",
+        "yaw": "registered (translation + yaw)"}
+METRICS = ("coverage_pct", "time_s", "cot_explore", "cot_renav", "falls", "renav_goal_share", "pose_error_mean_m",
+           "pose_yaw_error_mean_deg")
+LABELS = {"coverage_pct": "coverage [%]", "time_s": "exploration time [s]", "cot_explore": "CoT exploring",
+          "cot_renav": "CoT re-navigating", "falls": "falls per episode",
+          "renav_goal_share": "re-navigation goals reached", "pose_error_mean_m": "mapped-pose error [m]",
+          "pose_yaw_error_mean_deg": "mapped heading error [deg]"}
+COMPARISONS = (("yaw", "shift"), ("yaw", "posed"), ("yaw", "truth"), ("shift", "posed"))
+
+
+def arm_of(row) -> str | None:
+    """Which arm an episode belongs to; None for one of no arm (another variant, or pose noise without a heading
+    drift)."""
+    if row["variant"] == "paper":
+        return "truth"
+    if float(row.get("pose_yaw_drift_rad_per_s") or 0.0) <= 0.0:
+        return None
+    if row["variant"] == "posenoise":
+        return "posed"
+    if row["variant"] == "posenoise_registered":
+        return "yaw" if str(row.get("pose_registration_yaw")) == "True" else "shift"
+    return None
+
+
+def value(row, key: str) -> float:
+    """A metric of one episode; ground truth maps every frame at the true pose (0 error)."""
+    from eval.report import _num
+
+    if key == "renav_goal_share":
+        n = _num(row, "renav_targets")
+        return _num(row, "renav_targets_reached") / n if n else math.nan
+    if key == "pose_yaw_error_mean_deg":
+        v = 0.0 if row["variant"] == "paper" and row.get("pose_yaw_error_mean_rad") is None else _num(row, "pose_yaw_error_mean_rad")
+        return math.degrees(v)
+    if key == "pose_error_mean_m" and row["variant"] == "paper" and row.get(key) is None:
+        return 0.0
+    return _num(row, key)
+
+
+def group_rows(rows, roi: str) -> dict:
+    """{arm: {seed: row}} for the RoI; ground truth only on seeds a drifting arm ran. ValueError for an episode
+    found twice in one arm, or drifting arms run at different heading drifts."""
+    arms: dict = {}
+    for r in rows:
+        arm = arm_of(r) if str(r.get("roi")) == roi else None
+        if arm is None:
+            continue
+        seeds = arms.setdefault(arm, {})
+        if r["seed"] in seeds:
+            raise ValueError(f"{ARMS[arm]}: RoI-{roi} seed {r['seed']} found twice ({seeds[r['seed']]['dir']} and "
+                             f"{r['dir']}): give each run once")
+        seeds[r["seed"]] = r
+    rates = {float(r["pose_yaw_drift_rad_per_s"]) for a, s in arms.items() if a != "truth" for r in s.values()}
+    if len(rates) > 1:
+        raise ValueError(f"the drifting episodes ran at several heading drifts {sorted(rates)} rad/s: one per call")
+    drifting = {s for a, seeds in arms.items() if a != "truth" for s in seeds}
+    if "truth" in arms:
+        arms["truth"] = {s: r for s, r in arms["truth"].items() if s in drifting}
+        if not arms["truth"]:
+            del arms["truth"]
+    return arms
+
+
+def heading_md(arms, roi: str, alpha: float = 0.05) -> str:
+    from eval.report import _test_table
+    from eval.stats import describe, paired_test
+
+    some = next(r for a, s in arms.items() if a != "truth" for r in s.values())
+    rate = float(some["pose_yaw_drift_rad_per_s"])
+    lines = [f"# Heading drift, RoI-{roi}: {math.degrees(rate) * 60:.3g} deg/min (a gyro bias), pose noise "
+             f"{float(some.get('pose_noise_std') or 0):g} m, drift {float(some.get('pose_drift_per_m') or 0):g} m/m", "",
+             "Mean +- std over seeds (n). Errors are those of the pose each depth frame was mapped at.", "",
+             "| arm | n | " + " | ".join(LABELS[m] for m in METRICS) + " |", "|---|---|" + "---|" * len(METRICS)]
+    for arm in ARMS:
+        if arm not in arms:
+            continue
+        rows = list(arms[arm].values())
+        cells = []
+        for m in METRICS:
+            d = describe([value(r, m) for r in rows])
+            cells.append("n/a" if d.n == 0 else f"{d.mean:.3g} +- {d.std:.2g}" if d.n > 1 else f"{d.mean:.3g}")
+        lines.append(f"| {ARMS[arm]} | {len(rows)} | " + " | ".join(cells) + " |")
+    for a, b in COMPARISONS:
+        if a not in arms or b not in arms:
+            continue
+        seeds = sorted(set(arms[a]) & set(arms[b]))
+        tests = [(LABELS[m], paired_test([value(arms[a][s], m) for s in seeds], [value(arms[b][s], m) for s in seeds]), "")
+                 for m in METRICS]
+        lines += ["", f"## {ARMS[a]} (A) vs {ARMS[b]} (B)", "",
+                  f"Paired over {len(seeds)} terrain seed(s), two-sided.", "", _test_table(tests, alpha)]
+    return "\n".join(lines) + "\n"
+
+
+def heading_figure(arms, roi: str):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from eval.stats import describe
+
+    fig, axes = plt.subplots(2, 4, figsize=(15, 6.5), constrained_layout=True)
+    present = [a for a in ARMS if a in arms]
+    for ax, m in zip(axes.ravel(), METRICS):
+        stats = [describe([value(r, m) for r in arms[a].values()]) for a in present]
+        y = np.array([s.mean for s in stats])
+        lo = np.array([s.ci_low if np.isfinite(s.ci_low) else s.mean for s in stats])
+        hi = np.array([s.ci_high if np.isfinite(s.ci_high) else s.mean for s in stats])
+        ax.bar(range(len(present)), y, yerr=[y - lo, hi - y], capsize=3, color=[f"C{i}" for i in range(len(present))])
+        ax.set_xticks(range(len(present)), [ARMS[a].replace(" (", "\n(") for a in present], fontsize=7)
+        ax.set_title(LABELS[m])
+        ax.grid(alpha=0.3, axis="y")
+    fig.suptitle(f"RoI-{roi} under a heading drift: mean and 95 % CI over seeds")
+    return fig
+
+
+def build_parser() -> argparse.ArgumentParser:
+    return sweep_study_parser("python -m eval.heading_drift", __doc__.splitlines()[0], "heading_drift")
+
+
+def main(argv=None) -> dict:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    rows = read_sweeps(ap, args.sweeps)
+    try:
+        arms = group_rows(rows, args.roi)
+    except ValueError as e:
+        ap.error(str(e))
+    if not any(a != "truth" for a in arms):
+        ap.error(f"no posenoise / posenoise_registered episodes with a heading drift (--pose-yaw-drift) of "
+                 f"RoI-{args.roi} under {', '.join(map(str, args.sweeps))}")
+    write_study(args.out, "heading_drift", heading_md(arms, args.roi), heading_figure(arms, args.roi))
+    return arms
+
+
+if __name__ == "__main__":
+    main()
