@@ -214,19 +214,26 @@ class RegistrationConfig:
     # matched 10 of 61 frames and left a mean heading error of 0.045 rad (0.052 unregistered), 0.01 matched 51
     # and left 0.019.
     max_yaw_std_rad: float = 0.01
-    # a larger yaw match is clamped to this (a wrong basin is not trusted further; failing the frame instead
-    # would lock the correction out once the heading error has grown past it): 0.05 rad (2.9 deg) moves a 5 m
-    # point 0.25 m, about max_correction_m; a gyro bias of degrees per minute drifts ~1e-4 rad per 5 Hz frame
+    # a larger yaw match is not trusted (a wrong basin, or ground mapped under another heading): the frame gets
+    # the translation-only fit. 0.05 rad (2.9 deg) moves a 5 m point 0.25 m, about max_correction_m; a gyro bias
+    # of degrees per minute drifts ~1e-4 rad per 5 Hz frame. (Clamping such matches instead, session 28, let the
+    # correction run away on RoI-A seed 20: frames matched at the clamp again and again, to 61 deg of error.)
     max_yaw_correction_rad: float = 0.05
+    # share of each frame's yaw match taken into the persistent heading correction: a gyro bias moves the heading
+    # ~1e-4 rad per frame, so a slow follower suffices and averages the frames' yaw scatter (~0.01 rad) down
+    # further than the translation's gain; 0.1 follows a 1 deg/min drift with a lag of ~10 frames (2 s)
+    yaw_gain: float = 0.1
 
     def __post_init__(self):
         check_bools(self, "enabled", "estimate_yaw")
         check_integers(self, {"iterations": 1, "min_count": 1, "min_points": 3})
         check_numbers(self, positive=("map_sigma_m", "huber_k", "reject_m", "max_horizontal_std_m", "max_correction_m",
                                       "max_yaw_std_rad", "max_yaw_correction_rad"),
-                      unit_interval=("gain",))
+                      unit_interval=("gain", "yaw_gain"))
         if self.gain == 0.0:
             raise ValueError("RegistrationConfig.gain=0.0: must be in (0, 1] (0 never corrects the pose)")
+        if self.yaw_gain == 0.0:
+            raise ValueError("RegistrationConfig.yaw_gain=0.0: must be in (0, 1] (0 never corrects the heading)")
         if self.estimate_yaw and not self.enabled:
             raise ValueError("RegistrationConfig.estimate_yaw=True needs enabled=True (it is a fourth parameter of "
                              "the registration)")

@@ -12,6 +12,7 @@ position c before the shift, x' = c + Rz(dpsi) (x - c) + t.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -144,15 +145,15 @@ def register_to_elevation(points_world, heights, counts, origin, resolution: flo
     return RegistrationResult(t, True, n, texture, std, horizontal)
 
 
-def _register_with_yaw(p, heights, counts, origin, resolution, config, sigma, center) -> RegistrationResult:
+def _register_with_yaw(p_all, heights, counts, origin, resolution, config, sigma, center) -> RegistrationResult:
     """register_to_elevation's four-parameter fit (dx, dy, dz, dpsi): where the yaw is not pinned by the frame
     (yaw_std_rad > max_yaw_std_rad, or the shift's std with the turn fitted too > max_horizontal_std_m) a step is
-    the three-parameter one, where the shift is not, the height's. A yaw beyond max_yaw_correction_rad is clamped
-    to it (reason "yaw clamped")."""
-    p, s2 = _finite_points(p, sigma, config.map_sigma_m)
+    the three-parameter one, where the shift is not, the height's. A yaw beyond max_yaw_correction_rad is not
+    trusted: the frame gets the translation-only fit (its reason says so)."""
+    p, s2 = _finite_points(p_all, sigma, config.map_sigma_m)
     h, c = np.asarray(heights), np.asarray(counts)
     t, yaw = np.zeros(3), 0.0
-    texture, std, yaw_std, horizontal, yawed_any, clamped, n = 0.0, np.inf, np.inf, False, False, False, 0
+    texture, std, yaw_std, horizontal, yawed_any, n = 0.0, np.inf, np.inf, False, False, 0
 
     def failed(reason):
         return RegistrationResult(np.zeros(3), False, n, texture, std, horizontal, reason, 0.0, yaw_std, False)
@@ -198,12 +199,12 @@ def _register_with_yaw(p, heights, counts, origin, resolution, config, sigma, ce
         t, yaw = t + step[:3], yaw + float(step[3])
         if np.abs(t).max() > config.max_correction_m:
             return failed(f"offset {np.round(t, 3).tolist()} m beyond {config.max_correction_m} m")
-        if abs(yaw) > config.max_yaw_correction_rad:
-            # clamped, not failed: a heading error beyond the limit (after frames that could not fit the yaw)
-            # would otherwise fail every later frame and never be pulled back
-            yaw = float(np.clip(yaw, -config.max_yaw_correction_rad, config.max_yaw_correction_rad))
-            clamped = True
+        if abs(yaw) > config.max_yaw_correction_rad:  # a wrong basin, or a map built under another heading
+            plain = register_to_elevation(p_all, heights, counts, origin, resolution,
+                                          dataclasses.replace(config, estimate_yaw=False), sigma)
+            return dataclasses.replace(plain, yaw_std_rad=yaw_std, reason=(
+                f"yaw {yaw:.4f} rad beyond {config.max_yaw_correction_rad} rad: translation only"
+                + (f"; {plain.reason}" if plain.reason else "")))
         if np.abs(step[:3]).max() < 1e-4 and abs(step[3]) < 1e-5:
             break
-    return RegistrationResult(t, True, n, texture, std, horizontal, "yaw clamped" if clamped else "", yaw, yaw_std,
-                              yawed_any)
+    return RegistrationResult(t, True, n, texture, std, horizontal, "", yaw, yaw_std, yawed_any)

@@ -196,8 +196,8 @@ class ElevationMappingWrapper(gym.Wrapper):
                 self.correction = self.correction + cfg.gain * res.offset
                 if res.yaw:
                     frame_rot = rot_z(res.yaw) @ rot
-                    self.yaw_correction += cfg.gain * res.yaw
-                    rot = rot_z(cfg.gain * res.yaw) @ rot
+                    self.yaw_correction += cfg.yaw_gain * res.yaw
+                    rot = rot_z(cfg.yaw_gain * res.yaw) @ rot
         info["pose_estimate"] = (pos + self.correction, rot)
         info["pose_error"] = info["pose_error"] + self.correction
         return frame_pos, frame_rot
