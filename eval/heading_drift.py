@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import textwrap
 
 import numpy as np
 
@@ -125,7 +126,9 @@ def heading_figure(arms, roi: str):
         lo = np.array([s.ci_low if np.isfinite(s.ci_low) else s.mean for s in stats])
         hi = np.array([s.ci_high if np.isfinite(s.ci_high) else s.mean for s in stats])
         ax.bar(range(len(present)), y, yerr=[y - lo, hi - y], capsize=3, color=[f"C{i}" for i in range(len(present))])
-        ax.set_xticks(range(len(present)), [ARMS[a].replace(" (", "\n(") for a in present], fontsize=7)
+        ax.set_xticks(range(len(present)), [textwrap.fill(ARMS[a], 13) for a in present], fontsize=7)
+        if lo.min() > 0.8 * hi.max():  # all near one level (coverage): bars from 0 would hide the differences
+            ax.set_ylim(lo.min() - 0.5 * (hi.max() - lo.min()), hi.max() + 0.2 * (hi.max() - lo.min()))
         ax.set_title(LABELS[m])
         ax.grid(alpha=0.3, axis="y")
     fig.suptitle(f"RoI-{roi} under a heading drift: mean and 95 % CI over seeds")
