@@ -108,6 +108,11 @@ def yaw_drift_rad_per_s(deg_per_min: float) -> float:
     return math.radians(deg_per_min) / 60.0
 
 
+def yaw_drift_deg_per_min(rad_per_s: float) -> float:
+    """MissionConfig's heading drift [rad/s] in the CLI's unit [deg/min] (yaw_drift_rad_per_s's inverse)."""
+    return math.degrees(rad_per_s) * 60.0
+
+
 def mission_kwargs(args: argparse.Namespace) -> dict:
     """MissionConfig keyword arguments from parsed options."""
     kw = dict(roi=args.roi, seed=args.seed, gravity=args.gravity, policy_path=args.policy, v_max=args.v_max,

@@ -16,6 +16,7 @@ import textwrap
 import numpy as np
 
 from eval.cli import read_sweeps, sweep_study_parser, write_study
+from eval.explore import yaw_drift_deg_per_min
 
 ARMS = {"truth": "ground-truth poses", "posed": "mapped as posed", "shift": "registered (translation)",
         "yaw": "registered (translation + yaw)"}
@@ -87,7 +88,7 @@ def heading_md(arms, roi: str, alpha: float = 0.05) -> str:
 
     some = next(r for a, s in arms.items() if a != "truth" for r in s.values())
     rate = float(some["pose_yaw_drift_rad_per_s"])
-    lines = [f"# Heading drift, RoI-{roi}: {math.degrees(rate) * 60:.3g} deg/min (a gyro bias), pose noise "
+    lines = [f"# Heading drift, RoI-{roi}: {yaw_drift_deg_per_min(rate):.3g} deg/min (a gyro bias), pose noise "
              f"{float(some.get('pose_noise_std') or 0):g} m, drift {float(some.get('pose_drift_per_m') or 0):g} m/m", "",
              "Mean +- std over seeds (n). Errors are those of the pose each depth frame was mapped at.", "",
              "| arm | n | " + " | ".join(LABELS[m] for m in METRICS) + " |", "|---|---|" + "---|" * len(METRICS)]

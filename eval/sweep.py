@@ -26,7 +26,7 @@ from pathlib import Path
 
 from eval.cli import DefaultsFormatter, existing_file, number, output_dir, policy_gravity_error
 from eval.explore import (DEFAULT_RUNNER, GRAVITIES, ROIS, add_protocol_arguments, gait_table_error, load_runner,
-                          yaw_drift_rad_per_s)
+                          yaw_drift_deg_per_min, yaw_drift_rad_per_s)
 
 
 @dataclass(frozen=True)
@@ -415,9 +415,8 @@ def main(argv=None) -> dict:
                            if res.get("interrupted") else ""),
             "sweep wall time": f"{wall:.1f} s with {args.workers} worker(s) on {os.cpu_count()} CPU core(s)",
             "pose-noise variant": f"{cfg.pose_noise_std} m std, {cfg.pose_drift_per_m} m/m drift"
-                                  + (f", heading drift {cfg.pose_yaw_drift_rad_per_s * 60 * 180 / 3.141592653589793:.3g} deg/min"
-                                     if cfg.pose_yaw_drift_rad_per_s
-                                     else "")
+                                  + (f", heading drift {yaw_drift_deg_per_min(cfg.pose_yaw_drift_rad_per_s):.3g} deg/min"
+                                     if cfg.pose_yaw_drift_rad_per_s else "")
                                   + ("; registered with the yaw estimated" if cfg.registration_yaw else "")}
     n_folder = sum(1 for _ in Path(args.out).glob("*/*/seed*/summary.json"))
     if n_folder > len(episodes):  # earlier commands' episodes in the same folder: the report pools them all

@@ -48,18 +48,29 @@ def rot_z(yaw: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def yaw_error_of(info) -> float:
-    """The pose estimate's heading error [rad]: its yaw minus the true base yaw, wrapped to (-pi, pi]."""
-    rot = info["pose_estimate"][1]
-    d = np.arctan2(rot[1, 0], rot[0, 0]) - float(info["base_yaw"])
+def heading_error(rot, true_yaw: float) -> float:
+    """The heading error [rad] of rotation `rot` (3, 3): its yaw minus `true_yaw`, wrapped to (-pi, pi]."""
+    d = np.arctan2(rot[1, 0], rot[0, 0]) - float(true_yaw)
     return float(np.arctan2(np.sin(d), np.cos(d)))
 
 
-def _world_velocity_xy(info) -> np.ndarray:
-    """The base's horizontal velocity in the world frame (from the yaw-frame velocity both base envs report)."""
-    v, yaw = info["base_vel_yaw_frame"], float(info["base_yaw"])
+def yaw_error_of(info) -> float:
+    """The pose estimate's heading error [rad]: its yaw minus the true base yaw, wrapped to (-pi, pi]."""
+    return heading_error(info["pose_estimate"][1], info["base_yaw"])
+
+
+def _world_velocity_xy(v_yaw_frame, yaw: float) -> np.ndarray:
+    """A horizontal velocity given in the frame turned by `yaw` (the yaw-frame velocity both base envs report),
+    in the world frame."""
     c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1]])
+    return np.array([c * v_yaw_frame[0] - s * v_yaw_frame[1], s * v_yaw_frame[0] + c * v_yaw_frame[1]])
+
+
+def _turn_error(step_xy, angle: float) -> tuple[float, float]:
+    """(Rz(angle) - I) step_xy: how far a displacement walked in a heading off by `angle` lands from the true one."""
+    c, s = np.cos(angle) - 1.0, np.sin(angle)
+    vx, vy = step_xy
+    return c * vx - s * vy, s * vx + c * vy
 
 
 class PoseEstimateWrapper(gym.Wrapper):
@@ -80,10 +91,8 @@ class PoseEstimateWrapper(gym.Wrapper):
             self._drift += self._drift_dir * self.noise.drift_per_m * float(info.get("distance_m", 0.0))
         yaw_err = self._yaw_rate * (float(info["sim_time"]) - self._t0) if self._yaw_rate else 0.0
         if yaw_err:  # this step's motion dead-reckoned in the wrong heading (a stand-up's jump is no motion)
-            dt = self.env.unwrapped.config.control_dt
-            c, s = np.cos(yaw_err) - 1.0, np.sin(yaw_err)
-            vx, vy = _world_velocity_xy(info) * dt
-            self._drift[:2] += (c * vx - s * vy, s * vx + c * vy)
+            step = _world_velocity_xy(info["base_vel_yaw_frame"], info["base_yaw"]) * self.env.unwrapped.config.control_dt
+            self._drift[:2] += _turn_error(step, yaw_err)
         if self.noise.std_m > 0 and info.get("sensor_frame"):
             info["frame_pose_noise"] = self.env.unwrapped.np_random.standard_normal(3) * self.noise.std_m
         err = self._drift.copy()
@@ -145,7 +154,7 @@ class ElevationMappingWrapper(gym.Wrapper):
     def _count_frame(self, info, frame_pos, frame_rot) -> None:
         st = self._frame_stats
         err = float(np.hypot(*(frame_pos[:2] - info["base_pos"][:2])))  # the frame's registration error
-        yaw_err = abs(yaw_error_of({"pose_estimate": (frame_pos, frame_rot), "base_yaw": info["base_yaw"]}))
+        yaw_err = abs(heading_error(frame_rot, info["base_yaw"]))
         res = info.get("registration")
         st[0] += 1
         st[1] += res is not None and res.ok
@@ -177,10 +186,8 @@ class ElevationMappingWrapper(gym.Wrapper):
         pos, rot = info["pose_estimate"]
         if self.yaw_correction:  # this step's dead-reckoned motion, turned by the heading correction
             yaw_est = float(info["base_yaw"]) + yaw_error_of(info)
-            v = _world_velocity_xy({"base_vel_yaw_frame": info["base_vel_yaw_frame"], "base_yaw": yaw_est})
-            v = v * self.env.unwrapped.config.control_dt
-            c, s = np.cos(self.yaw_correction) - 1.0, np.sin(self.yaw_correction)
-            self.correction[:2] += (c * v[0] - s * v[1], s * v[0] + c * v[1])
+            step = _world_velocity_xy(info["base_vel_yaw_frame"], yaw_est) * self.env.unwrapped.config.control_dt
+            self.correction[:2] += _turn_error(step, self.yaw_correction)
             rot = rot_z(self.yaw_correction) @ rot
         frame_pos, frame_rot = pos + self.correction, rot
         if points is not None:
