@@ -147,6 +147,32 @@ def read_sweeps(ap: argparse.ArgumentParser, sweeps) -> list[dict]:
     return [r for p in sweeps for r in load_episodes(p)]
 
 
+def pose_metric(row: dict, key: str) -> float:
+    """A metric of one episode; a ground-truth (`paper`) episode maps every frame at the true pose, so a pose-error key
+    it lacks (summaries before session 25 have none, none has a yaw error) reads 0."""
+    from eval.report import _num
+
+    if key.startswith("pose_") and row.get(key) is None and row["variant"] == "paper":
+        return 0.0
+    return _num(row, key)
+
+
+def run_sweep_study(ap: argparse.ArgumentParser, argv, stem: str, group, empty, md, figure):
+    """The main() of a sweep study: read the folders, group the RoI's rows (`group(rows, roi)`), refuse a study with
+    nothing to compare (`empty(groups)` says what is missing, or None), write STEM.md / STEM.png; returns the groups."""
+    args = ap.parse_args(argv)
+    rows = read_sweeps(ap, args.sweeps)
+    try:
+        groups = group(rows, args.roi)
+    except ValueError as e:
+        ap.error(str(e))
+    missing = empty(groups)
+    if missing:
+        ap.error(f"{missing} of RoI-{args.roi} under {', '.join(map(str, args.sweeps))}")
+    write_study(args.out, stem, md(groups, args.roi), figure(groups, args.roi))
+    return groups
+
+
 def write_study(out: Path, stem: str, md: str, fig) -> None:
     """OUT/STEM.md and OUT/STEM.png, and the table on stdout."""
     out.mkdir(parents=True, exist_ok=True)

@@ -15,7 +15,7 @@ import textwrap
 
 import numpy as np
 
-from eval.cli import read_sweeps, sweep_study_parser, write_study
+from eval.cli import pose_metric, run_sweep_study, sweep_study_parser
 from eval.explore import yaw_drift_deg_per_min
 
 ARMS = {"truth": "ground-truth poses", "posed": "mapped as posed", "shift": "registered (translation)",
@@ -51,11 +51,8 @@ def value(row, key: str) -> float:
         n = _num(row, "renav_targets")
         return _num(row, "renav_targets_reached") / n if n else math.nan
     if key == "pose_yaw_error_mean_deg":
-        v = 0.0 if row["variant"] == "paper" and row.get("pose_yaw_error_mean_rad") is None else _num(row, "pose_yaw_error_mean_rad")
-        return math.degrees(v)
-    if key == "pose_error_mean_m" and row["variant"] == "paper" and row.get(key) is None:
-        return 0.0
-    return _num(row, key)
+        return math.degrees(pose_metric(row, "pose_yaw_error_mean_rad"))
+    return pose_metric(row, key)
 
 
 def group_rows(rows, roi: str) -> dict:
@@ -141,18 +138,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> dict:
-    ap = build_parser()
-    args = ap.parse_args(argv)
-    rows = read_sweeps(ap, args.sweeps)
-    try:
-        arms = group_rows(rows, args.roi)
-    except ValueError as e:
-        ap.error(str(e))
-    if not any(a != "truth" for a in arms):
-        ap.error(f"no posenoise / posenoise_registered episodes with a heading drift (--pose-yaw-drift) of "
-                 f"RoI-{args.roi} under {', '.join(map(str, args.sweeps))}")
-    write_study(args.out, "heading_drift", heading_md(arms, args.roi), heading_figure(arms, args.roi))
-    return arms
+    return run_sweep_study(build_parser(), argv, "heading_drift", group_rows,
+                           lambda arms: None if any(a != "truth" for a in arms) else
+                           "no posenoise / posenoise_registered episodes with a heading drift (--pose-yaw-drift)",
+                           heading_md, heading_figure)
 
 
 if __name__ == "__main__":

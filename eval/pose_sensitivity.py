@@ -14,21 +14,13 @@ import argparse
 
 import numpy as np
 
-from eval.cli import read_sweeps, sweep_study_parser, write_study
+from eval.cli import pose_metric, run_sweep_study, sweep_study_parser
 
 METRICS = ("coverage_pct", "time_s", "distance_m", "cot_explore", "cot_renav", "falls", "pose_error_mean_m")
 LABELS = {"coverage_pct": "coverage [%]", "time_s": "exploration time [s]", "distance_m": "exploration distance [m]",
           "cot_explore": "CoT exploring", "cot_renav": "CoT re-navigating", "falls": "falls per episode",
           "pose_error_mean_m": "mapped-pose error [m]"}
 VARIANTS = {"posenoise": "mapped as posed", "posenoise_registered": "scan-to-map registration"}
-
-
-def _value(row: dict, key: str) -> float:
-    from eval.report import _num
-
-    if key == "pose_error_mean_m" and row.get(key) is None and row["variant"] == "paper":
-        return 0.0  # ground truth: every frame mapped at the true pose (summaries before session 25 lack the key)
-    return _num(row, key)
 
 
 def group_rows(rows, roi: str) -> dict:
@@ -72,7 +64,7 @@ def sensitivity_md(groups, roi: str, alpha: float = 0.05) -> str:
         rows = list(groups[key].values())
         cells = []
         for m in METRICS:
-            d = describe([_value(r, m) for r in rows])
+            d = describe([pose_metric(r, m) for r in rows])
             cells.append("n/a" if d.n == 0 else f"{d.mean:.3g} +- {d.std:.2g}" if d.n > 1 else f"{d.mean:.3g}")
         lines.append(f"| {key[0]} | {key[1]:g} | {key[2]:g} | {len(rows)} | " + " | ".join(cells) + " |")
     for noise, drift in levels(groups):
@@ -82,7 +74,7 @@ def sensitivity_md(groups, roi: str, alpha: float = 0.05) -> str:
             lines.append("Only one of the two variants ran at this level: no paired test.")
             continue
         seeds = sorted(set(plain) & set(reg))
-        tests = [(m, paired_test([_value(reg[s], m) for s in seeds], [_value(plain[s], m) for s in seeds]), "")
+        tests = [(m, paired_test([pose_metric(reg[s], m) for s in seeds], [pose_metric(plain[s], m) for s in seeds]), "")
                  for m in METRICS]
         lines += [f"A = `posenoise_registered`, B = `posenoise`, paired over {len(seeds)} seed(s), two-sided.", "",
                   _test_table(tests, alpha)]
@@ -101,8 +93,8 @@ def sensitivity_figure(groups, roi: str):
     truth = [r for (v, _, _), seeds in groups.items() if v == "paper" for r in seeds.values()]
     for ax, m in zip(axes, METRICS):
         for variant, label in VARIANTS.items():
-            pts = [(0.0, describe([_value(r, m) for r in truth]))] if truth else []
-            pts += [(d, describe([_value(r, m) for r in groups[(variant, n, d)].values()]))
+            pts = [(0.0, describe([pose_metric(r, m) for r in truth]))] if truth else []
+            pts += [(d, describe([pose_metric(r, m) for r in groups[(variant, n, d)].values()]))
                     for n, d in levels(groups) if (variant, n, d) in groups]
             pts = [(x, s) for x, s in pts if s.n]
             if not pts:
@@ -130,17 +122,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> dict:
-    ap = build_parser()
-    args = ap.parse_args(argv)
-    rows = read_sweeps(ap, args.sweeps)
-    try:
-        groups = group_rows(rows, args.roi)
-    except ValueError as e:
-        ap.error(str(e))
-    if not levels(groups):
-        ap.error(f"no posenoise / posenoise_registered episodes of RoI-{args.roi} under {', '.join(map(str, args.sweeps))}")
-    write_study(args.out, "pose_sensitivity", sensitivity_md(groups, args.roi), sensitivity_figure(groups, args.roi))
-    return groups
+    return run_sweep_study(build_parser(), argv, "pose_sensitivity", group_rows,
+                           lambda g: None if levels(g) else "no posenoise / posenoise_registered episodes",
+                           sensitivity_md, sensitivity_figure)
 
 
 if __name__ == "__main__":
