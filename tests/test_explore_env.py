@@ -843,6 +843,25 @@ def test_a_stand_up_under_pose_drift_lands_the_estimate_on_the_map_pose(terrain)
     np.testing.assert_allclose(plain._info["base_pos"][:2], p[:2], atol=1e-9)
 
 
+def test_a_map_place_whose_true_position_is_off_the_dem_is_not_standable(terrain):
+    """Stand-ups go to the map place minus the pose error, so under drift a place mapped just inside the DEM's
+    edge can lie beyond it in truth (RoI-C under heading drift, session 29: respawn raised and ended the
+    episode): the footprint must fit on the DEM there."""
+    from scout_env.mapping.wrappers import PoseNoiseConfig
+    env = make(terrain, pose_noise=PoseNoiseConfig(drift_per_m=0.05))
+    env.reset(seed=0)
+    err = np.asarray(env._info["pose_error"])
+    assert abs(err[0]) > 0.02
+    r, (xmin, xmax, ymin, ymax) = env.config.safe_pose_footprint_m, terrain.extent
+    y = 0.5 * (ymin + ymax) + err[1]
+    inside, beyond = (xmax - r + err[0] - 0.01, y), (xmax - r + err[0] + 0.01, y)
+    assert env.footprint_on_terrain(inside) and not env.footprint_on_terrain(beyond)
+    assert env.footprint_cost(beyond) == 256 and not env.standable(beyond)
+    plain = make(terrain)
+    plain.reset(seed=0)
+    assert plain.footprint_on_terrain((xmax - r, ymin + r)) and not plain.footprint_on_terrain((xmax - r + 0.01, 0.0))
+
+
 def test_a_stand_up_under_heading_drift_faces_the_map_yaw(terrain):
     """With a heading error the base turns by minus that error, so the estimate faces the chosen yaw; the
     estimate keeps its position error too. Registered with the yaw, a stand-up keeps the correction."""

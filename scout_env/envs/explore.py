@@ -629,14 +629,24 @@ class ScoutExploreEnv(gym.Env):
 
     def footprint_cost(self, xy, cost: np.ndarray | None = None) -> int:
         """The dearest C_nav within `safe_pose_footprint_m` of `xy` on `cost` (default: the combined costmap);
-        256 when `xy` is off the map."""
+        256 when `xy` is off the map or its footprint off the DEM (`footprint_on_terrain`)."""
         cost = self.costmap() if cost is None else cost
         gm = self.global_map
         i, j = world_to_cell(np.asarray(xy, dtype=np.float64), gm.origin, gm.resolution)
-        if not (0 <= i < cost.shape[0] and 0 <= j < cost.shape[1]):
+        if not (0 <= i < cost.shape[0] and 0 <= j < cost.shape[1]) or not self.footprint_on_terrain(xy):
             return 256
         sl, disc = self._disc(xy, self.config.safe_pose_footprint_m)
         return int(cost[sl][disc].max())
+
+    def footprint_on_terrain(self, xy) -> bool:
+        """True if the body's footprint (`safe_pose_footprint_m`) at map place `xy` lies on the simulated DEM
+        where `respawn` would stand the base, at `xy` minus the pose error: under a large registration error a
+        place mapped inside can lie beyond the world's edge (RoI-C, 1 deg/min heading drift, session 29)."""
+        err = self._info.get("pose_error", np.zeros(3))
+        r = self.config.safe_pose_footprint_m
+        xmin, xmax, ymin, ymax = self.base.terrain.extent
+        x, y = float(xy[0]) - float(err[0]), float(xy[1]) - float(err[1])
+        return xmin + r <= x <= xmax - r and ymin + r <= y <= ymax - r
 
     def safe_poses(self, cost: np.ndarray | None = None) -> list[tuple[float, float, float]]:
         """Known walkable places to stand the scout up: the targets it reached, then where exploration began,
