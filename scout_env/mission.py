@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from scout_env.envs.explore import STAGES, ExploreConfig, ScoutExploreEnv, check_roi, stand_up_order
+from scout_env.mapping.wrappers import yaw_error_of
 from scout_env.provenance import runtime_environment
 from scout_env.scene import GRAVITY
 from scout_env.terrain.regolith import RegolithConfig, on_regolith, regolith_patches
@@ -216,6 +217,7 @@ class _Recorder:
         self.regolith_distance = [0.0] * 3  # m of each stage's path on regolith patches
         self.period = period_s
         self.rows = []
+        self.pose_rows = []  # (position error [m], heading error [deg]) beside each row, under pose noise
         # per stage; Python numbers: the per-step += on numpy elements cost more than the sums
         self.energy = [0.0] * 3
         self.distance = [0.0] * 3
@@ -252,11 +254,17 @@ class _Recorder:
             cot = ew / (self.cot_mg * dw) if dw > 0.5 else np.nan
             x, y = info["base_pos"][:2]
             self.rows.append((t, x, y, stage, self.coverage_fn() if self.coverage_fn else np.nan, cot, v))
+            if "pose_error" in info:  # how far off the pose estimate the map is built from (0 with ground truth)
+                self.pose_rows.append((float(np.hypot(*info["pose_error"][:2])), np.degrees(yaw_error_of(info))))
 
     def trace(self) -> dict:
         a = np.array(self.rows, dtype=np.float64).reshape(-1, 7)
         keys = ("t", "x", "y", "stage", "coverage_pct", "cot_window", "speed")
-        return {k: a[:, i] for i, k in enumerate(keys)}
+        out = {k: a[:, i] for i, k in enumerate(keys)}
+        if self.pose_rows and len(self.pose_rows) == len(a):
+            pe = np.array(self.pose_rows, dtype=np.float64)
+            out["pose_error_m"], out["pose_yaw_error_deg"] = pe[:, 0], pe[:, 1]
+        return out
 
     def cot(self, stage: int) -> float:
         """Eq. 6 over a whole stage: sum |tau qdot| dt / (m g d)."""

@@ -586,6 +586,21 @@ def test_a_renav_fall_stands_the_scout_up_on_its_route_not_at_the_route_end():
     assert s["renav_targets_reached"] > 0.8 * plain["renav_targets_reached"]
 
 
+def test_the_trace_records_the_pose_error_the_map_is_built_from():
+    """trajectory.csv's pose_error_m / pose_yaw_error_deg: 0 with ground-truth poses, the estimate's error under
+    drift (growing with the distance walked, as the summary's per-frame figures say)."""
+    terrain = generate_terrain(2, TerrainConfig(size=30.0))
+    cfg = MissionConfig(roi="A", seed=2, explore=ExploreConfig(roi_center=(0.0, 0.0)), renavigate=False)
+    truth = run_mission(cfg, progress=False, base_env=KinematicScoutTestDouble(terrain))
+    assert truth.trace["pose_error_m"].shape == truth.trace["t"].shape
+    assert not truth.trace["pose_error_m"].any() and np.abs(truth.trace["pose_yaw_error_deg"]).max() < 1e-9  # round-off
+    drift = dataclasses.replace(cfg, pose_drift_per_m=0.01, pose_yaw_drift_rad_per_s=np.radians(3.0) / 60.0)  # 3 deg/min
+    res = run_mission(drift, progress=False, base_env=KinematicScoutTestDouble(terrain))
+    e, yaw, s = res.trace["pose_error_m"], res.trace["pose_yaw_error_deg"], res.summary
+    assert e[-1] > 0.05 and e[-1] > e[len(e) // 4] and abs(yaw[-1]) > 0.5 * np.degrees(s["pose_yaw_error_max_rad"])
+    assert e.max() <= s["pose_error_max_m"] + 0.05 and np.abs(yaw).max() <= np.degrees(s["pose_yaw_error_max_rad"]) + 0.05
+
+
 def test_arguments_a_given_base_env_or_config_would_override_raise(terrain):
     base = KinematicScoutTestDouble(terrain)
     with pytest.raises(ValueError, match=r"\['gravity', 'terrain_seed'\] would be ignored"):
