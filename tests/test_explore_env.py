@@ -872,6 +872,15 @@ def test_a_map_place_whose_true_position_is_off_the_dem_is_not_standable(terrain
     inside, beyond = (xmax - r + err[0] - 0.01, y), (xmax - r + err[0] + 0.01, y)
     assert env.footprint_on_terrain(inside) and not env.footprint_on_terrain(beyond)
     assert env.footprint_cost(beyond) == 256 and not env.standable(beyond)
+    # asked to stand up there all the same (no candidate was on the DEM): it stands up where it is, counted
+    here, true_here = env.pose()[:2].copy(), np.asarray(env._info["base_pos"][:2]).copy()
+    assert env.stand_ups_in_place == 0
+    env.respawn((*beyond, 0.3))
+    assert env.stand_ups_in_place == 1 and abs(env.pose()[2] - 0.3) < 1e-9
+    np.testing.assert_allclose(env.pose()[:2], here, atol=1e-9)
+    np.testing.assert_allclose(env._info["base_pos"][:2], true_here, atol=1e-9)
+    env.respawn((*inside, 0.0))  # on the DEM: as asked
+    assert env.stand_ups_in_place == 1 and np.allclose(env.pose()[:2], inside, atol=1e-9)
     plain = make(terrain)
     plain.reset(seed=0)
     assert plain.footprint_on_terrain((xmax - r, ymin + r)) and not plain.footprint_on_terrain((xmax - r + 0.01, 0.0))

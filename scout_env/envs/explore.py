@@ -544,6 +544,7 @@ class ScoutExploreEnv(gym.Env):
         self.fall_sites = []  # fall_record() of every fall, in order (reported by the mission, never hidden)
         self.fall_keepouts = []  # (x, y) pose estimates of the falls the map remembers (fall_keepout_radius_m)
         self.hard_going_sites = []  # (x, y) path points just ahead of where a recovery started (hard_going_radius_m)
+        self.stand_ups_in_place = 0  # stand-ups whose map place lay off the DEM in truth (`respawn`)
         self._cost_floor = None  # uint8 floor of costmap(): 252 near falls, hard_going_cost where it laboured
         self._recent_commands = collections.deque(maxlen=max(1, int(round(FALL_CONTEXT_S / self.base.config.control_dt))))
         self.targets, self.target_times, self.target_status = [], [], []
@@ -718,8 +719,14 @@ class ScoutExploreEnv(gym.Env):
         """Stand the scout up where the map has `pose` (x, y, yaw), by default `safe_pose()`. Stand-up places
         are chosen on the map, in the pose estimate's frame, and the estimate keeps its registration error
         through a stand-up: the base goes to pose minus that error, so the estimate lands on `pose` (with
-        ground-truth poses the two are the same)."""
+        ground-truth poses the two are the same). Where that puts the body off the DEM (`footprint_on_terrain`:
+        an estimate many metres off), the scout is stood up where it is instead (`stand_ups_in_place` counts it)."""
         x, y, yaw = self.safe_pose() if pose is None else pose
+        if not self.footprint_on_terrain((x, y)):
+            # the estimate is so far off that the map place lies beyond the simulated world (every candidate did,
+            # or the caller's fallback took one): stand the scout up where it is, and count it
+            x, y = (float(v) for v in self.pose()[:2])
+            self.stand_ups_in_place += 1
         err = self._info.get("pose_error", np.zeros(3))
         # a heading drift: the base turns so that the estimate faces `yaw` (without one, exactly 0: no round-off)
         reg = self.config.mapping.registration
