@@ -423,6 +423,7 @@ def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, tim
         # of the rescues, those of a scout stuck in place (MissionConfig.stuck_rescue_goals), both stages
         "stuck_rescues": tally.stuck + renav["stuck_rescues"],
         # stand-ups (falls, rescues) whose map place lay off the DEM in truth: stood up where it was instead
+        # (moved onto the DEM where it had walked to the world's edge)
         "stand_ups_in_place": int(env.stand_ups_in_place),
         # approach, exploration and re-navigation falls (sessions 1-4 left the approach's out: 1 in sweep 6)
         "falls": env.approach_falls + env.falls + renav["falls"], "approach_falls": env.approach_falls,

@@ -881,6 +881,13 @@ def test_a_map_place_whose_true_position_is_off_the_dem_is_not_standable(terrain
     np.testing.assert_allclose(env._info["base_pos"][:2], true_here, atol=1e-9)
     env.respawn((*inside, 0.0))  # on the DEM: as asked
     assert env.stand_ups_in_place == 1 and np.allclose(env.pose()[:2], inside, atol=1e-9)
+    # where the scout itself stands at the world's edge (walked there on a wrong estimate): moved onto the DEM
+    env.base.pose[:2] = (xmax + 0.001, y - err[1])  # the kinematic double's true pose
+    env._info = {**env._info, "base_pos": np.array([xmax + 0.001, y - err[1], 0.3])}
+    env.respawn((*beyond, 0.0))
+    assert env.stand_ups_in_place == 2
+    np.testing.assert_allclose(env._info["base_pos"][:2], (xmax - r, y - err[1]), atol=1e-9)
+    np.testing.assert_allclose(env.pose()[:2], (xmax - r + err[0], y), atol=1e-9)
     plain = make(terrain)
     plain.reset(seed=0)
     assert plain.footprint_on_terrain((xmax - r, ymin + r)) and not plain.footprint_on_terrain((xmax - r + 0.01, 0.0))

@@ -720,14 +720,19 @@ class ScoutExploreEnv(gym.Env):
         are chosen on the map, in the pose estimate's frame, and the estimate keeps its registration error
         through a stand-up: the base goes to pose minus that error, so the estimate lands on `pose` (with
         ground-truth poses the two are the same). Where that puts the body off the DEM (`footprint_on_terrain`:
-        an estimate many metres off), the scout is stood up where it is instead (`stand_ups_in_place` counts it)."""
+        an estimate many metres off), the scout is stood up where it is instead, moved onto the DEM if it walked
+        to the world's edge (`stand_ups_in_place` counts these)."""
         x, y, yaw = self.safe_pose() if pose is None else pose
+        err = self._info.get("pose_error", np.zeros(3))
         if not self.footprint_on_terrain((x, y)):
             # the estimate is so far off that the map place lies beyond the simulated world (every candidate did,
-            # or the caller's fallback took one): stand the scout up where it is, and count it
-            x, y = (float(v) for v in self.pose()[:2])
+            # or the caller's fallback took one): stand the scout up where it is, its body moved onto the DEM if it
+            # walked to the edge (the estimate keeps its error), and count it
+            r, (xmin, xmax, ymin, ymax) = self.config.safe_pose_footprint_m, self.base.terrain.extent
+            bx, by = (float(v) for v in self._info["base_pos"][:2])
+            x = min(max(bx, xmin + r), xmax - r) + float(err[0])
+            y = min(max(by, ymin + r), ymax - r) + float(err[1])
             self.stand_ups_in_place += 1
-        err = self._info.get("pose_error", np.zeros(3))
         # a heading drift: the base turns so that the estimate faces `yaw` (without one, exactly 0: no round-off)
         reg = self.config.mapping.registration
         heading = self.config.pose_noise.yaw_drift_rad_per_s > 0 or (reg.enabled and reg.estimate_yaw)
