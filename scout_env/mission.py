@@ -217,7 +217,7 @@ class _Recorder:
         self.regolith_distance = [0.0] * 3  # m of each stage's path on regolith patches
         self.period = period_s
         self.rows = []
-        self.pose_rows = []  # (position error [m], heading error [deg]) beside each row, under pose noise
+        self.pose_rows = []  # (position error [m], heading error [deg]) of the pose estimate beside each row
         # per stage; Python numbers: the per-step += on numpy elements cost more than the sums
         self.energy = [0.0] * 3
         self.distance = [0.0] * 3
