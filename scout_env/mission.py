@@ -254,15 +254,16 @@ class _Recorder:
             cot = ew / (self.cot_mg * dw) if dw > 0.5 else np.nan
             x, y = info["base_pos"][:2]
             self.rows.append((t, x, y, stage, self.coverage_fn() if self.coverage_fn else np.nan, cot, v))
-            if "pose_error" in info:  # how far off the pose estimate the map is built from (0 with ground truth)
-                self.pose_rows.append((float(np.hypot(*info["pose_error"][:2])), np.degrees(yaw_error_of(info))))
+            # how far off the pose estimate the map is built from (0 with ground truth; NaN where the info has none)
+            self.pose_rows.append((float(np.hypot(*info["pose_error"][:2])), np.degrees(yaw_error_of(info)))
+                                  if "pose_error" in info else (np.nan, np.nan))
 
     def trace(self) -> dict:
         a = np.array(self.rows, dtype=np.float64).reshape(-1, 7)
         keys = ("t", "x", "y", "stage", "coverage_pct", "cot_window", "speed")
         out = {k: a[:, i] for i, k in enumerate(keys)}
-        if self.pose_rows and len(self.pose_rows) == len(a):
-            pe = np.array(self.pose_rows, dtype=np.float64)
+        pe = np.array(self.pose_rows, dtype=np.float64).reshape(-1, 2)
+        if np.isfinite(pe).any():  # a real mission's infos carry the pose error; plumbing tests' fakes may not
             out["pose_error_m"], out["pose_yaw_error_deg"] = pe[:, 0], pe[:, 1]
         return out
 

@@ -644,10 +644,14 @@ class ScoutExploreEnv(gym.Env):
         where `respawn` would stand the base, at `xy` minus the pose error: under a large registration error a
         place mapped inside can lie beyond the world's edge (RoI-C, 1 deg/min heading drift, session 29)."""
         err = self._info.get("pose_error", np.zeros(3))
-        r = self.config.safe_pose_footprint_m
-        xmin, xmax, ymin, ymax = self.base.terrain.extent
+        xlo, xhi, ylo, yhi = self._standing_bounds()
         x, y = float(xy[0]) - float(err[0]), float(xy[1]) - float(err[1])
-        return xmin + r <= x <= xmax - r and ymin + r <= y <= ymax - r
+        return xlo <= x <= xhi and ylo <= y <= yhi
+
+    def _standing_bounds(self) -> tuple[float, float, float, float]:
+        """Where the base can stand with its footprint on the DEM, in truth: the extent less the footprint."""
+        r, (xmin, xmax, ymin, ymax) = self.config.safe_pose_footprint_m, self.base.terrain.extent
+        return xmin + r, xmax - r, ymin + r, ymax - r
 
     def safe_poses(self, cost: np.ndarray | None = None) -> list[tuple[float, float, float]]:
         """Known walkable places to stand the scout up: the targets it reached, then where exploration began,
@@ -728,10 +732,10 @@ class ScoutExploreEnv(gym.Env):
             # the estimate is so far off that the map place lies beyond the simulated world (every candidate did,
             # or the caller's fallback took one): stand the scout up where it is, its body moved onto the DEM if it
             # walked to the edge (the estimate keeps its error), and count it
-            r, (xmin, xmax, ymin, ymax) = self.config.safe_pose_footprint_m, self.base.terrain.extent
+            xlo, xhi, ylo, yhi = self._standing_bounds()
             bx, by = (float(v) for v in self._info["base_pos"][:2])
-            x = min(max(bx, xmin + r), xmax - r) + float(err[0])
-            y = min(max(by, ymin + r), ymax - r) + float(err[1])
+            x = min(max(bx, xlo), xhi) + float(err[0])
+            y = min(max(by, ylo), yhi) + float(err[1])
             self.stand_ups_in_place += 1
         # a heading drift: the base turns so that the estimate faces `yaw` (without one, exactly 0: no round-off)
         reg = self.config.mapping.registration
