@@ -291,7 +291,10 @@ def test_heading_drift_walks_the_estimate_off_as_dead_reckoning_does():
 def test_yaw_registration_keeps_a_heading_drift_out_of_the_map():
     """Kinematic test double, a gyro bias of 0.3 deg/s (18x the missions' 1 deg/min, to see it in 12 s) walking
     out, turning and back: translation-only registration cannot follow the heading; with the yaw estimated the
-    frames are mapped at half its heading error (the position error is the drift's, as with the shift alone)."""
+    frames are mapped at half its heading error when each is fused at its own match (frame_yaw_share 1), and at
+    under nine tenths of it when fused at the filtered heading (the default, 0: measured 0.81), which trails so
+    fast a bias (a yaw gain of 0.1 per 5 Hz frame follows with a time constant of ~2 s: 0.6 deg behind at this
+    bias, 0.03 deg at 1 deg/min). The position error is the drift's."""
     from scout_env.envs.kinematic import KinematicScoutTestDouble
     from scout_env.mapping.wrappers import PoseNoiseConfig, mapping_stack
     from scout_env.terrain import TerrainConfig, generate_terrain
@@ -299,7 +302,8 @@ def test_yaw_registration_keeps_a_heading_drift_out_of_the_map():
     terrain = generate_terrain(0, TerrainConfig(size=20.0))
     out = {}
     for name, reg in {"posed": RegistrationConfig(), "shift": RegistrationConfig(enabled=True),
-                      "yaw": RegistrationConfig(enabled=True, estimate_yaw=True)}.items():
+                      "yaw": RegistrationConfig(enabled=True, estimate_yaw=True, frame_yaw_share=1.0),
+                      "yaw_filtered": RegistrationConfig(enabled=True, estimate_yaw=True)}.items():
         env = mapping_stack(KinematicScoutTestDouble(terrain), MappingConfig(registration=reg),
                             PoseNoiseConfig(yaw_drift_rad_per_s=np.radians(0.3)))
         env.reset(seed=0, options={"pose": (-3.0, 0.0, 0.0)})
@@ -312,3 +316,29 @@ def test_yaw_registration_keeps_a_heading_drift_out_of_the_map():
     assert posed["frame_yaw_error_max_rad"] > np.radians(3.5)  # 12 s x 0.3 deg/s at the end
     assert shift["frame_yaw_error_mean_rad"] == posed["frame_yaw_error_mean_rad"]  # the shift cannot turn it
     assert yaw["frame_yaw_error_mean_rad"] < 0.6 * shift["frame_yaw_error_mean_rad"]
+    filtered = out["yaw_filtered"]
+    assert filtered["matched_yaw"] >= 40
+    assert filtered["frame_yaw_error_mean_rad"] < 0.9 * shift["frame_yaw_error_mean_rad"]
+
+
+def test_a_frame_fused_at_its_own_yaw_match_turns_the_map_under_a_scout_standing_still():
+    """No pose error at all, the kinematic test double standing still: every frame re-sees the same ground. Fused
+    at its own yaw match (frame_yaw_share 1), each frame's match scatter turns the map under the scout and the
+    next match follows it, so the heading estimate wanders; fused at the filtered heading (share 0) it stays put."""
+    from scout_env.envs.kinematic import KinematicScoutTestDouble
+    from scout_env.mapping.wrappers import PoseNoiseConfig, mapping_stack, yaw_error_of
+    from scout_env.terrain import TerrainConfig, generate_terrain
+
+    terrain = generate_terrain(0, TerrainConfig(size=20.0))
+    mean_error = {}
+    for share in (1.0, 0.0):
+        reg = RegistrationConfig(enabled=True, estimate_yaw=True, frame_yaw_share=share)
+        env = mapping_stack(KinematicScoutTestDouble(terrain), MappingConfig(registration=reg), PoseNoiseConfig())
+        env.reset(seed=0, options={"pose": (-3.0, 0.0, 0.0)})
+        errors = [abs(yaw_error_of(env.step(np.zeros(3))[4])) for _ in range(750)]
+        assert env.get_wrapper_attr("registration_stats")["matched_yaw"] >= 60  # of 76 frames
+        mean_error[share] = np.mean(errors)
+    assert mean_error[1.0] > np.radians(0.05)
+    assert mean_error[0.0] < 0.5 * mean_error[1.0]
+    with pytest.raises(ValueError, match="frame_yaw_share=1.5"):
+        RegistrationConfig(frame_yaw_share=1.5)

@@ -223,13 +223,22 @@ class RegistrationConfig:
     # ~1e-4 rad per frame, so a slow follower suffices and averages the frames' yaw scatter (~0.01 rad) down
     # further than the translation's gain; 0.1 follows a 1 deg/min drift with a lag of ~10 frames (2 s)
     yaw_gain: float = 0.1
+    # share of a frame's own yaw match applied when that frame is fused (its translation match is applied in
+    # full). 1 = the frame mapped at its matched heading. Session 30 (RoI-C seed 1, every frame logged): the
+    # frames' yaw matches scatter by 0.5-2 deg against a predicted 0.2-0.3 deg, so a frame fused at its own match
+    # turns the map under the scout by that scatter, and the next frame's match follows the turned map. Standing
+    # still at the start of re-navigation, re-fusing the same ground at 5 Hz, the heading error went from 4.0 to
+    # 8.7 deg in 10 s that way. 0 fuses the frame at the filtered heading: at 1 deg/min no RoI-C seed of 10 runs
+    # away (heading error 2.4 vs 6.2 deg mean, 7.0 vs 20.4 max) and RoI-A's halves (1.0 vs 2.1 deg, 20 seeds).
+    # Its cost is the heading gain's lag behind a fast bias (~2 s: 0.03 deg at 1 deg/min).
+    frame_yaw_share: float = 0.0
 
     def __post_init__(self):
         check_bools(self, "enabled", "estimate_yaw")
         check_integers(self, {"iterations": 1, "min_count": 1, "min_points": 3})
         check_numbers(self, positive=("map_sigma_m", "huber_k", "reject_m", "max_horizontal_std_m", "max_correction_m",
                                       "max_yaw_std_rad", "max_yaw_correction_rad"),
-                      unit_interval=("gain", "yaw_gain"))
+                      unit_interval=("gain", "yaw_gain", "frame_yaw_share"))
         if self.gain == 0.0:
             raise ValueError("RegistrationConfig.gain=0.0: must be in (0, 1] (0 never corrects the pose)")
         if self.yaw_gain == 0.0:

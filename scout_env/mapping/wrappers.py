@@ -202,7 +202,7 @@ class ElevationMappingWrapper(gym.Wrapper):
                 frame_pos = frame_pos + res.offset
                 self.correction = self.correction + cfg.gain * res.offset
                 if res.yaw:
-                    frame_rot = rot_z(res.yaw) @ rot
+                    frame_rot = rot_z(cfg.frame_yaw_share * res.yaw) @ rot
                     self.yaw_correction += cfg.yaw_gain * res.yaw
                     rot = rot_z(cfg.yaw_gain * res.yaw) @ rot
         info["pose_estimate"] = (pos + self.correction, rot)
