@@ -179,7 +179,8 @@ class ElevationMappingWrapper(gym.Wrapper):
     def _register(self, info, points) -> tuple[np.ndarray, np.ndarray]:
         """Scan-to-map registration (MappingConfig.registration): the pose estimate (and pose_error) of every step
         gets the persistent correction; a sensor frame (at its noisy registration pose) is first matched to the map
-        and mapped at the matched pose, and a share (gain) of its match joins the correction. With the yaw
+        and mapped at the matched position (and at frame_yaw_share of its matched turn: by default at the heading
+        estimate it was matched from), and a share (gain, yaw_gain) of its match joins the correction. With the yaw
         estimated, the heading correction turns the estimate's rotation and each step's dead-reckoned motion.
         Returns the (position, rotation) to map the frame at."""
         cfg = self.mapping_config.registration
