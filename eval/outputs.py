@@ -114,6 +114,13 @@ def write_trajectory_csv(path: Path, trace: dict) -> None:
     np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt=fmt)
 
 
+def write_registration_trace_csv(path: Path, trace: dict) -> None:
+    """One row per registered sensor frame (scout_env.mapping.wrappers.REGISTRATION_TRACE_COLUMNS)."""
+    cols = list(trace)
+    data = np.column_stack([np.asarray(trace[k], dtype=np.float64) for k in cols])
+    np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.7g")
+
+
 def write_targets_csv(path: Path, targets, target_times) -> None:
     tg = np.asarray(targets, dtype=np.float64).reshape(-1, 2)
     tt = np.asarray(target_times, dtype=np.float64).reshape(-1)
@@ -137,6 +144,10 @@ def write_outputs(result, out_dir) -> dict[str, Path]:
     write_map_npz(paths["map"], result)
     write_trajectory_csv(paths["trajectory"], result.trace)
     write_targets_csv(paths["targets"], result.targets, result.target_times)
+    reg_trace = getattr(result, "registration_trace", None) or {}
+    if len(reg_trace.get("t", ())):  # only with --pose-registration: every registered frame, for diagnosis
+        paths["registration_trace"] = out / "registration_trace.csv"
+        write_registration_trace_csv(paths["registration_trace"], reg_trace)
 
     fig = figures.coverage_figure(
         result.trace, roi=roi, t0=figures.explore_t0(result.trace, summary.get("approach_time_s")),

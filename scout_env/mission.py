@@ -207,6 +207,8 @@ class MissionResult:
     trace: dict
     targets: np.ndarray
     target_times: np.ndarray
+    # one row per registered sensor frame ({column: array}, REGISTRATION_TRACE_COLUMNS); empty without registration
+    registration_trace: dict = field(default_factory=dict)
 
 
 class _Recorder:
@@ -475,7 +477,8 @@ def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, tim
     shade = hillshade(terrain.heights, terrain.resolution, rows=ri, cols=ci)
     return MissionResult(config=config, summary=summary, layers=layers, roi_mask=env.roi_mask().copy(),
                          resolution=gm.resolution, origin=tuple(gm.origin), hillshade=shade,
-                         trace=rec.trace(), targets=targets, target_times=np.array(env.target_times))
+                         trace=rec.trace(), targets=targets, target_times=np.array(env.target_times),
+                         registration_trace=env.stack.get_wrapper_attr("registration_trace"))
 
 
 def _explore(env, config, progress) -> tuple[dict, RescueTally]:

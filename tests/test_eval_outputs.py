@@ -48,6 +48,18 @@ def test_write_outputs_writes_every_file(tmp_path):
     np.testing.assert_allclose(tg[:, 3], r.target_times)
 
 
+def test_registration_trace_csv_only_with_a_trace(tmp_path):
+    from scout_env.mapping.wrappers import REGISTRATION_TRACE_COLUMNS
+    r = make_result(MissionConfig(roi="A", seed=3))
+    assert "registration_trace" not in write_outputs(r, tmp_path / "posed")
+    assert not (tmp_path / "posed" / "registration_trace.csv").exists()
+    rows = np.arange(3 * len(REGISTRATION_TRACE_COLUMNS), dtype=float).reshape(3, -1) * 0.1
+    r = dataclasses.replace(r, registration_trace={k: rows[:, i] for i, k in enumerate(REGISTRATION_TRACE_COLUMNS)})
+    path = write_outputs(r, tmp_path / "registered")["registration_trace"]
+    assert path.read_text().splitlines()[0] == ",".join(REGISTRATION_TRACE_COLUMNS)
+    np.testing.assert_allclose(np.loadtxt(path, delimiter=",", skiprows=1), rows, rtol=1e-6)
+
+
 def test_write_outputs_rejects_bad_results(tmp_path):
     r = make_result()
     bad = dataclasses.replace(r, layers={k: v for k, v in r.layers.items() if k != "cost_nav"})

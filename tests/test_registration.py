@@ -342,3 +342,33 @@ def test_a_frame_fused_at_its_own_yaw_match_turns_the_map_under_a_scout_standing
     assert mean_error[0.0] < 0.5 * mean_error[1.0]
     with pytest.raises(ValueError, match="frame_yaw_share=1.5"):
         RegistrationConfig(frame_yaw_share=1.5)
+
+
+def test_registration_trace_has_one_row_per_frame_and_agrees_with_the_stats():
+    """The per-frame trace (for diagnosing a heading runaway): one row per sensor frame, its means equal
+    registration_stats', and a frame is mapped at the heading it was matched at plus frame_yaw_share x its match."""
+    from scout_env.envs.kinematic import KinematicScoutTestDouble
+    from scout_env.mapping.wrappers import REGISTRATION_TRACE_COLUMNS, PoseNoiseConfig, mapping_stack
+    from scout_env.terrain import TerrainConfig, generate_terrain
+
+    terrain = generate_terrain(0, TerrainConfig(size=20.0))
+    for share in (0.0, 1.0):
+        reg = RegistrationConfig(enabled=True, estimate_yaw=True, frame_yaw_share=share)
+        env = mapping_stack(KinematicScoutTestDouble(terrain), MappingConfig(registration=reg),
+                            PoseNoiseConfig(yaw_drift_rad_per_s=np.radians(0.3)))
+        env.reset(seed=0, options={"pose": (-3.0, 0.0, 0.0)})
+        for _ in range(200):
+            env.step(np.array([0.5, 0.0, 0.2]))
+        tr, st = env.get_wrapper_attr("registration_trace"), env.get_wrapper_attr("registration_stats")
+        assert tuple(tr) == REGISTRATION_TRACE_COLUMNS
+        assert len(tr["t"]) == st["frames"] > 15 and np.all(np.diff(tr["t"]) > 0)
+        assert int(tr["matched"].sum()) == st["matched"] and int((tr["matched"] * tr["yaw_estimated"]).sum()) == st["matched_yaw"]
+        assert np.mean(np.abs(tr["yaw_err_mapped_rad"])) == pytest.approx(st["frame_yaw_error_mean_rad"], rel=1e-9)
+        assert np.mean(tr["pos_err_mapped_m"]) == pytest.approx(st["frame_pose_error_mean_m"], rel=1e-9)
+        turned = tr["matched"] * tr["yaw_match_rad"]
+        np.testing.assert_allclose(tr["yaw_err_mapped_rad"], tr["yaw_err_matched_rad"] + share * turned, atol=1e-9)
+        assert (share == 0.0) or np.abs(turned).max() > 0  # share 1 did turn some frames
+    env = mapping_stack(KinematicScoutTestDouble(terrain), MappingConfig(), PoseNoiseConfig())
+    env.reset(seed=0, options={"pose": (-3.0, 0.0, 0.0)})
+    env.step(np.zeros(3))
+    assert all(len(v) == 0 for v in env.get_wrapper_attr("registration_trace").values())

@@ -248,3 +248,41 @@ def test_reward_override_rejects_bad_input(bad, message, capsys):
     with pytest.raises(SystemExit):
         parse_args(["--out", "unused", "--reward", bad])
     assert message in capsys.readouterr().err
+
+
+def test_penalty_scale_scales_only_the_per_step_penalties():
+    from train.config import scale_penalties
+    s = scale_penalties(R, 0.25)
+    for f in dataclasses.fields(R):
+        before, after = getattr(R, f.name), getattr(s, f.name)
+        if f.name == "termination" or before >= 0:  # rewards, targets, widths and the one-off fall penalty
+            assert after == before, f.name
+        else:
+            assert after == pytest.approx(0.25 * before), f.name
+    assert s.energy == pytest.approx(-5e-4) and s.tracking_lin_vel == R.tracking_lin_vel
+    assert scale_penalties(R, 1.0) == R
+    # with a quarter of the penalties a flailing step that the full weights clip to 0 keeps a positive reward
+    terms = {"tracking_lin_vel": R.tracking_lin_vel * 0.5, "energy": R.energy * 600.0}  # 0.75 - 1.2 < 0
+    terms_s = {"tracking_lin_vel": s.tracking_lin_vel * 0.5, "energy": s.energy * 600.0}  # 0.75 - 0.3 > 0
+    ok = np.array([True])
+    assert task.step_reward({k: np.array([v]) for k, v in terms.items()}, ok, ~ok, R, 0.02)[0] == 0.0
+    assert task.step_reward({k: np.array([v]) for k, v in terms_s.items()}, ok, ~ok, R, 0.02)[0] == pytest.approx(0.009)
+
+
+@pytest.mark.parametrize("bad", [0.0, -0.5, 1.5, float("nan")])
+def test_penalty_scale_rejects_values_outside_0_1(bad, capsys):
+    from train.config import scale_penalties
+    from train.locomotion import parse_args
+    with pytest.raises(ValueError, match="must be in"):
+        scale_penalties(R, bad)
+    with pytest.raises(SystemExit):
+        parse_args(["--out", "unused", "--penalty-scale", str(bad)])
+    assert f"penalty scale {bad}" in capsys.readouterr().err
+
+
+def test_penalty_scale_cli_applies_before_reward_overrides():
+    from train.locomotion import make_config, parse_args
+    c = make_config(parse_args(["--out", "unused", "--recipe", "2", "--penalty-scale", "0.25",
+                                "--reward", "energy=-1e-3"]))
+    assert c.reward.energy == -1e-3  # the explicit override wins
+    assert c.reward.base_height == pytest.approx(-2.5) and c.reward.termination == R.termination

@@ -7,7 +7,8 @@ positive-only reward clipping, action scale 0.25).
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields
+import math
+from dataclasses import asdict, dataclass, field, fields, replace
 
 from scout_env.locomotion import spec
 from scout_env.validation import check_numbers
@@ -146,6 +147,25 @@ class TrainConfig:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+# Penalty warm-up for a run from scratch (`--penalty-scale`, first stage only). With the full penalty weights a
+# fresh policy's clipped step reward is ~0 everywhere: no gradient reaches the actor, the entropy bonus alone widens
+# its std, and the run can stay on that plateau (two of three recipe-2 runs from scratch did, session 31). With the
+# penalties at a quarter the tracking terms outweigh them from the first iteration; 150 iterations take the training
+# err_v to ~0.14 m/s, then the run resumes with the full weights.
+PENALTY_WARMUP_SCALE = 0.25
+PENALTY_WARMUP_ITERATIONS = 150
+
+
+def scale_penalties(reward: RewardConfig, scale: float) -> RewardConfig:
+    """`reward` with every negative per-step weight times `scale`; the positive terms and the one-off fall penalty
+    (`termination`, added after the clipping) unchanged."""
+    if not (math.isfinite(scale) and 0.0 < scale <= 1.0):
+        raise ValueError(f"penalty scale {scale}: must be in (0, 1] (1 = the recipe's weights)")
+    targets = {"tracking_sigma", "base_height_target", "air_time_target", "feet_clearance_target", "termination"}
+    return replace(reward, **{f.name: getattr(reward, f.name) * scale for f in fields(reward)
+                              if f.name not in targets and getattr(reward, f.name) < 0})
 
 
 FEET_CONTACT = ("FL_foot", "FR_foot", "RL_foot", "RR_foot")  # run-1 recipe: only the feet touch the ground

@@ -105,6 +105,11 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help="3 (default): train/config.py as is; 2: the shipped run-2 policy's recipe (no turn-in-place "
                         "commands, 30 deg crater walls); 1: run 1's (as 2, and only the feet touch the ground, "
                         "no swing-foot clearance reward)")
+    p.add_argument("--penalty-scale", type=float, default=None, metavar="S",
+                   help="multiply every negative reward weight (not the fall penalty) by S in (0, 1], applied after "
+                        "--recipe and before --reward: the first stage of a run from scratch, e.g. "
+                        "--penalty-scale 0.25 --iterations 150, then --resume without it (train/config.py, "
+                        "PENALTY_WARMUP_SCALE)")
     p.add_argument("--reward", action="append", default=[], metavar="NAME=VALUE", type=_float_field_override("RewardConfig"),
                    help="override one RewardConfig weight or target (repeatable), e.g. --reward energy=-6e-3; "
                         "applied after --recipe and stored in the checkpoint's config")
@@ -200,7 +205,8 @@ def freeze_actor(actor, frozen: bool) -> None:
 
 
 def make_config(args):
-    from train.config import FEET_CONTACT, GRAVITY, RECIPE2_CRATER_WALL_DEG, TINY_TERRAIN, EnvConfig, TrainConfig
+    from train.config import (FEET_CONTACT, GRAVITY, RECIPE2_CRATER_WALL_DEG, TINY_TERRAIN, EnvConfig, TrainConfig,
+                              scale_penalties)
     env = EnvConfig(gravity=GRAVITY[args.gravity])
     cfg = TrainConfig(env=env)
     if args.recipe <= 2:
@@ -211,6 +217,8 @@ def make_config(args):
                                   reward=dataclasses.replace(cfg.reward, feet_clearance=0.0))
     if args.tiny_terrain:
         cfg = dataclasses.replace(cfg, terrain=TINY_TERRAIN)
+    if args.penalty_scale is not None:
+        cfg = dataclasses.replace(cfg, reward=scale_penalties(cfg.reward, args.penalty_scale))
     if args.reward:
         cfg = dataclasses.replace(cfg, reward=dataclasses.replace(cfg.reward, **dict(args.reward)))
     if args.env:

@@ -115,6 +115,15 @@ class PoseEstimateWrapper(gym.Wrapper):
         return obs, r, term, trunc, self._estimate(info)
 
 
+# one row per sensor frame that registration matched or tried (`ElevationMappingWrapper.registration_trace`):
+# the true base position, the heading error the frame was matched at and mapped at, the match itself and the
+# persistent corrections after it
+REGISTRATION_TRACE_COLUMNS = (
+    "t", "x", "y", "yaw_err_matched_rad", "yaw_err_mapped_rad", "matched", "yaw_estimated", "yaw_match_rad",
+    "yaw_std_rad", "n_points", "offset_x", "offset_y", "pos_err_mapped_m", "correction_x", "correction_y",
+    "yaw_correction_rad")
+
+
 class ElevationMappingWrapper(gym.Wrapper):
     """Eqs. 1-4, 13-15 and the fused cost (9-12) on sensor frames, through one `TerrainMapper`.
 
@@ -131,6 +140,7 @@ class ElevationMappingWrapper(gym.Wrapper):
         # sensor frames, matched, matched horizontally, sum and max |pose error xy|, matched in yaw, sum and max
         # |yaw error| of the frames
         self._frame_stats = np.zeros(8)
+        self._trace: list[tuple] = []  # REGISTRATION_TRACE_COLUMNS per registered frame since reset
 
     @property
     def global_map(self) -> GlobalGridMap | None:
@@ -176,6 +186,13 @@ class ElevationMappingWrapper(gym.Wrapper):
                 "matched_yaw": int(yawed), "frame_yaw_error_mean_rad": yaw_sum / n if n else 0.0,
                 "frame_yaw_error_max_rad": yaw_max}
 
+    @property
+    def registration_trace(self) -> dict[str, np.ndarray]:
+        """Every sensor frame registration saw since reset, {column: (n,) array} (REGISTRATION_TRACE_COLUMNS);
+        empty arrays without registration. Yaw errors are estimate minus truth, wrapped to (-pi, pi]."""
+        rows = np.array(self._trace, dtype=np.float64).reshape(-1, len(REGISTRATION_TRACE_COLUMNS))
+        return {k: rows[:, i] for i, k in enumerate(REGISTRATION_TRACE_COLUMNS)}
+
     def _register(self, info, points) -> tuple[np.ndarray, np.ndarray]:
         """Scan-to-map registration (MappingConfig.registration): the pose estimate (and pose_error) of every step
         gets the persistent correction; a sensor frame (at its noisy registration pose) is first matched to the map
@@ -199,6 +216,7 @@ class ElevationMappingWrapper(gym.Wrapper):
                                         gm.counts_view("elevation"), gm.origin, gm.resolution, cfg, sigma=sigma,
                                         center=frame_pos)
             info["registration"] = res
+            rot_matched = rot
             if res.ok:
                 frame_pos = frame_pos + res.offset
                 self.correction = self.correction + cfg.gain * res.offset
@@ -206,6 +224,13 @@ class ElevationMappingWrapper(gym.Wrapper):
                     frame_rot = rot_z(cfg.frame_yaw_share * res.yaw) @ rot
                     self.yaw_correction += cfg.yaw_gain * res.yaw
                     rot = rot_z(cfg.yaw_gain * res.yaw) @ rot
+            yaw_true = float(info["base_yaw"])
+            self._trace.append((
+                float(info["sim_time"]), float(info["base_pos"][0]), float(info["base_pos"][1]),
+                heading_error(rot_matched, yaw_true), heading_error(frame_rot, yaw_true), float(res.ok),
+                float(res.yaw_estimated), float(res.yaw), float(res.yaw_std_rad), float(res.n_points),
+                float(res.offset[0]), float(res.offset[1]), float(np.hypot(*(frame_pos[:2] - info["base_pos"][:2]))),
+                float(self.correction[0]), float(self.correction[1]), float(self.yaw_correction)))
         info["pose_estimate"] = (pos + self.correction, rot)
         info["pose_error"] = info["pose_error"] + self.correction
         return frame_pos, frame_rot
@@ -220,6 +245,7 @@ class ElevationMappingWrapper(gym.Wrapper):
         self.correction = np.zeros(3)
         self.yaw_correction = 0.0
         self._frame_stats = np.zeros(8)
+        self._trace = []
         return obs, self._update(info)
 
     def step(self, action):
