@@ -22,20 +22,25 @@ from scout_env.envs.explore import STAGES
 from scout_env.mapping.wrappers import REGISTRATION_TRACE_COLUMNS
 
 STAGE_NAMES = {v: k for k, v in STAGES.items()}
+REQUIRED_COLUMNS = ("t", "yaw_err_matched_rad", "yaw_err_mapped_rad", "matched", "yaw_estimated", "yaw_match_rad",
+                    "pos_err_mapped_m")
 MIN_FRAMES_FOR_SLOPE = 10
 
 
 def load_registration_trace(ep_dir) -> dict[str, np.ndarray]:
-    """registration_trace.csv of one episode as {column: array}; a missing file or a wrong header is an error
-    naming the file."""
+    """registration_trace.csv of one episode as {column: array}; a missing file, or one without the columns this
+    summary reads, is an error naming the file. Columns added later (REGISTRATION_TRACE_COLUMNS) read as NaN from an
+    older trace."""
     path = Path(ep_dir) / "registration_trace.csv"
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no registration trace (run the episode with --pose-registration)")
     header = tuple(path.open().readline().strip().split(","))
-    if header != REGISTRATION_TRACE_COLUMNS:
-        raise ValueError(f"{path}: columns {header}, expected {REGISTRATION_TRACE_COLUMNS}")
+    missing = [c for c in REQUIRED_COLUMNS if c not in header]
+    if missing:
+        raise ValueError(f"{path}: no column(s) {missing} (has {list(header)})")
     data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2).reshape(-1, len(header))
-    return {k: data[:, i] for i, k in enumerate(header)}
+    out = {k: data[:, i] for i, k in enumerate(header)}
+    return {**{k: np.full(len(data), np.nan) for k in REGISTRATION_TRACE_COLUMNS if k not in out}, **out}
 
 
 def frame_stages(frame_t, traj_t, traj_stage) -> np.ndarray:
@@ -59,6 +64,9 @@ def stage_stats(trace: dict, stages: np.ndarray) -> dict[str, dict]:
         mapped = np.degrees(np.abs(trace["yaw_err_mapped_rad"][m]))
         out[STAGE_NAMES.get(int(code), str(code))] = {
             "frames": int(m.sum()), "matched": int((m & (trace["matched"] > 0)).sum()), "yaw_matched": int(u.sum()),
+            # matches whose yaw was past the trust limit (None from a trace written before the column)
+            "yaw_rejected": (None if np.isnan(trace["yaw_rejected_rad"][m]).all()
+                             else int((np.abs(trace["yaw_rejected_rad"][m]) > 0).sum())),
             "yaw_err_mapped_mean_deg": float(mapped.mean()), "yaw_err_mapped_max_deg": float(mapped.max()),
             "yaw_match_slope": float(slope), "yaw_match_scatter_deg": resid,
             "pos_err_mapped_mean_m": float(trace["pos_err_mapped_m"][m].mean()),
@@ -84,13 +92,14 @@ def main(argv=None) -> int:
             result[str(ep)] = episode_stats(ep)
         except (OSError, ValueError) as e:
             p.error(str(e))
-    cols = ("frames", "matched", "yaw_matched", "yaw_err_mapped_mean_deg", "yaw_err_mapped_max_deg",
+    cols = ("frames", "matched", "yaw_matched", "yaw_rejected", "yaw_err_mapped_mean_deg", "yaw_err_mapped_max_deg",
             "yaw_match_slope", "yaw_match_scatter_deg", "pos_err_mapped_mean_m")
     print("| episode | stage | " + " | ".join(cols) + " |")
     print("|---|---|" + "---|" * len(cols))
     for ep, stages in result.items():
         for name, st in stages.items():
-            cells = [f"{st[c]:.3g}" if isinstance(st[c], float) else str(st[c]) for c in cols]
+            cells = [f"{st[c]:.3g}" if isinstance(st[c], float) else "n/a" if st[c] is None else str(st[c])
+                     for c in cols]
             print(f"| {ep} | {name} | " + " | ".join(cells) + " |")
     if a.json:
         a.json.parent.mkdir(parents=True, exist_ok=True)

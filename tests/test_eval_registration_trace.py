@@ -51,3 +51,19 @@ def test_cli_reads_an_episode_folder_and_names_a_missing_trace(tmp_path, capsys)
     with pytest.raises(SystemExit):
         main([str(tmp_path / "nothing")])
     assert "no registration trace" in capsys.readouterr().err
+
+
+def test_rejected_yaw_matches_are_counted_and_an_older_trace_still_reads(tmp_path):
+    from eval.registration_trace import load_registration_trace
+    tr = _trace()
+    tr["yaw_rejected_rad"][[3, 4, 40]] = [0.06, -0.07, 0.08]
+    st = stage_stats(tr, np.where(tr["t"] < 6.0, 1, 2))
+    assert (st["explore"]["yaw_rejected"], st["renav"]["yaw_rejected"]) == (2, 1)
+    old = {k: v for k, v in tr.items() if k != "yaw_rejected_rad"}  # written before the column existed
+    write_registration_trace_csv(tmp_path / "registration_trace.csv", old)
+    back = load_registration_trace(tmp_path)
+    assert np.isnan(back["yaw_rejected_rad"]).all() and len(back["t"]) == len(tr["t"])
+    assert stage_stats(back, np.ones(len(tr["t"]), int))["explore"]["yaw_rejected"] is None
+    write_registration_trace_csv(tmp_path / "registration_trace.csv", {k: old[k] for k in ("t", "matched")})
+    with pytest.raises(ValueError, match="no column"):
+        load_registration_trace(tmp_path)

@@ -219,6 +219,18 @@ def test_a_known_yaw_and_offset_are_recovered_about_the_frame_base():
     assert np.abs(plain.offset - true)[:2].max() > 0.01
 
 
+def test_a_yaw_beyond_the_trust_limit_is_reported_not_applied():
+    h, c = _grid(_wavy)
+    center, true, yaw = np.array([-2.0, 0.5, 0.3]), np.array([0.03, -0.02, 0.01]), 0.02
+    cfg = RegistrationConfig(enabled=True, estimate_yaw=True, max_yaw_correction_rad=0.01)
+    res = register_to_elevation(_turned_frame(_wavy, true, yaw, center), h, c, ORIGIN, RES, cfg, center=center)
+    assert res.ok and res.yaw == 0.0 and res.reason.startswith("yaw ")
+    assert 0.01 < res.yaw_rejected < 0.03  # the turn it found, past the 0.01 rad limit
+    within = register_to_elevation(_turned_frame(_wavy, true, yaw, center), h, c, ORIGIN, RES,
+                                   RegistrationConfig(enabled=True, estimate_yaw=True), center=center)
+    assert within.yaw_rejected == 0.0
+
+
 def test_yaw_is_left_alone_where_the_ground_cannot_show_it():
     h, c = _grid(lambda x, y: 0.2 * x)  # one-way slope: neither a sideways shift nor a turn is visible
     center = np.array([0.0, 0.0])

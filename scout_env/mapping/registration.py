@@ -35,6 +35,7 @@ class RegistrationResult:
     yaw: float = 0.0    # rad, the turn about the frame's base position to apply before `offset` (estimate_yaw)
     yaw_std_rad: float = float("inf")  # its predicted std (inf where not computed)
     yaw_estimated: bool = False  # the yaw was fitted in some iteration (yaw_std_rad <= max_yaw_std_rad there)
+    yaw_rejected: float = 0.0  # rad, a yaw match beyond max_yaw_correction_rad, not applied (translation only)
 
 
 def bilinear_surface(heights, counts, min_count: int, origin, resolution: float, x, y):
@@ -202,7 +203,7 @@ def _register_with_yaw(p_all, heights, counts, origin, resolution, config, sigma
         if abs(yaw) > config.max_yaw_correction_rad:  # a wrong basin, or a map built under another heading
             plain = register_to_elevation(p_all, heights, counts, origin, resolution,
                                           dataclasses.replace(config, estimate_yaw=False), sigma)
-            return dataclasses.replace(plain, yaw_std_rad=yaw_std, reason=(
+            return dataclasses.replace(plain, yaw_std_rad=yaw_std, yaw_rejected=yaw, reason=(
                 f"yaw {yaw:.4f} rad beyond {config.max_yaw_correction_rad} rad: translation only"
                 + (f"; {plain.reason}" if plain.reason else "")))
         if np.abs(step[:3]).max() < 1e-4 and abs(step[3]) < 1e-5:

@@ -121,7 +121,7 @@ class PoseEstimateWrapper(gym.Wrapper):
 REGISTRATION_TRACE_COLUMNS = (
     "t", "x", "y", "yaw_err_matched_rad", "yaw_err_mapped_rad", "matched", "yaw_estimated", "yaw_match_rad",
     "yaw_std_rad", "n_points", "offset_x", "offset_y", "pos_err_mapped_m", "correction_x", "correction_y",
-    "yaw_correction_rad")
+    "yaw_correction_rad", "yaw_rejected_rad")
 
 
 class ElevationMappingWrapper(gym.Wrapper):
@@ -230,7 +230,8 @@ class ElevationMappingWrapper(gym.Wrapper):
                 heading_error(rot_matched, yaw_true), heading_error(frame_rot, yaw_true), float(res.ok),
                 float(res.yaw_estimated), float(res.yaw), float(res.yaw_std_rad), float(res.n_points),
                 float(res.offset[0]), float(res.offset[1]), float(np.hypot(*(frame_pos[:2] - info["base_pos"][:2]))),
-                float(self.correction[0]), float(self.correction[1]), float(self.yaw_correction)))
+                float(self.correction[0]), float(self.correction[1]), float(self.yaw_correction),
+                float(res.yaw_rejected)))
         info["pose_estimate"] = (pos + self.correction, rot)
         info["pose_error"] = info["pose_error"] + self.correction
         return frame_pos, frame_rot
