@@ -286,3 +286,6 @@ def test_penalty_scale_cli_applies_before_reward_overrides():
                                 "--reward", "energy=-1e-3"]))
     assert c.reward.energy == -1e-3  # the explicit override wins
     assert c.reward.base_height == pytest.approx(-2.5) and c.reward.termination == R.termination
+    from train.config import PENALTY_WARMUP_SCALE, scale_penalties
+    bare = make_config(parse_args(["--out", "unused", "--recipe", "2", "--penalty-scale"]))  # the named default
+    assert bare.reward == scale_penalties(R, PENALTY_WARMUP_SCALE) and PENALTY_WARMUP_SCALE == 0.25

@@ -105,11 +105,12 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help="3 (default): train/config.py as is; 2: the shipped run-2 policy's recipe (no turn-in-place "
                         "commands, 30 deg crater walls); 1: run 1's (as 2, and only the feet touch the ground, "
                         "no swing-foot clearance reward)")
-    p.add_argument("--penalty-scale", type=float, default=None, metavar="S",
-                   help="multiply every negative reward weight (not the fall penalty) by S in (0, 1], applied after "
-                        "--recipe and before --reward: the first stage of a run from scratch, e.g. "
-                        "--penalty-scale 0.25 --iterations 150, then --resume without it (train/config.py, "
-                        "PENALTY_WARMUP_SCALE)")
+    from train.config import PENALTY_WARMUP_ITERATIONS, PENALTY_WARMUP_SCALE
+    p.add_argument("--penalty-scale", type=float, nargs="?", const=PENALTY_WARMUP_SCALE, default=None, metavar="S",
+                   help="multiply every negative reward weight (not the fall penalty) by S in (0, 1] (S omitted: "
+                        f"{PENALTY_WARMUP_SCALE}), applied after --recipe and before --reward: the first stage of a "
+                        f"run from scratch, --penalty-scale --iterations {PENALTY_WARMUP_ITERATIONS}, then --resume "
+                        "without it (train/config.py)")
     p.add_argument("--reward", action="append", default=[], metavar="NAME=VALUE", type=_float_field_override("RewardConfig"),
                    help="override one RewardConfig weight or target (repeatable), e.g. --reward energy=-6e-3; "
                         "applied after --recipe and stored in the checkpoint's config")
