@@ -109,16 +109,21 @@ def write_trajectory_csv(path: Path, trace: dict) -> None:
     n = len(trace["t"])
     extra = [k for k in trace if k not in TRACE_KEYS and np.ndim(trace[k]) == 1 and len(trace[k]) == n]
     cols = list(TRACE_KEYS) + extra
-    data = np.column_stack([np.asarray(trace[k], dtype=np.float64) for k in cols]) if n else np.zeros((0, len(cols)))
-    fmt = ["%.6g" if k != "stage" else "%d" for k in cols]
-    np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt=fmt)
+    write_columns_csv(path, {k: trace[k] for k in cols}, ["%.6g" if k != "stage" else "%d" for k in cols])
 
 
 def write_registration_trace_csv(path: Path, trace: dict) -> None:
     """One row per registered sensor frame (scout_env.mapping.wrappers.REGISTRATION_TRACE_COLUMNS)."""
-    cols = list(trace)
-    data = np.column_stack([np.asarray(trace[k], dtype=np.float64) for k in cols])
-    np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.7g")
+    write_columns_csv(path, trace, "%.7g")
+
+
+def write_columns_csv(path: Path, columns: dict, fmt) -> None:
+    """Equal-length 1-D series as a numeric CSV with a header line (read back by eval.report.load_csv_columns)."""
+    cols = list(columns)
+    n = len(columns[cols[0]]) if cols else 0
+    data = (np.column_stack([np.asarray(columns[k], dtype=np.float64) for k in cols]) if n
+            else np.zeros((0, len(cols))))
+    np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt=fmt)
 
 
 def write_targets_csv(path: Path, targets, target_times) -> None:

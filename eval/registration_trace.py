@@ -34,13 +34,13 @@ def load_registration_trace(ep_dir) -> dict[str, np.ndarray]:
     path = Path(ep_dir) / "registration_trace.csv"
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no registration trace (run the episode with --pose-registration)")
-    header = tuple(path.open().readline().strip().split(","))
-    missing = [c for c in REQUIRED_COLUMNS if c not in header]
+    from eval.report import load_csv_columns
+    out = load_csv_columns(path)
+    missing = [c for c in REQUIRED_COLUMNS if c not in out]
     if missing:
-        raise ValueError(f"{path}: no column(s) {missing} (has {list(header)})")
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2).reshape(-1, len(header))
-    out = {k: data[:, i] for i, k in enumerate(header)}
-    return {**{k: np.full(len(data), np.nan) for k in REGISTRATION_TRACE_COLUMNS if k not in out}, **out}
+        raise ValueError(f"{path}: no column(s) {missing} (has {list(out)})")
+    n = len(out["t"])
+    return {**{k: np.full(n, np.nan) for k in REGISTRATION_TRACE_COLUMNS if k not in out}, **out}
 
 
 def frame_stages(frame_t, traj_t, traj_stage) -> np.ndarray:

@@ -305,7 +305,13 @@ def load_failures(root) -> list[dict]:
 
 def load_trace(ep_dir) -> dict[str, np.ndarray]:
     """trajectory.csv of one episode as {column: float array}."""
-    path = Path(ep_dir) / "trajectory.csv"
+    return load_csv_columns(Path(ep_dir) / "trajectory.csv")
+
+
+def load_csv_columns(path) -> dict[str, np.ndarray]:
+    """A numeric CSV with a header line (eval.outputs' trajectory and registration traces) as {column: float
+    array}; a row whose length differs from the header's is an error naming the file."""
+    path = Path(path)
     with path.open() as f:
         header = f.readline().strip().split(",")
     data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
