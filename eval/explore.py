@@ -68,6 +68,11 @@ def add_mission_arguments(ap: argparse.ArgumentParser) -> None:
                          "MissionConfig.pose_yaw_drift_rad_per_s)")
     ap.add_argument("--pose-registration-yaw", action=argparse.BooleanOptionalAction, default=False,
                     help="with --pose-registration: estimate each frame's yaw too (RegistrationConfig.estimate_yaw)")
+    ap.add_argument("--heading-fix-period", type=number(float, 0.0, False, "s"), default=0.0,
+                    help="an absolute heading fix (a sun sensor) every this many seconds; 0 = none "
+                         "(MissionConfig.pose_heading_fix_period_s)")
+    ap.add_argument("--heading-fix-std", type=number(float, 0.0, True, "deg"), default=None,
+                    help="the heading fix's error std [deg] (default PoseNoiseConfig.heading_fix_std_rad, 1 deg)")
     ap.add_argument("--no-renav", action="store_true", help="skip the re-navigation stage")
     ap.add_argument("--regolith", action="store_true",
                     help="add loose-regolith patches (low friction, invisible to geometry) to the terrain")
@@ -122,7 +127,12 @@ def mission_kwargs(args: argparse.Namespace) -> dict:
               renav_rescue_fallback=args.renav_rescue_fallback, pose_registration=args.pose_registration,
               stuck_rescue_goals=args.stuck_rescue_goals,
               pose_yaw_drift_rad_per_s=yaw_drift_rad_per_s(args.pose_yaw_drift),
-              pose_registration_yaw=args.pose_registration_yaw)
+              pose_registration_yaw=args.pose_registration_yaw, pose_heading_fix_period_s=args.heading_fix_period)
+    if args.heading_fix_std is not None:
+        if not args.heading_fix_period:
+            raise ValueError(f"--heading-fix-std {args.heading_fix_std:g} needs --heading-fix-period (no fix is "
+                             f"taken without one)")
+        kw["pose_heading_fix_std_rad"] = math.radians(args.heading_fix_std)
     if args.regolith:  # only when asked: the paper protocol has no regolith
         from scout_env.terrain.regolith import RegolithConfig  # numpy: this module loads no simulator at import
 
@@ -161,7 +171,7 @@ def summary_lines(summary: dict, wall_s: float) -> list[str]:
     if summary.get("pose_noise_std") or summary.get("pose_drift_per_m") or summary.get("pose_yaw_drift_rad_per_s"):
         at = [k for k, _ in rows].index("stop_reason")
         rows[at:at] = [("pose_error_mean_m", "pose error mean [m]"), ("pose_error_max_m", "pose error max [m]")]
-    if summary.get("pose_yaw_drift_rad_per_s"):
+    if summary.get("pose_yaw_drift_rad_per_s") or summary.get("pose_heading_fix_period_s"):
         at = [k for k, _ in rows].index("stop_reason")
         rows[at:at] = [("pose_yaw_error_mean_rad", "yaw error mean [rad]"), ("pose_yaw_error_max_rad", "yaw error max [rad]")]
     out = [f"RoI-{summary.get('roi')} seed {summary.get('seed')} ({summary.get('gravity')})",

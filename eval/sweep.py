@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import os
 import signal
 import sys
@@ -40,6 +41,9 @@ class SweepConfig:
     # until then; --pose-yaw-drift sets it (in deg/min), --registration-yaw lets the registered variant fit the yaw
     pose_yaw_drift_rad_per_s: float = 0.0
     registration_yaw: bool = False
+    # an absolute heading fix every this many s (a sun sensor; PoseNoiseConfig, session 32): 0 = none
+    heading_fix_period_s: float = 0.0
+    heading_fix_std_rad: float | None = None  # None = PoseNoiseConfig's (not imported here: THREAD_ENV)
     # Regolith variants; None = RegolithConfig's defaults (scout_env.terrain.regolith, not imported here)
     regolith_friction: float | None = None
     regolith_area_fraction: float | None = None
@@ -83,7 +87,10 @@ def variant_kwargs(variant: str, base: dict, cfg: SweepConfig = SweepConfig(),
         kw.update(pose_noise_std=cfg.pose_noise_std, pose_drift_per_m=cfg.pose_drift_per_m,
                   pose_registration=variant == "posenoise_registered",
                   pose_yaw_drift_rad_per_s=cfg.pose_yaw_drift_rad_per_s,
-                  pose_registration_yaw=cfg.registration_yaw and variant == "posenoise_registered")
+                  pose_registration_yaw=cfg.registration_yaw and variant == "posenoise_registered",
+                  pose_heading_fix_period_s=cfg.heading_fix_period_s)
+        if cfg.heading_fix_std_rad is not None:
+            kw["pose_heading_fix_std_rad"] = cfg.heading_fix_std_rad
     elif variant in ("regolith", "regolith_geometric"):  # loose-regolith patches; renav combined / T_g only
         from scout_env.terrain.regolith import RegolithConfig  # numpy: not at module level (THREAD_ENV)
 
@@ -302,6 +309,12 @@ def build_parser() -> argparse.ArgumentParser:
                     help="posenoise variants: heading drift [deg per minute] (a gyro bias; default 0)")
     ap.add_argument("--registration-yaw", action="store_true", default=None,
                     help="posenoise_registered: the registration estimates each frame's yaw too")
+    ap.add_argument("--heading-fix-period", type=number(float, 0.0, False, "s"), default=None,
+                    help="posenoise variants: an absolute heading fix (a sun sensor) every this many seconds "
+                         "(default none)")
+    ap.add_argument("--heading-fix-std", type=number(float, 0.0, True, "deg"), default=None,
+                    help="posenoise variants: the heading fix's error std [deg] (default "
+                         "PoseNoiseConfig.heading_fix_std_rad, 1 deg)")
     ap.add_argument("--regolith-friction", type=number(float, 0.0, False, "Coulomb mu"), default=None,
                     help="regolith variants: patch friction, in (0, 0.8] (the feet's mu on ordinary ground; "
                          "default RegolithConfig.friction, 0.2)")
@@ -348,6 +361,8 @@ def protocol(args) -> tuple[dict, SweepConfig]:
                       pose_yaw_drift_rad_per_s=(SweepConfig.pose_yaw_drift_rad_per_s if args.pose_yaw_drift is None
                                                 else yaw_drift_rad_per_s(args.pose_yaw_drift)),
                       registration_yaw=bool(args.registration_yaw),
+                      heading_fix_period_s=args.heading_fix_period or 0.0,
+                      heading_fix_std_rad=None if args.heading_fix_std is None else math.radians(args.heading_fix_std),
                       regolith_friction=args.regolith_friction, regolith_area_fraction=args.regolith_fraction)
     base = protocol_base(args)
     fusion = (args.proprio_weights, args.t_p0, args.proprio_spread, args.beta_minus)
@@ -370,8 +385,12 @@ def main(argv=None) -> dict:
     _only_with_variants({"--regolith-friction": args.regolith_friction, "--regolith-fraction": args.regolith_fraction},
                         "regolith", variants, "regolith variants", "regolith regolith_geometric")
     _only_with_variants({"--pose-noise": args.pose_noise, "--pose-drift": args.pose_drift,
-                         "--pose-yaw-drift": args.pose_yaw_drift}, "posenoise", variants, "posenoise variants",
+                         "--pose-yaw-drift": args.pose_yaw_drift, "--heading-fix-period": args.heading_fix_period,
+                         "--heading-fix-std": args.heading_fix_std}, "posenoise", variants, "posenoise variants",
                         "posenoise")
+    if args.heading_fix_std is not None and args.heading_fix_period is None:
+        build_parser().error(f"--heading-fix-std {args.heading_fix_std:g} needs --heading-fix-period (no fix is "
+                             f"taken without one)")
     _only_with_variants({"--registration-yaw": args.registration_yaw}, "posenoise_registered", variants,
                         "posenoise_registered variant", "posenoise_registered")
     if args.policy is not None and all(v == "earth" for v in variants):
@@ -417,7 +436,11 @@ def main(argv=None) -> dict:
             "pose-noise variant": f"{cfg.pose_noise_std} m std, {cfg.pose_drift_per_m} m/m drift"
                                   + (f", heading drift {yaw_drift_deg_per_min(cfg.pose_yaw_drift_rad_per_s):.3g} deg/min"
                                      if cfg.pose_yaw_drift_rad_per_s else "")
-                                  + ("; registered with the yaw estimated" if cfg.registration_yaw else "")}
+                                  + ("; registered with the yaw estimated" if cfg.registration_yaw else "")
+                                  + (f"; an absolute heading fix every {cfg.heading_fix_period_s:g} s"
+                                     + ("" if cfg.heading_fix_std_rad is None
+                                        else f" ({math.degrees(cfg.heading_fix_std_rad):.3g} deg std)")
+                                     if cfg.heading_fix_period_s else "")}
     n_folder = sum(1 for _ in Path(args.out).glob("*/*/seed*/summary.json"))
     if n_folder > len(episodes):  # earlier commands' episodes in the same folder: the report pools them all
         meta["report scope"] = (f"all {n_folder} finished episode(s) under {args.out}, of which this command planned "

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from scout_env.envs.explore import STAGES, ExploreConfig, ScoutExploreEnv, check_roi, stand_up_order
-from scout_env.mapping.wrappers import yaw_error_of
+from scout_env.mapping.wrappers import PoseNoiseConfig, yaw_error_of
 from scout_env.provenance import runtime_environment
 from scout_env.scene import GRAVITY
 from scout_env.terrain.regolith import RegolithConfig, on_regolith, regolith_patches
@@ -51,6 +51,10 @@ class MissionConfig:
     # pose_registration)
     pose_yaw_drift_rad_per_s: float = 0.0
     pose_registration_yaw: bool = False
+    # an absolute heading fix (a sun sensor; PoseNoiseConfig.heading_fix_period_s, 0 = none) every this many s,
+    # of this accuracy (session 32)
+    pose_heading_fix_period_s: float = 0.0
+    pose_heading_fix_std_rad: float = PoseNoiseConfig.heading_fix_std_rad
     renavigate: bool = True
     # turn-rate cap (rad/s) of the navigator during re-navigation only (also its rotate-to-heading rate);
     # None = the exploration settings. Half of sweep 18's falls came re-navigating on tight pivot arcs
@@ -105,7 +109,8 @@ class MissionConfig:
         check_roi("MissionConfig", self.roi)
         check_choice(self, "gravity", tuple(GRAVITY))
         check_integers(self, {"seed": 0, "max_rescues": 0, "stuck_rescue_goals": 0})
-        check_numbers(self, non_negative=("pose_noise_std", "pose_drift_per_m", "pose_yaw_drift_rad_per_s"),
+        check_numbers(self, non_negative=("pose_noise_std", "pose_drift_per_m", "pose_yaw_drift_rad_per_s",
+                                          "pose_heading_fix_period_s", "pose_heading_fix_std_rad"),
                       positive=("stuck_rescue_radius_m",))
         check_bools(self, "renavigate", "renav_rescue", "renav_rescue_fallback", "pose_registration",
                     "pose_registration_yaw")
@@ -148,7 +153,8 @@ class MissionConfig:
                   self.time_budget_s, "time_budget_s"),
                  ("explore.navigation.v_max", e.navigation.v_max, d.navigation.v_max, self.v_max, "v_max"),
                  ("explore.pose_noise", e.pose_noise, d.pose_noise,
-                  self._pose_noise(), "pose_noise_std / pose_drift_per_m / pose_yaw_drift_rad_per_s")]
+                  self._pose_noise(), "pose_noise_std / pose_drift_per_m / pose_yaw_drift_rad_per_s / "
+                                      "pose_heading_fix_period_s / pose_heading_fix_std_rad")]
         for where, value, default, mine, field_name in owned:
             if value != default and value != mine:
                 raise ValueError(f"MissionConfig.{where}={value!r} would be replaced by the mission's own "
@@ -169,9 +175,9 @@ class MissionConfig:
             navigation=dataclasses.replace(e.navigation, v_max=self.v_max),
             pose_noise=self._pose_noise())
 
-    def _pose_noise(self):
-        from scout_env.mapping.wrappers import PoseNoiseConfig
-        return PoseNoiseConfig(self.pose_noise_std, self.pose_drift_per_m, self.pose_yaw_drift_rad_per_s)
+    def _pose_noise(self) -> PoseNoiseConfig:
+        return PoseNoiseConfig(self.pose_noise_std, self.pose_drift_per_m, self.pose_yaw_drift_rad_per_s,
+                               self.pose_heading_fix_period_s, self.pose_heading_fix_std_rad)
 
 
     def gait_margin_table(self):
@@ -447,6 +453,8 @@ def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, tim
         "pose_noise_std": config.pose_noise_std, "pose_drift_per_m": config.pose_drift_per_m,
         "pose_registration": config.pose_registration,
         "pose_yaw_drift_rad_per_s": config.pose_yaw_drift_rad_per_s, "pose_registration_yaw": config.pose_registration_yaw,
+        "pose_heading_fix_period_s": config.pose_heading_fix_period_s,
+        "pose_heading_fix_std_rad": config.pose_heading_fix_std_rad,
         # where the white pose noise goes (eval.sweep refuses to resume pose-noise episodes written without this key:
         # before session 25 it was drawn into the state estimate every control step)
         "pose_noise_model": POSE_NOISE_MODEL,

@@ -39,7 +39,8 @@ def test_explore_kwargs_and_run(tmp_path, capsys):
                       renav_cost="geometric", pose_noise_std=0.02, pose_drift_per_m=0.01, renavigate=False,
                       renav_wz_max=0.6, stability_reference="gait", renav_rescue=False, renav_rescue_fallback=False,
                       pose_registration=True, stuck_rescue_goals=5,
-                      pose_yaw_drift_rad_per_s=pytest.approx(np.radians(3) / 60), pose_registration_yaw=False)
+                      pose_yaw_drift_rad_per_s=pytest.approx(np.radians(3) / 60), pose_registration_yaw=False,
+                      pose_heading_fix_period_s=0.0)
     MissionConfig(**kw)  # the kwargs fit the contract's MissionConfig
     from scout_env.mission import MissionConfig as RealMissionConfig
     assert explore.RENAV_WZ_MAX == RealMissionConfig().renav_wz_max  # the CLI default is the library's
@@ -153,6 +154,28 @@ def test_sweep_variants_and_bad_input(capsys):
         assert f"{flag} applies only to the posenoise" in capsys.readouterr().err
     with pytest.raises(ValueError, match="variant 'lidar'"):
         sweep.variant_kwargs("lidar", base, cfg)
+    # the heading fix (a sun sensor): seconds and degrees on the command line, s and rad in the configs
+    args = sweep.build_parser().parse_args(["--out", "x", "--variants", "posenoise_registered", "--pose-yaw-drift", "3",
+                                            "--heading-fix-period", "10", "--heading-fix-std", "2"])
+    _, parsed = sweep.protocol(args)
+    fixed = sweep.variant_kwargs("posenoise_registered", base, parsed)
+    assert fixed["pose_heading_fix_period_s"] == 10.0 and fixed["pose_heading_fix_std_rad"] == pytest.approx(np.radians(2))
+    assert "pose_heading_fix_std_rad" not in sweep.variant_kwargs("posenoise", base, yaw_cfg)  # the library's default
+    assert sweep.variant_kwargs("posenoise", base, yaw_cfg)["pose_heading_fix_period_s"] == 0.0
+    for argv, msg in ((["--variants", "paper", "--heading-fix-period", "10"], "--heading-fix-period applies only to the posenoise"),
+                      (["--variants", "posenoise", "--heading-fix-std", "1"], "--heading-fix-std 1 needs --heading-fix-period")):
+        with pytest.raises(SystemExit):
+            sweep.main(["--out", "x", *argv, "--runner", FAKE])
+        assert msg in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        sweep.build_parser().parse_args(["--out", "x", "--heading-fix-period", "0"])
+    assert "'0' must be > 0.0 (s)" in capsys.readouterr().err
+    kw = explore.mission_kwargs(explore.build_parser().parse_args(
+        ["--roi", "A", "--seed", "0", "--out", "x", "--heading-fix-period", "5", "--heading-fix-std", "0.5"]))
+    assert kw["pose_heading_fix_period_s"] == 5.0 and kw["pose_heading_fix_std_rad"] == pytest.approx(np.radians(0.5))
+    with pytest.raises(SystemExit):
+        explore.main(["--roi", "A", "--seed", "0", "--out", "x", "--heading-fix-std", "1", "--runner", FAKE])
+    assert "--heading-fix-std 1 needs --heading-fix-period" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         explore.main(["--roi", "A", "--seed", "0", "--out", "x", "--pose-registration-yaw", "--runner", FAKE])
     assert "--pose-registration-yaw needs --pose-registration" in capsys.readouterr().err

@@ -300,6 +300,75 @@ def test_heading_drift_walks_the_estimate_off_as_dead_reckoning_does():
         PoseNoiseConfig(yaw_drift_rad_per_s=-0.1)
 
 
+def test_heading_fix_bounds_a_gyro_bias_to_a_sawtooth():
+    """An absolute heading fix every P s (PoseNoiseConfig.heading_fix_period_s): the heading error is the fix's own
+    draw plus the bias times the time since the last fix, so with an exact fix (std 0) it is k (t mod P); with a
+    noisy one, the errors just after the fixes are the draws (mean 0, std as configured)."""
+    from scout_env.envs.kinematic import KinematicScoutTestDouble
+    from scout_env.mapping.wrappers import PoseEstimateWrapper, PoseNoiseConfig, yaw_error_of
+    from scout_env.terrain import TerrainConfig, generate_terrain
+
+    terrain = generate_terrain(0, TerrainConfig(size=20.0))
+    k_abs, period = 0.01, 2.0
+    env = PoseEstimateWrapper(KinematicScoutTestDouble(terrain), PoseNoiseConfig(
+        yaw_drift_rad_per_s=k_abs, heading_fix_period_s=period, heading_fix_std_rad=0.0))
+    info = env.reset(seed=1, options={"pose": (-3.0, 0.0, 0.0)})[1]
+    assert "heading_fix" not in info  # the start heading is known: the first fix is one period later
+    errs, fixes = [], []
+    for _ in range(500):  # 10 s in circles: five fixes
+        info = env.step(np.array([0.2, 0.0, 0.5]))[4]
+        errs.append(yaw_error_of(info))
+        fixes.append(bool(info.get("heading_fix")))
+    t = 0.02 * np.arange(1, 501)
+    assert sum(fixes) == 5 and np.allclose(t[np.array(fixes)], [2.0, 4.0, 6.0, 8.0, 10.0])
+    since = t - period * np.floor(t / period + 1e-9)
+    np.testing.assert_allclose(np.abs(errs), k_abs * since, atol=1e-9)
+    assert max(np.abs(errs)) < k_abs * period  # unfixed, 10 s would reach 0.1 rad
+
+    std = np.radians(1.0)
+    env = PoseEstimateWrapper(KinematicScoutTestDouble(terrain), PoseNoiseConfig(
+        heading_fix_period_s=0.1, heading_fix_std_rad=std))
+    env.reset(seed=2, options={"pose": (-3.0, 0.0, 0.0)})
+    at_fix = []
+    for _ in range(10000):
+        info = env.step(np.array([0.2, 0.0, 0.5]))[4]
+        if info.get("heading_fix"):
+            at_fix.append(yaw_error_of(info))
+    n = len(at_fix)
+    assert n == 2000  # every 5th step of 10,000
+    np.testing.assert_allclose(np.std(at_fix), std, atol=std * 4 / np.sqrt(2 * n))
+    assert abs(np.mean(at_fix)) < 4 * std / np.sqrt(n)
+    with pytest.raises(ValueError, match="heading_fix_period_s=-1"):
+        PoseNoiseConfig(heading_fix_period_s=-1)
+
+
+def test_heading_fix_supersedes_the_registration_yaw_correction():
+    """A heading fix is absolute: the yaw correction registration has accumulated on top of the drifting estimate
+    is dropped at the fix (else it would turn the fixed heading off again), and the heading error stays bounded
+    under a bias that registration alone cannot follow."""
+    from scout_env.envs.kinematic import KinematicScoutTestDouble
+    from scout_env.mapping.wrappers import PoseNoiseConfig, mapping_stack, yaw_error_of
+    from scout_env.terrain import TerrainConfig, generate_terrain
+
+    terrain = generate_terrain(0, TerrainConfig(size=20.0))
+    reg = MappingConfig(registration=RegistrationConfig(enabled=True, estimate_yaw=True))
+    k_abs, period = np.radians(0.3), 1.0
+    env = mapping_stack(KinematicScoutTestDouble(terrain), reg, PoseNoiseConfig(
+        yaw_drift_rad_per_s=k_abs, heading_fix_period_s=period, heading_fix_std_rad=0.0))
+    env.reset(seed=0, options={"pose": (-3.0, 0.0, 0.0)})
+    seen_correction = False
+    for k in range(600):
+        _, _, _, _, info = env.step(np.array([0.0, 0.0, 1.0] if 250 <= k < 407 else [0.5, 0.0, 0.0]))
+        corr = env.get_wrapper_attr("yaw_correction")
+        seen_correction |= corr != 0.0
+        if info.get("heading_fix"):  # the fix's heading, turned only by this step's own frame match (if any)
+            assert abs(yaw_error_of(info) - corr) < 1e-12 and abs(corr) < 0.01
+        assert abs(yaw_error_of(info)) < k_abs * period + 0.05  # the bias since the fix, plus registration's share
+    assert seen_correction  # registration did turn the heading between fixes
+    stats = env.get_wrapper_attr("registration_stats")
+    assert stats["frame_yaw_error_max_rad"] < k_abs * period + 0.05  # unfixed: 12 s x 0.3 deg/s = 3.6 deg = 0.063
+
+
 def test_yaw_registration_keeps_a_heading_drift_out_of_the_map():
     """Kinematic test double, a gyro bias of 0.3 deg/s (18x the missions' 1 deg/min, to see it in 12 s) walking
     out, turning and back: translation-only registration cannot follow the heading; with the yaw estimated the

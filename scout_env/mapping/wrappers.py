@@ -37,9 +37,17 @@ class PoseNoiseConfig:
     # heading drift (session 28): a gyro bias of this many rad/s with a random sign; the estimate's yaw is off by
     # it times the time since reset, and dead reckoning walks each step's motion in that wrong heading
     yaw_drift_rad_per_s: float = 0.0
+    # an absolute heading measurement every this many seconds (0 = none; session 32, beyond the paper): a sun sensor
+    # or star tracker, as lunar rovers carry (scan-to-map matching sees only the heading relative to a map built
+    # under the drift). Each fix sets the estimate's heading error to a draw of heading_fix_std_rad; between fixes
+    # the gyro bias turns it again. No bias estimation: the error between fixes is the plain bias x time.
+    heading_fix_period_s: float = 0.0
+    # 1 deg: a coarse sun sensor's accuracy (fine sun sensors and star trackers do 0.1 deg down to arcseconds)
+    heading_fix_std_rad: float = 0.017453292519943295
 
     def __post_init__(self):
-        check_numbers(self, non_negative=("std_m", "drift_per_m", "yaw_drift_rad_per_s"))
+        check_numbers(self, non_negative=("std_m", "drift_per_m", "yaw_drift_rad_per_s", "heading_fix_period_s",
+                                          "heading_fix_std_rad"))
 
 
 def rot_z(yaw: float) -> np.ndarray:
@@ -76,7 +84,8 @@ def _turn_error(step_xy, angle: float) -> tuple[float, float]:
 class PoseEstimateWrapper(gym.Wrapper):
     """Adds `info["pose_estimate"]` = (position (3,), rotation (3, 3)) = ground truth plus drift, `info["pose_error"]`
     (the drift), and on sensor frames `info["frame_pose_noise"]` (3,): the white registration noise of that frame.
-    With a heading drift the rotation is the true one turned by the yaw error (`yaw_error_of(info)`)."""
+    With a heading drift the rotation is the true one turned by the yaw error (`yaw_error_of(info)`). With heading
+    fixes (PoseNoiseConfig.heading_fix_period_s) `info["heading_fix"]` is True on the steps that took one."""
 
     def __init__(self, env, config: PoseNoiseConfig = PoseNoiseConfig()):
         super().__init__(env)
@@ -84,12 +93,19 @@ class PoseEstimateWrapper(gym.Wrapper):
         self._drift = np.zeros(3)
         self._drift_dir = np.zeros(3)
         self._yaw_rate = 0.0  # signed gyro bias [rad/s]
-        self._t0 = 0.0
+        self._t0 = 0.0        # time of the last heading reference: the reset, then each fix
+        self._yaw_err0 = 0.0  # the heading error [rad] then: 0 at the reset, the fix's own error after one
 
     def _estimate(self, info):
         if self.noise.drift_per_m > 0:
             self._drift += self._drift_dir * self.noise.drift_per_m * float(info.get("distance_m", 0.0))
-        yaw_err = self._yaw_rate * (float(info["sim_time"]) - self._t0) if self._yaw_rate else 0.0
+        t = float(info["sim_time"])
+        period = self.noise.heading_fix_period_s
+        if period > 0 and t - self._t0 >= period - 1e-9:
+            self._t0 = t
+            self._yaw_err0 = float(self.env.unwrapped.np_random.standard_normal()) * self.noise.heading_fix_std_rad
+            info["heading_fix"] = True
+        yaw_err = self._yaw_rate * (t - self._t0) + self._yaw_err0
         if yaw_err:  # this step's motion dead-reckoned in the wrong heading (a stand-up's jump is no motion)
             step = _world_velocity_xy(info["base_vel_yaw_frame"], info["base_yaw"]) * self.env.unwrapped.config.control_dt
             self._drift[:2] += _turn_error(step, yaw_err)
@@ -107,7 +123,7 @@ class PoseEstimateWrapper(gym.Wrapper):
         self._drift, self._drift_dir = np.zeros(3), np.array([np.cos(a), np.sin(a), 0.0])
         if self.noise.yaw_drift_rad_per_s > 0:  # drawn after the drift direction: without it the draws are as before
             self._yaw_rate = self.noise.yaw_drift_rad_per_s * (1.0 if self.env.unwrapped.np_random.random() < 0.5 else -1.0)
-        self._t0 = float(info["sim_time"])
+        self._t0, self._yaw_err0 = float(info["sim_time"]), 0.0
         return obs, self._estimate(info)
 
     def step(self, action):
@@ -202,6 +218,8 @@ class ElevationMappingWrapper(gym.Wrapper):
         Returns the (position, rotation) to map the frame at."""
         cfg = self.mapping_config.registration
         pos, rot = info["pose_estimate"]
+        if info.get("heading_fix"):  # an absolute heading: the estimate's, with no correction on top
+            self.yaw_correction = 0.0
         if self.yaw_correction:  # this step's dead-reckoned motion, turned by the heading correction
             yaw_est = float(info["base_yaw"]) + yaw_error_of(info)
             step = _world_velocity_xy(info["base_vel_yaw_frame"], yaw_est) * self.env.unwrapped.config.control_dt
