@@ -3,8 +3,8 @@
     python -m eval.heading_drift SWEEP_DIR [SWEEP_DIR ...] --out DIR [--roi A]
 
 Reads eval.sweep folders made with `--pose-yaw-drift` (variants `posenoise`, `posenoise_registered`, the latter with
-and without `--registration-yaw`) and ground-truth `paper` episodes of the same seeds, sorts the episodes into four
-arms, and writes DIR/heading_drift.md (mean +- std per arm; paired tests, by terrain seed, of registration with the
+and without `--registration-yaw`; each also with `--heading-fix-period`, an absolute heading fix, as an arm of its
+own) and ground-truth `paper` episodes of the same seeds, sorts the episodes into arms, and writes DIR/heading_drift.md (mean +- std per arm; paired tests, by terrain seed, of registration with the
 yaw against each other arm) and DIR/heading_drift.png (each metric per arm, mean and 95 % CI).
 """
 from __future__ import annotations
@@ -19,14 +19,16 @@ from eval.cli import pose_metric, run_sweep_study, sweep_study_parser
 from eval.explore import yaw_drift_deg_per_min
 
 ARMS = {"truth": "ground-truth poses", "posed": "mapped as posed", "shift": "registered (translation)",
-        "yaw": "registered (translation + yaw)"}
+        "yaw": "registered (translation + yaw)", "posed_fix": "mapped as posed, heading fixes",
+        "shift_fix": "registered (translation), heading fixes", "yaw_fix": "registered (translation + yaw), heading fixes"}
 METRICS = ("coverage_pct", "time_s", "cot_explore", "cot_renav", "falls", "renav_goal_share", "pose_error_mean_m",
            "pose_yaw_error_mean_deg")
 LABELS = {"coverage_pct": "coverage [%]", "time_s": "exploration time [s]", "cot_explore": "CoT exploring",
           "cot_renav": "CoT re-navigating", "falls": "falls per episode",
           "renav_goal_share": "re-navigation goals reached", "pose_error_mean_m": "mapped-pose error [m]",
           "pose_yaw_error_mean_deg": "mapped heading error [deg]"}
-COMPARISONS = (("yaw", "shift"), ("yaw", "posed"), ("yaw", "truth"), ("shift", "posed"))
+COMPARISONS = (("yaw", "shift"), ("yaw", "posed"), ("yaw", "truth"), ("shift", "posed"), ("yaw_fix", "yaw"),
+               ("yaw_fix", "truth"), ("shift_fix", "shift"), ("posed_fix", "posed"))
 
 
 def arm_of(row) -> str | None:
@@ -36,10 +38,11 @@ def arm_of(row) -> str | None:
         return "truth"
     if float(row.get("pose_yaw_drift_rad_per_s") or 0.0) <= 0.0:
         return None
+    fix = "_fix" if float(row.get("pose_heading_fix_period_s") or 0.0) > 0.0 else ""
     if row["variant"] == "posenoise":
-        return "posed"
+        return "posed" + fix
     if row["variant"] == "posenoise_registered":
-        return "yaw" if str(row.get("pose_registration_yaw")) == "True" else "shift"
+        return ("yaw" if str(row.get("pose_registration_yaw")) == "True" else "shift") + fix
     return None
 
 
@@ -71,6 +74,11 @@ def group_rows(rows, roi: str) -> dict:
     rates = {float(r["pose_yaw_drift_rad_per_s"]) for a, s in arms.items() if a != "truth" for r in s.values()}
     if len(rates) > 1:
         raise ValueError(f"the drifting episodes ran at several heading drifts {sorted(rates)} rad/s: one per call")
+    fixes = {(float(r["pose_heading_fix_period_s"]), float(r.get("pose_heading_fix_std_rad") or 0.0))
+             for a, s in arms.items() if a.endswith("_fix") for r in s.values()}
+    if len(fixes) > 1:
+        raise ValueError(f"the heading-fix episodes ran with several fixes {sorted(fixes)} (period s, std rad): one "
+                         f"per call")
     drifting = {s for a, seeds in arms.items() if a != "truth" for s in seeds}
     if "truth" in arms:
         arms["truth"] = {s: r for s, r in arms["truth"].items() if s in drifting}
@@ -85,8 +93,11 @@ def heading_md(arms, roi: str, alpha: float = 0.05) -> str:
 
     some = next(r for a, s in arms.items() if a != "truth" for r in s.values())
     rate = float(some["pose_yaw_drift_rad_per_s"])
+    fixed = [r for a, s in arms.items() if a.endswith("_fix") for r in s.values()]
+    fix = (f"; heading fixes every {float(fixed[0]['pose_heading_fix_period_s']):g} s, "
+           f"{math.degrees(float(fixed[0].get('pose_heading_fix_std_rad') or 0.0)):.3g} deg std" if fixed else "")
     lines = [f"# Heading drift, RoI-{roi}: {yaw_drift_deg_per_min(rate):.3g} deg/min (a gyro bias), pose noise "
-             f"{float(some.get('pose_noise_std') or 0):g} m, drift {float(some.get('pose_drift_per_m') or 0):g} m/m", "",
+             f"{float(some.get('pose_noise_std') or 0):g} m, drift {float(some.get('pose_drift_per_m') or 0):g} m/m{fix}", "",
              "Mean +- std over seeds (n). Errors are those of the pose each depth frame was mapped at.", "",
              "| arm | n | " + " | ".join(LABELS[m] for m in METRICS) + " |", "|---|---|" + "---|" * len(METRICS)]
     for arm in ARMS:
@@ -116,8 +127,8 @@ def heading_figure(arms, roi: str):
 
     from eval.stats import describe
 
-    fig, axes = plt.subplots(2, 4, figsize=(15, 6.5), constrained_layout=True)
     present = [a for a in ARMS if a in arms]
+    fig, axes = plt.subplots(2, 4, figsize=(max(15, 2.2 * len(present) * 4 / 3), 6.5), constrained_layout=True)
     for ax, m in zip(axes.ravel(), METRICS):
         stats = [describe([value(r, m) for r in arms[a].values()]) for a in present]
         y = np.array([s.mean for s in stats])

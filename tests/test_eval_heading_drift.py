@@ -60,3 +60,26 @@ def test_bad_input_names_the_problem(tmp_path, capsys):
     with pytest.raises(SystemExit):
         heading_drift.main([str(tmp_path / "x"), str(tmp_path / "w"), "--out", str(tmp_path / "o")])
     assert "found twice" in capsys.readouterr().err
+
+
+def test_heading_fix_episodes_are_arms_of_their_own(tmp_path, capsys):
+    """Episodes run with an absolute heading fix (--heading-fix-period) form their own arm beside the same
+    registration without it, paired by seed; two different fixes in one call are refused."""
+    y, f = tmp_path / "y", tmp_path / "f"
+    for seed in (1, 2, 3):
+        _episode(y, "posenoise_registered", seed, yaw_reg=True, pose_yaw_error_mean_rad=0.5, falls=10 + seed)
+        _episode(f, "posenoise_registered", seed, yaw_reg=True, pose_yaw_error_mean_rad=0.02, falls=seed % 2,
+                 pose_heading_fix_period_s=10.0, pose_heading_fix_std_rad=math.radians(1.0))
+    arms = heading_drift.main([str(y), str(f), "--out", str(tmp_path / "out")])
+    assert {k: sorted(v) for k, v in arms.items()} == {"yaw": [1, 2, 3], "yaw_fix": [1, 2, 3]}
+    md = (tmp_path / "out" / "heading_drift.md").read_text()
+    assert md.startswith("# Heading drift, RoI-A: 1 deg/min") and "heading fixes every 10 s, 1 deg std" in md.splitlines()[0]
+    assert "## registered (translation + yaw), heading fixes (A) vs registered (translation + yaw) (B)" in md
+    assert "| falls per episode | 3 | 0.667 | 12.000 | -11.333" in md
+    capsys.readouterr()
+    g = tmp_path / "g"
+    _episode(g, "posenoise_registered", 4, yaw_reg=True, pose_heading_fix_period_s=5.0,
+             pose_heading_fix_std_rad=math.radians(1.0))
+    with pytest.raises(SystemExit):
+        heading_drift.main([str(f), str(g), "--out", str(tmp_path / "o")])
+    assert "several fixes" in capsys.readouterr().err
