@@ -27,7 +27,7 @@ LABELS = {"coverage_pct": "coverage [%]", "time_s": "exploration time [s]", "cot
           "cot_renav": "CoT re-navigating", "falls": "falls per episode",
           "renav_goal_share": "re-navigation goals reached", "pose_error_mean_m": "mapped-pose error [m]",
           "pose_yaw_error_mean_deg": "mapped heading error [deg]"}
-COMPARISONS = (("yaw", "shift"), ("yaw", "posed"), ("yaw", "truth"), ("shift", "posed"), ("yaw_fix", "yaw"),
+COMPARISONS = (("yaw", "shift"), ("yaw", "posed"), ("yaw", "truth"), ("shift", "posed"), ("yaw_fix", "yaw"), ("yaw_fix", "shift_fix"),
                ("yaw_fix", "truth"), ("shift_fix", "shift"), ("posed_fix", "posed"))
 
 
