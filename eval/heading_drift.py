@@ -4,8 +4,9 @@
 
 Reads eval.sweep folders made with `--pose-yaw-drift` (variants `posenoise`, `posenoise_registered`, the latter with
 and without `--registration-yaw`; each also with `--heading-fix-period`, an absolute heading fix, as an arm of its
-own) and ground-truth `paper` episodes of the same seeds, sorts the episodes into arms, and writes DIR/heading_drift.md (mean +- std per arm; paired tests, by terrain seed, of registration with the
-yaw against each other arm) and DIR/heading_drift.png (each metric per arm, mean and 95 % CI).
+own) and ground-truth `paper` episodes of the same seeds, sorts the episodes into arms, and writes
+DIR/heading_drift.md (mean +- std per arm; paired tests, by terrain seed, of registration with the yaw against each
+other arm) and DIR/heading_drift.png (each metric per arm, mean and 95 % CI).
 """
 from __future__ import annotations
 
@@ -20,15 +21,17 @@ from eval.explore import yaw_drift_deg_per_min
 
 ARMS = {"truth": "ground-truth poses", "posed": "mapped as posed", "shift": "registered (translation)",
         "yaw": "registered (translation + yaw)", "posed_fix": "mapped as posed, heading fixes",
-        "shift_fix": "registered (translation), heading fixes", "yaw_fix": "registered (translation + yaw), heading fixes"}
+        "shift_fix": "registered (translation), heading fixes",
+        "yaw_fix": "registered (translation + yaw), heading fixes"}
 METRICS = ("coverage_pct", "time_s", "cot_explore", "cot_renav", "falls", "renav_goal_share", "pose_error_mean_m",
            "pose_yaw_error_mean_deg")
 LABELS = {"coverage_pct": "coverage [%]", "time_s": "exploration time [s]", "cot_explore": "CoT exploring",
           "cot_renav": "CoT re-navigating", "falls": "falls per episode",
           "renav_goal_share": "re-navigation goals reached", "pose_error_mean_m": "mapped-pose error [m]",
           "pose_yaw_error_mean_deg": "mapped heading error [deg]"}
-COMPARISONS = (("yaw", "shift"), ("yaw", "posed"), ("yaw", "truth"), ("shift", "posed"), ("yaw_fix", "yaw"), ("yaw_fix", "shift_fix"),
-               ("yaw_fix", "truth"), ("shift_fix", "shift"), ("posed_fix", "posed"))
+COMPARISONS = (("yaw", "shift"), ("yaw", "posed"), ("yaw", "truth"), ("shift", "posed"),
+               ("yaw_fix", "yaw"), ("yaw_fix", "shift_fix"), ("yaw_fix", "truth"), ("shift_fix", "shift"),
+               ("posed_fix", "posed"))
 
 
 def arm_of(row) -> str | None:

@@ -216,8 +216,9 @@ def load_episodes(root) -> list[dict]:
 # keeps its sensing table
 REGOLITH_LAYER_KEYS = tuple(f"regolith_{n}_{w}" for n in ("slip", "t_p", "t_c") for w in ("on", "off"))
 # columns of episodes.csv / fall_sites.csv (this module's own output) read back as numbers
-_CSV_FLOAT_KEYS = METRICS + REGOLITH_LAYER_KEYS + ("v_max", "pose_noise_std", "pose_drift_per_m", "pose_yaw_drift_rad_per_s",
-                                                         "pose_heading_fix_period_s", "pose_heading_fix_std_rad")
+_CSV_FLOAT_KEYS = METRICS + REGOLITH_LAYER_KEYS + ("v_max", "pose_noise_std", "pose_drift_per_m",
+                                                   "pose_yaw_drift_rad_per_s", "pose_heading_fix_period_s",
+                                                   "pose_heading_fix_std_rad")
 _SITE_FLOAT_KEYS = ("t", "x", "y", "yaw", "in_place_turn_share", "mean_abs_wz", "mean_vx", "slope_deg",
                     "slope_body_max_deg")
 _NO_TRACE = "no trace here: pooled from"  # coverage_curves' reason for a pooled row, grouped in the report

@@ -9,6 +9,7 @@ the ElevationMappingWrapper also corrects `info["pose_estimate"]` and `info["pos
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -43,7 +44,7 @@ class PoseNoiseConfig:
     # the gyro bias turns it again. No bias estimation: the error between fixes is the plain bias x time.
     heading_fix_period_s: float = 0.0
     # 1 deg: a coarse sun sensor's accuracy (fine sun sensors and star trackers do 0.1 deg down to arcseconds)
-    heading_fix_std_rad: float = 0.017453292519943295
+    heading_fix_std_rad: float = math.radians(1.0)
 
     def __post_init__(self):
         check_numbers(self, non_negative=("std_m", "drift_per_m", "yaw_drift_rad_per_s", "heading_fix_period_s",
