@@ -895,15 +895,21 @@ def test_a_map_place_whose_true_position_is_off_the_dem_is_not_standable(terrain
 
 def test_a_stand_up_under_heading_drift_faces_the_map_yaw(terrain):
     """With a heading error the base turns by minus that error, so the estimate faces the chosen yaw; the
-    estimate keeps its position error too. Registered with the yaw, a stand-up keeps the correction."""
+    estimate keeps its position error too. Registered with the yaw, a stand-up keeps the correction. A heading
+    fix's own error (no drift) counts as a heading error too."""
     from scout_env.mapping import MappingConfig, RegistrationConfig
     from scout_env.mapping.wrappers import PoseNoiseConfig, yaw_error_of
-    for mapping in (MappingConfig(), MappingConfig(registration=RegistrationConfig(enabled=True, estimate_yaw=True))):
-        env = make(terrain, pose_noise=PoseNoiseConfig(yaw_drift_rad_per_s=0.01), mapping=mapping)
+    drift, fixed = PoseNoiseConfig(yaw_drift_rad_per_s=0.01), PoseNoiseConfig(heading_fix_period_s=0.5)
+    for noise, mapping in ((drift, MappingConfig()),
+                           (drift, MappingConfig(registration=RegistrationConfig(enabled=True, estimate_yaw=True))),
+                           (fixed, MappingConfig())):
+        env = make(terrain, pose_noise=noise, mapping=mapping)
         env.reset(seed=0)
         yaw_err, err = yaw_error_of(env._info), np.asarray(env._info["pose_error"])
         if mapping.registration.enabled:  # the registration has turned the estimate already
             assert env.stack.get_wrapper_attr("yaw_correction") != 0.0 and abs(yaw_err) > 1e-4
+        elif noise is fixed:  # the last fix's draw of 1 deg std
+            assert 1e-4 < abs(yaw_err) < np.radians(5.0)
         else:
             assert abs(yaw_err) > 0.01  # the approach took seconds
         target = env.safe_pose()
