@@ -84,6 +84,13 @@ def add_mission_arguments(ap: argparse.ArgumentParser) -> None:
     add_protocol_arguments(ap)
 
 
+def heading_fix_error(args: argparse.Namespace) -> str | None:
+    """Why the heading-fix options cannot run (a std without a period), else None."""
+    if args.heading_fix_std is not None and not args.heading_fix_period:
+        return f"--heading-fix-std {args.heading_fix_std:g} needs --heading-fix-period (no fix is taken without one)"
+    return None
+
+
 def gait_table_error(config) -> str | None:
     """Why a MissionConfig with --stability-ref gait cannot run (its policy's gait table is missing or bad), else
     None: checked before any mission starts, not when the first one reads the table."""
@@ -129,9 +136,6 @@ def mission_kwargs(args: argparse.Namespace) -> dict:
               pose_yaw_drift_rad_per_s=yaw_drift_rad_per_s(args.pose_yaw_drift),
               pose_registration_yaw=args.pose_registration_yaw, pose_heading_fix_period_s=args.heading_fix_period)
     if args.heading_fix_std is not None:
-        if not args.heading_fix_period:
-            raise ValueError(f"--heading-fix-std {args.heading_fix_std:g} needs --heading-fix-period (no fix is "
-                             f"taken without one)")
         kw["pose_heading_fix_std_rad"] = math.radians(args.heading_fix_std)
     if args.regolith:  # only when asked: the paper protocol has no regolith
         from scout_env.terrain.regolith import RegolithConfig  # numpy: this module loads no simulator at import
@@ -197,6 +201,8 @@ def main(argv=None) -> dict:
         ap.error(why)
     if args.pose_registration_yaw and not args.pose_registration:
         ap.error("--pose-registration-yaw needs --pose-registration (the yaw is a fourth parameter of the registration)")
+    if why := heading_fix_error(args):
+        ap.error(why)
     try:
         config = MissionConfig(**mission_kwargs(args))
     except ValueError as e:  # the mission's own limits (e.g. v_max within the policy's range)

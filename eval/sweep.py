@@ -26,8 +26,8 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from eval.cli import DefaultsFormatter, existing_file, number, output_dir, policy_gravity_error
-from eval.explore import (DEFAULT_RUNNER, GRAVITIES, ROIS, add_protocol_arguments, gait_table_error, load_runner,
-                          yaw_drift_deg_per_min, yaw_drift_rad_per_s)
+from eval.explore import (DEFAULT_RUNNER, GRAVITIES, ROIS, add_protocol_arguments, gait_table_error, heading_fix_error,
+                          load_runner, yaw_drift_deg_per_min, yaw_drift_rad_per_s)
 
 
 @dataclass(frozen=True)
@@ -388,9 +388,8 @@ def main(argv=None) -> dict:
                          "--pose-yaw-drift": args.pose_yaw_drift, "--heading-fix-period": args.heading_fix_period,
                          "--heading-fix-std": args.heading_fix_std}, "posenoise", variants, "posenoise variants",
                         "posenoise")
-    if args.heading_fix_std is not None and args.heading_fix_period is None:
-        build_parser().error(f"--heading-fix-std {args.heading_fix_std:g} needs --heading-fix-period (no fix is "
-                             f"taken without one)")
+    if why := heading_fix_error(args):
+        build_parser().error(why)
     _only_with_variants({"--registration-yaw": args.registration_yaw}, "posenoise_registered", variants,
                         "posenoise_registered variant", "posenoise_registered")
     if args.policy is not None and all(v == "earth" for v in variants):

@@ -739,8 +739,7 @@ class ScoutExploreEnv(gym.Env):
             self.stand_ups_in_place += 1
         # a heading drift: the base turns so that the estimate faces `yaw` (without one, exactly 0: no round-off)
         reg = self.config.mapping.registration
-        noise = self.config.pose_noise
-        heading = noise.yaw_drift_rad_per_s > 0 or noise.heading_fix_period_s > 0 or (reg.enabled and reg.estimate_yaw)
+        heading = self.config.pose_noise.turns_heading or (reg.enabled and reg.estimate_yaw)
         yaw_err = yaw_error_of(self._info) if heading else 0.0
         info = self.base.respawn((float(x - err[0]), float(y - err[1]), float(yaw - yaw_err)))
         self.stack.get_wrapper_attr("mapper").proprio.break_continuity()  # not the fall site's contacts and path

@@ -50,6 +50,11 @@ class PoseNoiseConfig:
         check_numbers(self, non_negative=("std_m", "drift_per_m", "yaw_drift_rad_per_s", "heading_fix_period_s",
                                           "heading_fix_std_rad"))
 
+    @property
+    def turns_heading(self) -> bool:
+        """Whether the estimate's heading can be off: a gyro bias, or the fixes' own error."""
+        return self.yaw_drift_rad_per_s > 0 or self.heading_fix_period_s > 0
+
 
 def rot_z(yaw: float) -> np.ndarray:
     """(3, 3) rotation about the world z axis."""
