@@ -68,6 +68,9 @@ def add_mission_arguments(ap: argparse.ArgumentParser) -> None:
                          "MissionConfig.pose_yaw_drift_rad_per_s)")
     ap.add_argument("--pose-registration-yaw", action=argparse.BooleanOptionalAction, default=False,
                     help="with --pose-registration: estimate each frame's yaw too (RegistrationConfig.estimate_yaw)")
+    ap.add_argument("--pose-gyro-bias", action=argparse.BooleanOptionalAction, default=False,
+                    help="with --pose-registration-yaw: estimate the gyro bias from the yaw matches and take it off "
+                         "the gyro rate (RegistrationConfig.estimate_gyro_bias; not with --heading-fix-period)")
     ap.add_argument("--heading-fix-period", type=number(float, 0.0, False, "s"), default=0.0,
                     help="an absolute heading fix (a sun sensor) every this many seconds; 0 = none "
                          "(MissionConfig.pose_heading_fix_period_s)")
@@ -134,7 +137,8 @@ def mission_kwargs(args: argparse.Namespace) -> dict:
               renav_rescue_fallback=args.renav_rescue_fallback, pose_registration=args.pose_registration,
               stuck_rescue_goals=args.stuck_rescue_goals,
               pose_yaw_drift_rad_per_s=yaw_drift_rad_per_s(args.pose_yaw_drift),
-              pose_registration_yaw=args.pose_registration_yaw, pose_heading_fix_period_s=args.heading_fix_period)
+              pose_registration_yaw=args.pose_registration_yaw, pose_heading_fix_period_s=args.heading_fix_period,
+              pose_registration_gyro_bias=args.pose_gyro_bias)
     if args.heading_fix_std is not None:
         kw["pose_heading_fix_std_rad"] = math.radians(args.heading_fix_std)
     if args.regolith:  # only when asked: the paper protocol has no regolith
@@ -201,6 +205,11 @@ def main(argv=None) -> dict:
         ap.error(why)
     if args.pose_registration_yaw and not args.pose_registration:
         ap.error("--pose-registration-yaw needs --pose-registration (the yaw is a fourth parameter of the registration)")
+    if args.pose_gyro_bias and not args.pose_registration_yaw:
+        ap.error("--pose-gyro-bias needs --pose-registration-yaw (the bias is measured by the frames' yaw matches)")
+    if args.pose_gyro_bias and args.heading_fix_period > 0:
+        ap.error(f"--pose-gyro-bias with --heading-fix-period {args.heading_fix_period}: use one or the other (the "
+                 f"bias model assumes a heading error that grows from the start alone)")
     if why := heading_fix_error(args):
         ap.error(why)
     try:

@@ -41,6 +41,8 @@ class SweepConfig:
     # until then; --pose-yaw-drift sets it (in deg/min), --registration-yaw lets the registered variant fit the yaw
     pose_yaw_drift_rad_per_s: float = 0.0
     registration_yaw: bool = False
+    # with it, the gyro bias estimated from the yaw matches (RegistrationConfig.estimate_gyro_bias; session 33)
+    registration_gyro_bias: bool = False
     # an absolute heading fix every this many s (a sun sensor; PoseNoiseConfig, session 32): 0 = none
     heading_fix_period_s: float = 0.0
     heading_fix_std_rad: float | None = None  # None = PoseNoiseConfig's (not imported here: THREAD_ENV)
@@ -88,6 +90,7 @@ def variant_kwargs(variant: str, base: dict, cfg: SweepConfig = SweepConfig(),
                   pose_registration=variant == "posenoise_registered",
                   pose_yaw_drift_rad_per_s=cfg.pose_yaw_drift_rad_per_s,
                   pose_registration_yaw=cfg.registration_yaw and variant == "posenoise_registered",
+                  pose_registration_gyro_bias=cfg.registration_gyro_bias and variant == "posenoise_registered",
                   pose_heading_fix_period_s=cfg.heading_fix_period_s)
         if cfg.heading_fix_std_rad is not None:
             kw["pose_heading_fix_std_rad"] = cfg.heading_fix_std_rad
@@ -309,6 +312,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="posenoise variants: heading drift [deg per minute] (a gyro bias; default 0)")
     ap.add_argument("--registration-yaw", action="store_true", default=None,
                     help="posenoise_registered: the registration estimates each frame's yaw too")
+    ap.add_argument("--registration-gyro-bias", action="store_true", default=None,
+                    help="posenoise_registered, with --registration-yaw: the gyro bias estimated from the yaw matches "
+                         "and taken off the gyro rate (not with --heading-fix-period)")
     ap.add_argument("--heading-fix-period", type=number(float, 0.0, False, "s"), default=None,
                     help="posenoise variants: an absolute heading fix (a sun sensor) every this many seconds "
                          "(default none)")
@@ -361,6 +367,7 @@ def protocol(args) -> tuple[dict, SweepConfig]:
                       pose_yaw_drift_rad_per_s=(SweepConfig.pose_yaw_drift_rad_per_s if args.pose_yaw_drift is None
                                                 else yaw_drift_rad_per_s(args.pose_yaw_drift)),
                       registration_yaw=bool(args.registration_yaw),
+                      registration_gyro_bias=bool(args.registration_gyro_bias),
                       heading_fix_period_s=args.heading_fix_period or 0.0,
                       heading_fix_std_rad=None if args.heading_fix_std is None else math.radians(args.heading_fix_std),
                       regolith_friction=args.regolith_friction, regolith_area_fraction=args.regolith_fraction)
@@ -390,8 +397,16 @@ def main(argv=None) -> dict:
                         "posenoise")
     if why := heading_fix_error(args):
         build_parser().error(why)
-    _only_with_variants({"--registration-yaw": args.registration_yaw}, "posenoise_registered", variants,
+    _only_with_variants({"--registration-yaw": args.registration_yaw,
+                         "--registration-gyro-bias": args.registration_gyro_bias}, "posenoise_registered", variants,
                         "posenoise_registered variant", "posenoise_registered")
+    if args.registration_gyro_bias and not args.registration_yaw:
+        build_parser().error("--registration-gyro-bias needs --registration-yaw (the bias is measured by the frames' "
+                             "yaw matches)")
+    if args.registration_gyro_bias and args.heading_fix_period:
+        build_parser().error(f"--registration-gyro-bias with --heading-fix-period {args.heading_fix_period:g}: use "
+                             f"one or the other (the bias model assumes a heading error that grows from the start "
+                             f"alone)")
     if args.policy is not None and all(v == "earth" for v in variants):
         build_parser().error("--policy drives the lunar variants; the earth variant takes --earth-policy")
     episodes = plan_episodes(rois, seeds, variants, base, args.out, cfg, args.earth_policy)
@@ -436,6 +451,7 @@ def main(argv=None) -> dict:
                                   + (f", heading drift {yaw_drift_deg_per_min(cfg.pose_yaw_drift_rad_per_s):.3g} deg/min"
                                      if cfg.pose_yaw_drift_rad_per_s else "")
                                   + ("; registered with the yaw estimated" if cfg.registration_yaw else "")
+                                  + (" and the gyro bias" if cfg.registration_gyro_bias else "")
                                   + (f"; an absolute heading fix every {cfg.heading_fix_period_s:g} s"
                                      + ("" if cfg.heading_fix_std_rad is None
                                         else f" ({math.degrees(cfg.heading_fix_std_rad):.3g} deg std)")

@@ -40,7 +40,7 @@ def test_explore_kwargs_and_run(tmp_path, capsys):
                       renav_wz_max=0.6, stability_reference="gait", renav_rescue=False, renav_rescue_fallback=False,
                       pose_registration=True, stuck_rescue_goals=5,
                       pose_yaw_drift_rad_per_s=pytest.approx(np.radians(3) / 60), pose_registration_yaw=False,
-                      pose_heading_fix_period_s=0.0)
+                      pose_heading_fix_period_s=0.0, pose_registration_gyro_bias=False)
     MissionConfig(**kw)  # the kwargs fit the contract's MissionConfig
     from scout_env.mission import MissionConfig as RealMissionConfig
     assert explore.RENAV_WZ_MAX == RealMissionConfig().renav_wz_max  # the CLI default is the library's
@@ -179,6 +179,31 @@ def test_sweep_variants_and_bad_input(capsys):
     with pytest.raises(SystemExit):
         explore.main(["--roi", "A", "--seed", "0", "--out", "x", "--pose-registration-yaw", "--runner", FAKE])
     assert "--pose-registration-yaw needs --pose-registration" in capsys.readouterr().err
+    # gyro-bias estimation (session 33): on the registered variant only, needs the yaw fit, not with heading fixes
+    args = sweep.build_parser().parse_args(["--out", "x", "--variants", "posenoise", "posenoise_registered",
+                                            "--pose-yaw-drift", "3", "--registration-yaw", "--registration-gyro-bias"])
+    _, parsed = sweep.protocol(args)
+    assert sweep.variant_kwargs("posenoise_registered", base, parsed)["pose_registration_gyro_bias"] is True
+    assert sweep.variant_kwargs("posenoise", base, parsed)["pose_registration_gyro_bias"] is False
+    for argv, msg in ((["--variants", "paper", "--registration-gyro-bias"], "--registration-gyro-bias applies only"),
+                      (["--variants", "posenoise_registered", "--registration-gyro-bias"],
+                       "--registration-gyro-bias needs --registration-yaw"),
+                      (["--variants", "posenoise_registered", "--registration-yaw", "--registration-gyro-bias",
+                        "--heading-fix-period", "10"], "--registration-gyro-bias with --heading-fix-period 10")):
+        with pytest.raises(SystemExit):
+            sweep.main(["--out", "x", *argv, "--runner", FAKE])
+        assert msg in capsys.readouterr().err
+    kw = explore.mission_kwargs(explore.build_parser().parse_args(
+        ["--roi", "A", "--seed", "0", "--out", "x", "--pose-registration", "--pose-registration-yaw",
+         "--pose-gyro-bias"]))
+    assert kw["pose_registration_gyro_bias"] is True
+    assert MissionConfig(**kw).explore_config().mapping.registration.estimate_gyro_bias is True
+    for argv, msg in ((["--pose-registration", "--pose-gyro-bias"], "--pose-gyro-bias needs --pose-registration-yaw"),
+                      (["--pose-registration", "--pose-registration-yaw", "--pose-gyro-bias", "--heading-fix-period",
+                        "10"], "--pose-gyro-bias with --heading-fix-period 10.0")):
+        with pytest.raises(SystemExit):
+            explore.main(["--roi", "A", "--seed", "0", "--out", "x", *argv, "--runner", FAKE])
+        assert msg in capsys.readouterr().err
     with pytest.raises(SystemExit):
         sweep.build_parser().parse_args(["--out", "x", "--variants", "lidar"])
     assert "'lidar'" in capsys.readouterr().err

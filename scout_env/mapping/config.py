@@ -6,6 +6,7 @@ choice the paper leaves open; the comment beside it says why it was picked.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from scout_env.validation import check_bools, check_integers, check_numbers
@@ -232,12 +233,27 @@ class RegistrationConfig:
     # away (heading error 2.4 vs 6.2 deg mean, 7.0 vs 20.4 max) and RoI-A's halves (1.0 vs 2.1 deg, 20 seeds).
     # Its cost is the heading gain's lag behind a fast bias (~2 s: 0.03 deg at 1 deg/min).
     frame_yaw_share: float = 0.0
+    # Gyro-bias estimation (session 33, scout_env/mapping/heading_bias.py): each yaw match against ground of known
+    # map time and heading correction is one observation of the bias, which is then subtracted from the gyro rate.
+    # Off by default, so earlier results stay as measured; needs estimate_yaw.
+    estimate_gyro_bias: bool = False
+    # the prior's std: 3 deg/min (8.7e-4 rad/s), the largest bias the ablation simulates and the scale of an
+    # uncalibrated MEMS gyro's run-to-run bias; the prior only matters before the first minute of matches
+    gyro_bias_prior_std_rad_per_s: float = math.radians(3.0) / 60.0
+    # a frame's yaw-match std as the bias sees it: its predicted std, but at least the scatter measured between
+    # frames (session 30: 0.5-2 deg against a predicted 0.2-0.3 deg): 1 deg
+    gyro_bias_match_std_rad: float = math.radians(1.0)
+    # ground mapped less than this long ago says little of the bias (3 deg/min turns 1e-3 rad in 1 s, a tenth of
+    # a match's scatter) and is the same few frames seen again: not used
+    gyro_bias_min_age_s: float = 5.0
 
     def __post_init__(self):
-        check_bools(self, "enabled", "estimate_yaw")
+        check_bools(self, "enabled", "estimate_yaw", "estimate_gyro_bias")
         check_integers(self, {"iterations": 1, "min_count": 1, "min_points": 3})
         check_numbers(self, positive=("map_sigma_m", "huber_k", "reject_m", "max_horizontal_std_m", "max_correction_m",
-                                      "max_yaw_std_rad", "max_yaw_correction_rad"),
+                                      "max_yaw_std_rad", "max_yaw_correction_rad", "gyro_bias_prior_std_rad_per_s",
+                                      "gyro_bias_match_std_rad"),
+                      non_negative=("gyro_bias_min_age_s",),
                       unit_interval=("gain", "yaw_gain", "frame_yaw_share"))
         if self.gain == 0.0:
             raise ValueError("RegistrationConfig.gain=0.0: must be in (0, 1] (0 never corrects the pose)")
@@ -246,6 +262,9 @@ class RegistrationConfig:
         if self.estimate_yaw and not self.enabled:
             raise ValueError("RegistrationConfig.estimate_yaw=True needs enabled=True (it is a fourth parameter of "
                              "the registration)")
+        if self.estimate_gyro_bias and not self.estimate_yaw:
+            raise ValueError("RegistrationConfig.estimate_gyro_bias=True needs estimate_yaw=True (the bias is "
+                             "measured by the frames' yaw matches)")
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ from scout_env.validation import check_numbers
 from .config import MappingConfig
 from .elevation import depth_noise_std, quat_wxyz_to_matrix, transform_points
 from .global_map import GlobalGridMap
+from .heading_bias import GyroBiasEstimator, bias_observation, lever_weighted_mean
 from .pipeline import TerrainMapper
 from .proprio import ProprioSample
 from .registration import register_to_elevation
@@ -143,7 +144,10 @@ class PoseEstimateWrapper(gym.Wrapper):
 REGISTRATION_TRACE_COLUMNS = (
     "t", "x", "y", "yaw_err_matched_rad", "yaw_err_mapped_rad", "matched", "yaw_estimated", "yaw_match_rad",
     "yaw_std_rad", "n_points", "offset_x", "offset_y", "pos_err_mapped_m", "correction_x", "correction_y",
-    "yaw_correction_rad", "yaw_rejected_rad")
+    "yaw_correction_rad", "yaw_rejected_rad", "gyro_bias_rad_per_s", "map_age_s")
+# what RegistrationConfig.estimate_gyro_bias keeps of the mapped ground: the mean time and heading correction of
+# each cell's observations (heading_bias.py)
+MAPPED_AT_LAYERS = ("map_time", "map_heading_correction")
 
 
 class ElevationMappingWrapper(gym.Wrapper):
@@ -163,6 +167,9 @@ class ElevationMappingWrapper(gym.Wrapper):
         # |yaw error| of the frames
         self._frame_stats = np.zeros(8)
         self._trace: list[tuple] = []  # REGISTRATION_TRACE_COLUMNS per registered frame since reset
+        self.gyro_bias: GyroBiasEstimator | None = None  # RegistrationConfig.estimate_gyro_bias
+        self._mapped_at: GlobalGridMap | None = None      # MAPPED_AT_LAYERS on the global map's grid
+        self._frame_heading_correction = 0.0              # the heading correction the last frame was fused at
 
     @property
     def global_map(self) -> GlobalGridMap | None:
@@ -181,7 +188,39 @@ class ElevationMappingWrapper(gym.Wrapper):
             self._count_frame(info, pos, rot)
             info["elevation_update"] = self.mapper.update_depth(points, pos, rot, pos[:2], time=info["sim_time"],
                                                                 depth=info["depth"]).elevation
+            if self._mapped_at is not None:
+                self._note_mapped_at(float(info["sim_time"]))
+        if self.gyro_bias is not None:
+            info["gyro_bias"] = (self.gyro_bias.mean, self.gyro_bias.std)
         return info
+
+    def _note_mapped_at(self, t: float) -> None:
+        """The time and heading correction of the frame just fused, on the cells it touched (MAPPED_AT_LAYERS)."""
+        local = self.mapper.local
+        fused = local.touched & np.isfinite(local.elevation)
+        layers = {"map_time": np.where(fused, t, np.nan),
+                  "map_heading_correction": np.where(fused, self._frame_heading_correction, np.nan)}
+        self._mapped_at.merge_local(layers, local.origin, local.resolution, mask=fused)
+
+    def _observe_gyro_bias(self, res, points_world, center, t: float, correction: float) -> float:
+        """Feed one yaw match to the bias estimate (heading_bias.py): the lever-weighted mean time and heading
+        correction of the ground it was matched on. Returns the ground's age [s] (NaN when none is known)."""
+        cfg = self.mapping_config.registration
+        ma = self._mapped_at
+        points_world = points_world[np.isfinite(points_world).all(axis=1)]
+        rows, cols = ma.xy_to_cell(points_world[:, :2])
+        inside = (rows >= 0) & (rows < ma.shape[0]) & (cols >= 0) & (cols < ma.shape[1])
+        rows, cols, xy = rows[inside], cols[inside], points_world[inside, :2]
+        settled = self.mapper.global_map.counts_view("elevation")[rows, cols] >= cfg.min_count
+        known = settled & (ma.counts_view("map_time")[rows, cols] > 0)
+        t_mapped = lever_weighted_mean(ma["map_time"][rows[known], cols[known]], xy[known], center)
+        a_mapped = lever_weighted_mean(ma["map_heading_correction"][rows[known], cols[known]], xy[known], center)
+        if not np.isfinite(t_mapped + a_mapped):
+            return math.nan
+        y, dt = bias_observation(res.yaw, correction, a_mapped, t, t_mapped)
+        if dt >= cfg.gyro_bias_min_age_s:
+            self.gyro_bias.update(y, dt, max(res.yaw_std_rad, cfg.gyro_bias_match_std_rad))
+        return dt
 
     def _count_frame(self, info, frame_pos, frame_rot) -> None:
         st = self._frame_stats
@@ -201,12 +240,18 @@ class ElevationMappingWrapper(gym.Wrapper):
     def registration_stats(self) -> dict:
         """Sensor frames since reset, how many registration matched (in x, y, in yaw too), and the horizontal
         and heading errors of the pose each frame was mapped at (with or without registration; 0 with
-        ground-truth poses)."""
+        ground-truth poses). With RegistrationConfig.estimate_gyro_bias also the bias estimate [rad/s], its std and
+        how many yaw matches it used and its gate rejected."""
         n, matched, horizontal, err_sum, err_max, yawed, yaw_sum, yaw_max = self._frame_stats.tolist()
-        return {"frames": int(n), "matched": int(matched), "matched_horizontal": int(horizontal),
-                "frame_pose_error_mean_m": err_sum / n if n else 0.0, "frame_pose_error_max_m": err_max,
-                "matched_yaw": int(yawed), "frame_yaw_error_mean_rad": yaw_sum / n if n else 0.0,
-                "frame_yaw_error_max_rad": yaw_max}
+        stats = {"frames": int(n), "matched": int(matched), "matched_horizontal": int(horizontal),
+                 "frame_pose_error_mean_m": err_sum / n if n else 0.0, "frame_pose_error_max_m": err_max,
+                 "matched_yaw": int(yawed), "frame_yaw_error_mean_rad": yaw_sum / n if n else 0.0,
+                 "frame_yaw_error_max_rad": yaw_max}
+        if self.gyro_bias is not None:
+            b = self.gyro_bias
+            stats.update(gyro_bias_rad_per_s=b.mean, gyro_bias_std_rad_per_s=b.std, gyro_bias_matches_used=b.used,
+                         gyro_bias_matches_rejected=b.rejected)
+        return stats
 
     @property
     def registration_trace(self) -> dict[str, np.ndarray]:
@@ -225,7 +270,13 @@ class ElevationMappingWrapper(gym.Wrapper):
         cfg = self.mapping_config.registration
         pos, rot = info["pose_estimate"]
         if info.get("heading_fix"):  # an absolute heading: the estimate's, with no correction on top
+            if self.gyro_bias is not None:
+                raise ValueError("a heading fix (PoseNoiseConfig.heading_fix_period_s) with "
+                                 "RegistrationConfig.estimate_gyro_bias: the bias model assumes the heading error "
+                                 "grows from the reset's alone; use one or the other")
             self.yaw_correction = 0.0
+        if self.gyro_bias is not None:  # the estimated bias taken off this step's gyro rate
+            self.yaw_correction -= self.gyro_bias.mean * self.env.unwrapped.config.control_dt
         if self.yaw_correction:  # this step's dead-reckoned motion, turned by the heading correction
             yaw_est = float(info["base_yaw"]) + yaw_error_of(info)
             step = _world_velocity_xy(info["base_vel_yaw_frame"], yaw_est) * self.env.unwrapped.config.control_dt
@@ -241,11 +292,18 @@ class ElevationMappingWrapper(gym.Wrapper):
                                         center=frame_pos)
             info["registration"] = res
             rot_matched = rot
+            matched_correction = self.yaw_correction
+            age = math.nan
+            if self.gyro_bias is not None and res.ok and res.yaw_estimated and np.isfinite(res.yaw_std_rad):
+                age = self._observe_gyro_bias(res, transform_points(points, frame_pos, rot), frame_pos[:2],
+                                              float(info["sim_time"]), matched_correction)
+            self._frame_heading_correction = matched_correction
             if res.ok:
                 frame_pos = frame_pos + res.offset
                 self.correction = self.correction + cfg.gain * res.offset
                 if res.yaw:
                     frame_rot = rot_z(cfg.frame_yaw_share * res.yaw) @ rot
+                    self._frame_heading_correction += cfg.frame_yaw_share * res.yaw
                     self.yaw_correction += cfg.yaw_gain * res.yaw
                     rot = rot_z(cfg.yaw_gain * res.yaw) @ rot
             yaw_true = float(info["base_yaw"])
@@ -255,7 +313,7 @@ class ElevationMappingWrapper(gym.Wrapper):
                 float(res.yaw_estimated), float(res.yaw), float(res.yaw_std_rad), float(res.n_points),
                 float(res.offset[0]), float(res.offset[1]), float(np.hypot(*(frame_pos[:2] - info["base_pos"][:2]))),
                 float(self.correction[0]), float(self.correction[1]), float(self.yaw_correction),
-                float(res.yaw_rejected)))
+                float(res.yaw_rejected), self.gyro_bias.mean if self.gyro_bias is not None else 0.0, age))
         info["pose_estimate"] = (pos + self.correction, rot)
         info["pose_error"] = info["pose_error"] + self.correction
         return frame_pos, frame_rot
@@ -271,6 +329,11 @@ class ElevationMappingWrapper(gym.Wrapper):
         self.yaw_correction = 0.0
         self._frame_stats = np.zeros(8)
         self._trace = []
+        reg = self.mapping_config.registration
+        bias = reg.enabled and reg.estimate_gyro_bias
+        self.gyro_bias = GyroBiasEstimator(reg.gyro_bias_prior_std_rad_per_s) if bias else None
+        self._mapped_at = GlobalGridMap(extent, resolution=r, layers=MAPPED_AT_LAYERS) if bias else None
+        self._frame_heading_correction = 0.0
         return obs, self._update(info)
 
     def step(self, action):
