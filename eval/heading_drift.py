@@ -4,7 +4,7 @@
 
 Reads eval.sweep folders made with `--pose-yaw-drift` (variants `posenoise`, `posenoise_registered`, the latter with
 and without `--registration-yaw`; each also with `--heading-fix-period`, an absolute heading fix, as an arm of its
-own) and ground-truth `paper` episodes of the same seeds, sorts the episodes into arms, and writes
+own, and the yaw fit with `--registration-gyro-bias`, the gyro bias estimated, as the arm `bias`) and ground-truth `paper` episodes of the same seeds, sorts the episodes into arms, and writes
 DIR/heading_drift.md (mean +- std per arm; paired tests, by terrain seed, of registration with the yaw against each
 other arm) and DIR/heading_drift.png (each metric per arm, mean and 95 % CI).
 """
@@ -22,7 +22,8 @@ from eval.explore import yaw_drift_deg_per_min
 ARMS = {"truth": "ground-truth poses", "posed": "mapped as posed", "shift": "registered (translation)",
         "yaw": "registered (translation + yaw)", "posed_fix": "mapped as posed, heading fixes",
         "shift_fix": "registered (translation), heading fixes",
-        "yaw_fix": "registered (translation + yaw), heading fixes"}
+        "yaw_fix": "registered (translation + yaw), heading fixes",
+        "bias": "registered (translation + yaw), gyro bias estimated"}
 METRICS = ("coverage_pct", "time_s", "cot_explore", "cot_renav", "falls", "renav_goal_share", "pose_error_mean_m",
            "pose_yaw_error_mean_deg")
 LABELS = {"coverage_pct": "coverage [%]", "time_s": "exploration time [s]", "cot_explore": "CoT exploring",
@@ -31,7 +32,7 @@ LABELS = {"coverage_pct": "coverage [%]", "time_s": "exploration time [s]", "cot
           "pose_yaw_error_mean_deg": "mapped heading error [deg]"}
 COMPARISONS = (("yaw", "shift"), ("yaw", "posed"), ("yaw", "truth"), ("shift", "posed"),
                ("yaw_fix", "yaw"), ("yaw_fix", "shift_fix"), ("yaw_fix", "truth"), ("shift_fix", "shift"),
-               ("posed_fix", "posed"))
+               ("posed_fix", "posed"), ("bias", "yaw"), ("bias", "truth"), ("bias", "yaw_fix"))
 
 
 def arm_of(row) -> str | None:
@@ -45,6 +46,8 @@ def arm_of(row) -> str | None:
     if row["variant"] == "posenoise":
         return "posed" + fix
     if row["variant"] == "posenoise_registered":
+        if str(row.get("pose_registration_gyro_bias")) == "True":
+            return "bias"
         return ("yaw" if str(row.get("pose_registration_yaw")) == "True" else "shift") + fix
     return None
 

@@ -83,3 +83,22 @@ def test_heading_fix_episodes_are_arms_of_their_own(tmp_path, capsys):
     with pytest.raises(SystemExit):
         heading_drift.main([str(f), str(g), "--out", str(tmp_path / "o")])
     assert "several fixes" in capsys.readouterr().err
+
+
+def test_gyro_bias_episodes_are_an_arm_paired_with_the_yaw_fit_and_the_heading_fix(tmp_path):
+    """Episodes run with --registration-gyro-bias form the arm `bias`, compared by seed with the yaw fit alone and
+    with the yaw fit under heading fixes."""
+    y, b, f = tmp_path / "y", tmp_path / "b", tmp_path / "f"
+    for seed in (1, 2, 3):
+        _episode(y, "posenoise_registered", seed, yaw_reg=True, pose_yaw_error_mean_rad=0.5, falls=10 + seed)
+        _episode(b, "posenoise_registered", seed, yaw_reg=True, pose_registration_gyro_bias=True,
+                 pose_yaw_error_mean_rad=0.03, falls=seed)
+        _episode(f, "posenoise_registered", seed, yaw_reg=True, pose_yaw_error_mean_rad=0.02,
+                 pose_heading_fix_period_s=10.0, pose_heading_fix_std_rad=math.radians(1.0))
+    arms = heading_drift.main([str(y), str(b), str(f), "--out", str(tmp_path / "out")])
+    assert {k: sorted(v) for k, v in arms.items()} == {"yaw": [1, 2, 3], "bias": [1, 2, 3], "yaw_fix": [1, 2, 3]}
+    md = (tmp_path / "out" / "heading_drift.md").read_text()
+    assert "## registered (translation + yaw), gyro bias estimated (A) vs registered (translation + yaw) (B)" in md
+    assert "| falls per episode | 3 | 2.000 | 12.000 | -10.000" in md
+    assert "## registered (translation + yaw), gyro bias estimated (A) vs registered (translation + yaw), heading " \
+           "fixes (B)" in md
