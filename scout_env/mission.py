@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from scout_env.envs.explore import STAGES, ExploreConfig, ScoutExploreEnv, check_roi, stand_up_order
-from scout_env.mapping.wrappers import PoseNoiseConfig, yaw_error_of
+from scout_env.mapping.wrappers import GYRO_BIAS_STATS, PoseNoiseConfig, yaw_error_of
 from scout_env.provenance import runtime_environment
 from scout_env.scene import GRAVITY
 from scout_env.terrain.regolith import RegolithConfig, on_regolith, regolith_patches
@@ -474,7 +474,12 @@ def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, tim
         # horizontal error of the pose each depth frame was mapped at (0 with ground truth), and registration's tally
         "pose_error_mean_m": reg["frame_pose_error_mean_m"], "pose_error_max_m": reg["frame_pose_error_max_m"],
         "pose_yaw_error_mean_rad": reg["frame_yaw_error_mean_rad"], "pose_yaw_error_max_rad": reg["frame_yaw_error_max_rad"],
-        "registration": {k: reg[k] for k in ("frames", "matched", "matched_horizontal", "matched_yaw")},
+        # with pose_registration_gyro_bias also the bias estimate [rad/s] at the end, its std, the yaw matches it
+        # used and gated out, and the signed bias the run simulated (PoseEstimateWrapper.gyro_bias_rad_per_s)
+        "registration": {k: reg[k] for k in ("frames", "matched", "matched_horizontal", "matched_yaw",
+                                             *GYRO_BIAS_STATS) if k in reg}
+                        | ({"gyro_bias_true_rad_per_s": env.stack.get_wrapper_attr("gyro_bias_rad_per_s")}
+                           if "gyro_bias_rad_per_s" in reg else {}),
         "clipped_commands": env.n_clipped_commands,
         "recoveries": env.n_recoveries, "recoveries_no_progress": env.n_recoveries_no_progress,
         # every fall (exploration and re-navigation): time, stage, pose, the last second of commands, slope

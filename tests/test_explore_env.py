@@ -1068,3 +1068,20 @@ def test_rescue_while_enclosed_also_rescues_a_scout_stuck_in_place():
         _, tried = _rescue_while_enclosed(env, MissionConfig(max_rescues=max_rescues), {}, tally)
         assert (tally.rescues, tally.stuck) == want and tried == bool(calls) == (want[0] > 0), (done, reason, ends)
         assert calls == [bool(want[1])] * len(calls)  # a stuck scout's stand-up leaves out places near the spot
+
+
+def test_a_mission_with_the_gyro_bias_estimated_reports_it_beside_the_simulated_one():
+    """The summary's registration tally carries the bias estimate, its std and the signed bias the run drew; on the
+    kinematic test double exploring RoI-A at 3 deg/min the estimate has the bias's sign and size."""
+    terrain = generate_terrain(2, TerrainConfig(size=30.0))
+    cfg = MissionConfig(roi="A", seed=2, explore=ExploreConfig(roi_center=(0.0, 0.0)), renavigate=False,
+                        time_budget_s=150.0, pose_registration=True, pose_registration_yaw=True,
+                        pose_registration_gyro_bias=True, pose_yaw_drift_rad_per_s=np.radians(3.0) / 60.0)
+    reg = run_mission(cfg, progress=False, base_env=KinematicScoutTestDouble(terrain)).summary["registration"]
+    true, est = reg["gyro_bias_true_rad_per_s"], reg["gyro_bias_rad_per_s"]
+    assert abs(true) == pytest.approx(np.radians(3.0) / 60.0)
+    assert abs(est - true) < 0.25 * abs(true) and reg["gyro_bias_std_rad_per_s"] < 0.25 * abs(true)
+    assert reg["gyro_bias_matches_used"] > 100
+    plain = dataclasses.replace(cfg, pose_registration_gyro_bias=False, time_budget_s=5.0)
+    assert "gyro_bias_rad_per_s" not in run_mission(plain, progress=False,
+                                                    base_env=KinematicScoutTestDouble(terrain)).summary["registration"]

@@ -103,6 +103,11 @@ class PoseEstimateWrapper(gym.Wrapper):
         self._t0 = 0.0        # time of the last heading reference: the reset, then each fix
         self._yaw_err0 = 0.0  # the heading error [rad] then: 0 at the reset, the fix's own error after one
 
+    @property
+    def gyro_bias_rad_per_s(self) -> float:
+        """The signed gyro bias this episode simulates (its sign is drawn at reset; 0 without a heading drift)."""
+        return self._yaw_rate
+
     def _estimate(self, info):
         if self.noise.drift_per_m > 0:
             self._drift += self._drift_dir * self.noise.drift_per_m * float(info.get("distance_m", 0.0))
@@ -148,6 +153,9 @@ REGISTRATION_TRACE_COLUMNS = (
 # what RegistrationConfig.estimate_gyro_bias keeps of the mapped ground: the mean time and heading correction of
 # each cell's observations (heading_bias.py)
 MAPPED_AT_LAYERS = ("map_time", "map_heading_correction")
+# registration_stats' keys of the bias estimate (RegistrationConfig.estimate_gyro_bias)
+GYRO_BIAS_STATS = ("gyro_bias_rad_per_s", "gyro_bias_std_rad_per_s", "gyro_bias_matches_used",
+                   "gyro_bias_matches_rejected")
 
 
 class ElevationMappingWrapper(gym.Wrapper):
@@ -204,7 +212,10 @@ class ElevationMappingWrapper(gym.Wrapper):
 
     def _observe_gyro_bias(self, res, points_world, center, t: float, correction: float) -> float:
         """Feed one yaw match to the bias estimate (heading_bias.py): the lever-weighted mean time and heading
-        correction of the ground it was matched on. Returns the ground's age [s] (NaN when none is known)."""
+        correction of the ground it was matched on. Returns the ground's age [s] (NaN when none is known).
+        (Weighting the points by their depth noise too, as the fit does, put near ground first: on the kinematic
+        test double's 150 s mission of tests/test_explore_env.py the estimate then reached 52 % of the bias, 94 %
+        with the lever arm alone.)"""
         cfg = self.mapping_config.registration
         ma = self._mapped_at
         points_world = points_world[np.isfinite(points_world).all(axis=1)]
@@ -249,8 +260,7 @@ class ElevationMappingWrapper(gym.Wrapper):
                  "frame_yaw_error_max_rad": yaw_max}
         if self.gyro_bias is not None:
             b = self.gyro_bias
-            stats.update(gyro_bias_rad_per_s=b.mean, gyro_bias_std_rad_per_s=b.std, gyro_bias_matches_used=b.used,
-                         gyro_bias_matches_rejected=b.rejected)
+            stats.update(zip(GYRO_BIAS_STATS, (b.mean, b.std, b.used, b.rejected)))
         return stats
 
     @property
