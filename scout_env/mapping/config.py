@@ -240,9 +240,12 @@ class RegistrationConfig:
     # the prior's std: 3 deg/min (8.7e-4 rad/s), the largest bias the ablation simulates and the scale of an
     # uncalibrated MEMS gyro's run-to-run bias; the prior only matters before the first minute of matches
     gyro_bias_prior_std_rad_per_s: float = math.radians(3.0) / 60.0
-    # a frame's yaw-match std as the bias sees it: its predicted std, but at least the scatter measured between
-    # frames (session 30: 0.5-2 deg against a predicted 0.2-0.3 deg): 1 deg
-    gyro_bias_match_std_rad: float = math.radians(1.0)
+    # a frame's yaw-match std as the bias sees it: its predicted std, but at least this. One frame's match scatters
+    # by ~1 deg (session 30: 0.5-2 deg against a predicted 0.2-0.3), but the ~25 frames (5 s at 5 Hz) that see the
+    # same ground share its map error, so they are worth ~one: 1 deg x sqrt(25) = 5 deg. (With 1 deg the estimate
+    # grew ~25x over-confident: on RoI-C seed 10 at 3 deg/min it locked at -4.1 deg/min within 5 minutes, and
+    # its gate then turned away the older ground that would have corrected it; session 33.)
+    gyro_bias_match_std_rad: float = math.radians(5.0)
     # ground mapped less than this long ago says little of the bias (3 deg/min turns 1e-3 rad in 1 s, a tenth of
     # a match's scatter) and is the same few frames seen again: not used
     gyro_bias_min_age_s: float = 5.0

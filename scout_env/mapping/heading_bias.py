@@ -15,9 +15,10 @@ one linear observation of b per frame, whatever the corrections were. The estima
 least-squares fit of these with a zero-mean Gaussian prior on b; it is subtracted from the gyro rate
 (`ElevationMappingWrapper`), so the estimate stops drifting instead of the map drifting with it. Exact for the
 constant bias that `PoseNoiseConfig.yaw_drift_rad_per_s` simulates; a bias that wanders would need forgetting
-(not modelled). A heading fix resets e0 and is not combined with it. The posterior std treats the frames as
-independent; consecutive frames match much the same ground, so it is optimistic (the kinematic test double's
-150 s RoI-A mission at 3 deg/min: the estimate 6 % short of the bias at a std of 2 %).
+(not modelled). A heading fix resets e0 and is not combined with it. Consecutive frames match much the same
+ground, so they are not independent observations: the per-frame std (RegistrationConfig.gyro_bias_match_std_rad)
+counts the ~25 frames that see the same ground as about one. Taken as independent, the estimate grew
+over-confident and its gate locked it at a wrong value (session 33, eval/NOTES.md).
 """
 from __future__ import annotations
 
