@@ -132,3 +132,18 @@ def test_gyro_bias_settings_are_checked():
     with pytest.raises(ValueError, match="pose_heading_fix_period_s=10.0"):
         MissionConfig(pose_registration=True, pose_registration_yaw=True, pose_registration_gyro_bias=True,
                       pose_heading_fix_period_s=10.0)
+
+
+def test_a_heading_fix_under_gyro_bias_estimation_is_an_error_naming_both():
+    from scout_env.envs.kinematic import KinematicScoutTestDouble
+    from scout_env.mapping.config import MappingConfig, RegistrationConfig
+    from scout_env.mapping.wrappers import PoseNoiseConfig, mapping_stack
+    from scout_env.terrain import TerrainConfig, generate_terrain
+
+    reg = RegistrationConfig(enabled=True, estimate_yaw=True, estimate_gyro_bias=True)
+    env = mapping_stack(KinematicScoutTestDouble(generate_terrain(0, TerrainConfig(size=20.0))),
+                        MappingConfig(registration=reg), PoseNoiseConfig(heading_fix_period_s=0.1))
+    env.reset(seed=0, options={"pose": (-3.0, 0.0, 0.0)})
+    with pytest.raises(ValueError, match="heading_fix_period_s.*estimate_gyro_bias"):
+        for _ in range(10):
+            env.step(np.zeros(3))

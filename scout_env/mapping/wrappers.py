@@ -282,8 +282,8 @@ class ElevationMappingWrapper(gym.Wrapper):
         if info.get("heading_fix"):  # an absolute heading: the estimate's, with no correction on top
             if self.gyro_bias is not None:
                 raise ValueError("a heading fix (PoseNoiseConfig.heading_fix_period_s) with "
-                                 "RegistrationConfig.estimate_gyro_bias: the bias model assumes the heading error "
-                                 "grows from the reset's alone; use one or the other")
+                                 "RegistrationConfig.estimate_gyro_bias: the bias model assumes a heading error that "
+                                 "grows from the reset alone; use one or the other")
             self.yaw_correction = 0.0
         if self.gyro_bias is not None:  # the estimated bias taken off this step's gyro rate
             self.yaw_correction -= self.gyro_bias.mean * self.env.unwrapped.config.control_dt
