@@ -94,6 +94,18 @@ def heading_fix_error(args: argparse.Namespace) -> str | None:
     return None
 
 
+def gyro_bias_error(gyro_bias: bool, registration_yaw: bool, heading_fix_period: float, flag: str,
+                    yaw_flag: str) -> str | None:
+    """Why the gyro-bias option cannot run (without the yaw fit, or with heading fixes), else None; `flag` and
+    `yaw_flag` are the calling command's names of the two options."""
+    if gyro_bias and not registration_yaw:
+        return f"{flag} needs {yaw_flag} (the bias is measured by the frames' yaw matches)"
+    if gyro_bias and heading_fix_period:
+        return (f"{flag} with --heading-fix-period {heading_fix_period:g}: use one or the other (the bias model "
+                f"assumes a heading error that grows from the start alone)")
+    return None
+
+
 def gait_table_error(config) -> str | None:
     """Why a MissionConfig with --stability-ref gait cannot run (its policy's gait table is missing or bad), else
     None: checked before any mission starts, not when the first one reads the table."""
@@ -205,11 +217,9 @@ def main(argv=None) -> dict:
         ap.error(why)
     if args.pose_registration_yaw and not args.pose_registration:
         ap.error("--pose-registration-yaw needs --pose-registration (the yaw is a fourth parameter of the registration)")
-    if args.pose_gyro_bias and not args.pose_registration_yaw:
-        ap.error("--pose-gyro-bias needs --pose-registration-yaw (the bias is measured by the frames' yaw matches)")
-    if args.pose_gyro_bias and args.heading_fix_period > 0:
-        ap.error(f"--pose-gyro-bias with --heading-fix-period {args.heading_fix_period}: use one or the other (the "
-                 f"bias model assumes a heading error that grows from the start alone)")
+    if why := gyro_bias_error(args.pose_gyro_bias, args.pose_registration_yaw, args.heading_fix_period,
+                              "--pose-gyro-bias", "--pose-registration-yaw"):
+        ap.error(why)
     if why := heading_fix_error(args):
         ap.error(why)
     try:

@@ -4,7 +4,8 @@
 
 Reads eval.sweep folders made with `--pose-yaw-drift` (variants `posenoise`, `posenoise_registered`, the latter with
 and without `--registration-yaw`; each also with `--heading-fix-period`, an absolute heading fix, as an arm of its
-own, and the yaw fit with `--registration-gyro-bias`, the gyro bias estimated, as the arm `bias`) and ground-truth `paper` episodes of the same seeds, sorts the episodes into arms, and writes
+own, and the yaw fit with `--registration-gyro-bias`, the gyro bias estimated, as the arm `bias`) and ground-truth
+`paper` episodes of the same seeds, sorts the episodes into arms, and writes
 DIR/heading_drift.md (mean +- std per arm; paired tests, by terrain seed, of registration with the yaw against each
 other arm) and DIR/heading_drift.png (each metric per arm, mean and 95 % CI).
 """

@@ -26,8 +26,8 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from eval.cli import DefaultsFormatter, existing_file, number, output_dir, policy_gravity_error
-from eval.explore import (DEFAULT_RUNNER, GRAVITIES, ROIS, add_protocol_arguments, gait_table_error, heading_fix_error,
-                          load_runner, yaw_drift_deg_per_min, yaw_drift_rad_per_s)
+from eval.explore import (DEFAULT_RUNNER, GRAVITIES, ROIS, add_protocol_arguments, gait_table_error, gyro_bias_error,
+                          heading_fix_error, load_runner, yaw_drift_deg_per_min, yaw_drift_rad_per_s)
 
 
 @dataclass(frozen=True)
@@ -400,13 +400,9 @@ def main(argv=None) -> dict:
     _only_with_variants({"--registration-yaw": args.registration_yaw,
                          "--registration-gyro-bias": args.registration_gyro_bias}, "posenoise_registered", variants,
                         "posenoise_registered variant", "posenoise_registered")
-    if args.registration_gyro_bias and not args.registration_yaw:
-        build_parser().error("--registration-gyro-bias needs --registration-yaw (the bias is measured by the frames' "
-                             "yaw matches)")
-    if args.registration_gyro_bias and args.heading_fix_period:
-        build_parser().error(f"--registration-gyro-bias with --heading-fix-period {args.heading_fix_period:g}: use "
-                             f"one or the other (the bias model assumes a heading error that grows from the start "
-                             f"alone)")
+    if why := gyro_bias_error(args.registration_gyro_bias, args.registration_yaw, args.heading_fix_period,
+                              "--registration-gyro-bias", "--registration-yaw"):
+        build_parser().error(why)
     if args.policy is not None and all(v == "earth" for v in variants):
         build_parser().error("--policy drives the lunar variants; the earth variant takes --earth-policy")
     episodes = plan_episodes(rois, seeds, variants, base, args.out, cfg, args.earth_policy)

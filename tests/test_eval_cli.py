@@ -200,7 +200,7 @@ def test_sweep_variants_and_bad_input(capsys):
     assert MissionConfig(**kw).explore_config().mapping.registration.estimate_gyro_bias is True
     for argv, msg in ((["--pose-registration", "--pose-gyro-bias"], "--pose-gyro-bias needs --pose-registration-yaw"),
                       (["--pose-registration", "--pose-registration-yaw", "--pose-gyro-bias", "--heading-fix-period",
-                        "10"], "--pose-gyro-bias with --heading-fix-period 10.0")):
+                        "10"], "--pose-gyro-bias with --heading-fix-period 10:")):
         with pytest.raises(SystemExit):
             explore.main(["--roi", "A", "--seed", "0", "--out", "x", *argv, "--runner", FAKE])
         assert msg in capsys.readouterr().err

@@ -54,7 +54,8 @@ def test_the_running_estimate_equals_the_batch_posterior_and_its_gate_drops_an_o
     assert gated.update(3e-4 * 50.0, 50.0, 0.005)
 
 
-@pytest.mark.parametrize("kw, message", [({"prior_std": 0.0}, "prior_std=0.0"), ({"prior_std": 1e-3, "gate": 0.0}, "gate=0.0")])
+@pytest.mark.parametrize("kw, message", [({"prior_std": 0.0}, "prior_std=0.0"),
+                                         ({"prior_std": 1e-3, "gate": 0.0}, "gate=0.0")])
 def test_bad_estimator_settings_name_the_value(kw, message):
     with pytest.raises(ValueError, match=message):
         GyroBiasEstimator(**kw)

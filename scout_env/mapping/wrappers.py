@@ -297,7 +297,8 @@ class ElevationMappingWrapper(gym.Wrapper):
             frame_pos = frame_pos + info.get("frame_pose_noise", 0.0)
             gm = self.mapper.global_map
             sigma = depth_noise_std(info["depth"], self.mapping_config.elevation.depth_noise)
-            res = register_to_elevation(transform_points(points, frame_pos, rot), gm["elevation"],
+            points_world = transform_points(points, frame_pos, rot)
+            res = register_to_elevation(points_world, gm["elevation"],
                                         gm.counts_view("elevation"), gm.origin, gm.resolution, cfg, sigma=sigma,
                                         center=frame_pos)
             info["registration"] = res
@@ -305,8 +306,8 @@ class ElevationMappingWrapper(gym.Wrapper):
             matched_correction = self.yaw_correction
             age = math.nan
             if self.gyro_bias is not None and res.ok and res.yaw_estimated and np.isfinite(res.yaw_std_rad):
-                age = self._observe_gyro_bias(res, transform_points(points, frame_pos, rot), frame_pos[:2],
-                                              float(info["sim_time"]), matched_correction)
+                age = self._observe_gyro_bias(res, points_world, frame_pos[:2], float(info["sim_time"]),
+                                              matched_correction)
             self._frame_heading_correction = matched_correction
             if res.ok:
                 frame_pos = frame_pos + res.offset
