@@ -5,9 +5,9 @@ differ in) better on missions than another?
 
 Each folder is one arm; the first is the baseline. Episodes pair on (variant, RoI, terrain seed), and only pairs
 found in both arms count. Writes DIR/compare_sweeps.md (mean +- std per arm and RoI; paired t and Wilcoxon tests
-per RoI and pooled; falls also as an exact Poisson rate per simulated hour, pooled) and DIR/compare_sweeps.png
-(each metric per arm and RoI, mean and 95 % CI). Trajectories differ between CPU models, so every arm should come
-from one machine: the report names the run environments of its episodes.
+per RoI and pooled; falls also as an exact Poisson rate per simulated hour, pooled, and by stage, reason and slope
+per arm) and DIR/compare_sweeps.png (each metric per arm and RoI, mean and 95 % CI). Trajectories differ between
+CPU models, so every arm should come from one machine: the report names the run environments of its episodes.
 """
 from __future__ import annotations
 
@@ -76,7 +76,7 @@ def fall_rates(arms: dict, keys, base: str, other: str):
 
 
 def compare_md(arms: dict, alpha: float = 0.05) -> str:
-    from eval.report import _test_table, environments_md
+    from eval.report import _test_table, environments_md, falls_md
     from eval.stats import describe, paired_test
 
     labels = list(arms)
@@ -104,6 +104,9 @@ def compare_md(arms: dict, alpha: float = 0.05) -> str:
                 d = describe([value(arms[label][k], m) for k in sel])
                 cells.append("n/a" if d.n == 0 else f"{d.mean:.3g} +- {d.std:.2g}" if d.n > 1 else f"{d.mean:.3g}")
             lines.append(f"| {label} | {roi} | {len(sel)} | " + " | ".join(cells) + " |")
+    lines += ["", "## Falls per arm (eval.report's fall sites)", ""]
+    for label in labels:
+        lines += [f"**{label}**", "", falls_md([arms[label][k] for k in keys]), ""]
     for other in labels[1:]:
         rate = fall_rates(arms, keys, base, other)
         lines += ["", f"## {other} (A) vs {base} (B)", "",

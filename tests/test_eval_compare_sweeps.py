@@ -36,6 +36,7 @@ def test_pairs_by_variant_roi_seed_with_paired_tests_and_fall_rates(tmp_path, ca
     assert "| CoT re-navigating, RoI-A | 4 | 2.125 | 2.325 | -0.200" in md
     assert "| re-navigation goals reached, RoI-A | 4 | 0.750 | 1.000 | -0.250" in md
     assert "| falls per episode, all RoIs | 5 | 0.200 | 1.800 | -1.600" in md
+    assert "## Falls per arm" in md and "| paper | A | 8 |" in md  # run2's falls on RoI-A, by eval.report
     assert (tmp_path / "out" / "compare_sweeps.png").stat().st_size > 10_000
     assert "wrote" in capsys.readouterr().out
 
