@@ -4,7 +4,8 @@
 
 Reads eval.sweep folders made with `--pose-yaw-drift` (variants `posenoise`, `posenoise_registered`, the latter with
 and without `--registration-yaw`; each also with `--heading-fix-period`, an absolute heading fix, as an arm of its
-own, and the yaw fit with `--registration-gyro-bias`, the gyro bias estimated, as the arm `bias`) and ground-truth
+own, and the yaw fit with `--registration-gyro-bias`, the gyro bias estimated, as the arm `bias`, and with
+`--registration-gyro-bias-blended` too as `bias_blend`) and ground-truth
 `paper` episodes of the same seeds, sorts the episodes into arms, and writes
 DIR/heading_drift.md (mean +- std per arm; paired tests, by terrain seed, of registration with the yaw against each
 other arm) and DIR/heading_drift.png (each metric per arm, mean and 95 % CI).
@@ -24,7 +25,8 @@ ARMS = {"truth": "ground-truth poses", "posed": "mapped as posed", "shift": "reg
         "yaw": "registered (translation + yaw)", "posed_fix": "mapped as posed, heading fixes",
         "shift_fix": "registered (translation), heading fixes",
         "yaw_fix": "registered (translation + yaw), heading fixes",
-        "bias": "registered (translation + yaw), gyro bias estimated"}
+        "bias": "registered (translation + yaw), gyro bias estimated",
+        "bias_blend": "registered (translation + yaw), gyro bias estimated, blended map time"}
 METRICS = ("coverage_pct", "time_s", "cot_explore", "cot_renav", "falls", "renav_goal_share", "pose_error_mean_m",
            "pose_yaw_error_mean_deg")
 LABELS = {"coverage_pct": "coverage [%]", "time_s": "exploration time [s]", "cot_explore": "CoT exploring",
@@ -33,7 +35,8 @@ LABELS = {"coverage_pct": "coverage [%]", "time_s": "exploration time [s]", "cot
           "pose_yaw_error_mean_deg": "mapped heading error [deg]"}
 COMPARISONS = (("yaw", "shift"), ("yaw", "posed"), ("yaw", "truth"), ("shift", "posed"),
                ("yaw_fix", "yaw"), ("yaw_fix", "shift_fix"), ("yaw_fix", "truth"), ("shift_fix", "shift"),
-               ("posed_fix", "posed"), ("bias", "yaw"), ("bias", "truth"), ("bias", "yaw_fix"))
+               ("posed_fix", "posed"), ("bias", "yaw"), ("bias", "truth"), ("bias", "yaw_fix"),
+               ("bias_blend", "bias"), ("bias_blend", "yaw"))
 
 
 def arm_of(row) -> str | None:
@@ -48,7 +51,7 @@ def arm_of(row) -> str | None:
         return "posed" + fix
     if row["variant"] == "posenoise_registered":
         if str(row.get("pose_registration_gyro_bias")) == "True":
-            return "bias"
+            return "bias_blend" if str(row.get("pose_registration_gyro_bias_blended")) == "True" else "bias"
         return ("yaw" if str(row.get("pose_registration_yaw")) == "True" else "shift") + fix
     return None
 

@@ -823,7 +823,8 @@ def environments_md(rows) -> list[str]:
 def _write_episodes_csv(path, rows) -> None:
     keys = ["variant", "roi", "seed", *METRICS, *REGOLITH_LAYER_KEYS, "gravity", "v_max", "stop_reason", "renav_cost",
             "pose_noise_std", "pose_drift_per_m", "pose_yaw_drift_rad_per_s", "pose_registration_yaw",
-            "pose_heading_fix_period_s", "pose_heading_fix_std_rad", "pose_registration_gyro_bias", "dir",
+            "pose_heading_fix_period_s", "pose_heading_fix_std_rad", "pose_registration_gyro_bias",
+            "pose_registration_gyro_bias_blended", "dir",
             "environment"]
     with Path(path).open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=keys, extrasaction="ignore")

@@ -43,6 +43,8 @@ class SweepConfig:
     registration_yaw: bool = False
     # with it, the gyro bias estimated from the yaw matches (RegistrationConfig.estimate_gyro_bias; session 33)
     registration_gyro_bias: bool = False
+    # ... dating the ground by the local map's blended frame times (gyro_bias_blended_map_time; session 34)
+    registration_gyro_bias_blended: bool = False
     # an absolute heading fix every this many s (a sun sensor; PoseNoiseConfig, session 32): 0 = none
     heading_fix_period_s: float = 0.0
     heading_fix_std_rad: float | None = None  # None = PoseNoiseConfig's (not imported here: THREAD_ENV)
@@ -91,6 +93,8 @@ def variant_kwargs(variant: str, base: dict, cfg: SweepConfig = SweepConfig(),
                   pose_yaw_drift_rad_per_s=cfg.pose_yaw_drift_rad_per_s,
                   pose_registration_yaw=cfg.registration_yaw and variant == "posenoise_registered",
                   pose_registration_gyro_bias=cfg.registration_gyro_bias and variant == "posenoise_registered",
+                  pose_registration_gyro_bias_blended=(cfg.registration_gyro_bias_blended
+                                                       and variant == "posenoise_registered"),
                   pose_heading_fix_period_s=cfg.heading_fix_period_s)
         if cfg.heading_fix_std_rad is not None:
             kw["pose_heading_fix_std_rad"] = cfg.heading_fix_std_rad
@@ -315,6 +319,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--registration-gyro-bias", action="store_true", default=None,
                     help="posenoise_registered, with --registration-yaw: the gyro bias estimated from the yaw matches "
                          "and taken off the gyro rate (not with --heading-fix-period)")
+    ap.add_argument("--registration-gyro-bias-blended", action="store_true", default=None,
+                    help="with --registration-gyro-bias: date the matched ground by the mean time of the frames "
+                         "the local map blended into it, not by the latest frame's (session 34)")
     ap.add_argument("--heading-fix-period", type=number(float, 0.0, False, "s"), default=None,
                     help="posenoise variants: an absolute heading fix (a sun sensor) every this many seconds "
                          "(default none)")
@@ -368,6 +375,7 @@ def protocol(args) -> tuple[dict, SweepConfig]:
                                                 else yaw_drift_rad_per_s(args.pose_yaw_drift)),
                       registration_yaw=bool(args.registration_yaw),
                       registration_gyro_bias=bool(args.registration_gyro_bias),
+                      registration_gyro_bias_blended=bool(args.registration_gyro_bias_blended),
                       heading_fix_period_s=args.heading_fix_period or 0.0,
                       heading_fix_std_rad=None if args.heading_fix_std is None else math.radians(args.heading_fix_std),
                       regolith_friction=args.regolith_friction, regolith_area_fraction=args.regolith_fraction)
@@ -403,6 +411,9 @@ def main(argv=None) -> dict:
     if why := gyro_bias_error(args.registration_gyro_bias, args.registration_yaw, args.heading_fix_period,
                               "--registration-gyro-bias", "--registration-yaw"):
         build_parser().error(why)
+    if args.registration_gyro_bias_blended and not args.registration_gyro_bias:
+        build_parser().error("--registration-gyro-bias-blended needs --registration-gyro-bias (it is how the bias "
+                             "estimate dates the ground)")
     if args.policy is not None and all(v == "earth" for v in variants):
         build_parser().error("--policy drives the lunar variants; the earth variant takes --earth-policy")
     episodes = plan_episodes(rois, seeds, variants, base, args.out, cfg, args.earth_policy)

@@ -54,6 +54,9 @@ class MissionConfig:
     # the gyro bias estimated from those yaw matches and taken off the gyro rate (RegistrationConfig.
     # estimate_gyro_bias; session 33, for a scout without a heading sensor; needs pose_registration_yaw)
     pose_registration_gyro_bias: bool = False
+    # ... dating the ground by the local map's blended frame times (RegistrationConfig.gyro_bias_blended_map_time;
+    # session 34; needs pose_registration_gyro_bias)
+    pose_registration_gyro_bias_blended: bool = False
     # an absolute heading fix (a sun sensor; PoseNoiseConfig.heading_fix_period_s, 0 = none) every this many s,
     # of this accuracy (session 32)
     pose_heading_fix_period_s: float = 0.0
@@ -116,13 +119,16 @@ class MissionConfig:
                                           "pose_heading_fix_period_s", "pose_heading_fix_std_rad"),
                       positive=("stuck_rescue_radius_m",))
         check_bools(self, "renavigate", "renav_rescue", "renav_rescue_fallback", "pose_registration",
-                    "pose_registration_yaw", "pose_registration_gyro_bias")
+                    "pose_registration_yaw", "pose_registration_gyro_bias", "pose_registration_gyro_bias_blended")
         if self.pose_registration_yaw and not self.pose_registration:
             raise ValueError("MissionConfig.pose_registration_yaw=True needs pose_registration=True (the yaw is a "
                              "fourth parameter of the registration)")
         if self.pose_registration_gyro_bias and not self.pose_registration_yaw:
             raise ValueError("MissionConfig.pose_registration_gyro_bias=True needs pose_registration_yaw=True (the "
                              "bias is measured by the frames' yaw matches)")
+        if self.pose_registration_gyro_bias_blended and not self.pose_registration_gyro_bias:
+            raise ValueError("MissionConfig.pose_registration_gyro_bias_blended=True needs "
+                             "pose_registration_gyro_bias=True (it is how the bias estimate dates the ground)")
         if self.pose_registration_gyro_bias and self.pose_heading_fix_period_s > 0:
             raise ValueError(f"MissionConfig.pose_registration_gyro_bias=True with pose_heading_fix_period_s="
                              f"{self.pose_heading_fix_period_s!r}: the bias model assumes a heading error that grows "
@@ -176,6 +182,8 @@ class MissionConfig:
             yaw = {"estimate_yaw": True} if self.pose_registration_yaw else {}
             if self.pose_registration_gyro_bias:
                 yaw["estimate_gyro_bias"] = True
+            if self.pose_registration_gyro_bias_blended:
+                yaw["gyro_bias_blended_map_time"] = True
             e = dataclasses.replace(e, mapping=dataclasses.replace(e.mapping, registration=dataclasses.replace(
                 e.mapping.registration, enabled=True, **yaw)))
         if self.stability_reference == "gait":
@@ -466,6 +474,7 @@ def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, tim
         "pose_registration": config.pose_registration,
         "pose_yaw_drift_rad_per_s": config.pose_yaw_drift_rad_per_s, "pose_registration_yaw": config.pose_registration_yaw,
         "pose_registration_gyro_bias": config.pose_registration_gyro_bias,
+        "pose_registration_gyro_bias_blended": config.pose_registration_gyro_bias_blended,
         "pose_heading_fix_period_s": config.pose_heading_fix_period_s,
         "pose_heading_fix_std_rad": config.pose_heading_fix_std_rad,
         # where the white pose noise goes (eval.sweep refuses to resume pose-noise episodes written without this key:

@@ -130,6 +130,8 @@ def test_gyro_bias_settings_are_checked():
         RegistrationConfig(gyro_bias_prior_std_rad_per_s=0.0)
     with pytest.raises(ValueError, match="pose_registration_gyro_bias=True needs pose_registration_yaw=True"):
         MissionConfig(pose_registration=True, pose_registration_gyro_bias=True)
+    with pytest.raises(ValueError, match="pose_registration_gyro_bias_blended=True needs pose_registration_gyro_bias"):
+        MissionConfig(pose_registration=True, pose_registration_yaw=True, pose_registration_gyro_bias_blended=True)
     with pytest.raises(ValueError, match="pose_heading_fix_period_s=10.0"):
         MissionConfig(pose_registration=True, pose_registration_yaw=True, pose_registration_gyro_bias=True,
                       pose_heading_fix_period_s=10.0)
@@ -148,3 +150,24 @@ def test_a_heading_fix_under_gyro_bias_estimation_is_an_error_naming_both():
     with pytest.raises(ValueError, match="heading_fix_period_s.*estimate_gyro_bias"):
         for _ in range(10):
             env.step(np.zeros(3))
+
+
+def test_the_blended_map_time_learns_the_bias_too():
+    """RegistrationConfig.gyro_bias_blended_map_time: the ground dated by the local map's blended frame times; on
+    the circling double it learns the bias as the frame-time version does, and its map times are older (a blend
+    of earlier frames) than the frame-time version's."""
+    from scout_env.mapping.config import RegistrationConfig
+
+    bias, steps = math.radians(6.0) / 60.0, 3000
+    frame = RegistrationConfig(enabled=True, estimate_yaw=True, estimate_gyro_bias=True)
+    blended = dataclasses.replace(frame, gyro_bias_blended_map_time=True)
+    err_frame, infos_frame, env_frame = _kinematic_heading(frame, bias, steps)
+    err, infos, env = _kinematic_heading(blended, bias, steps)
+    signed = math.copysign(1.0, infos_frame[-1]["gyro_bias"][0])
+    est, std = infos[-1]["gyro_bias"]
+    assert abs(est - signed * bias) < 0.2 * bias and abs(est - signed * bias) < 3.0 * std
+    age = env.get_wrapper_attr("registration_trace")["map_age_s"]
+    age_frame = env_frame.get_wrapper_attr("registration_trace")["map_age_s"]
+    assert np.nanmedian(age) > np.nanmedian(age_frame)
+    with pytest.raises(ValueError, match="gyro_bias_blended_map_time=True needs estimate_gyro_bias=True"):
+        RegistrationConfig(enabled=True, estimate_yaw=True, gyro_bias_blended_map_time=True)

@@ -197,3 +197,45 @@ def test_depth_argument_not_the_point_distance_drives_the_noise_model():
     assert with_depth.variance[i, j] == pytest.approx(measurement_variance(3.0, cfg.depth_noise))
     assert own.variance[i, j] == pytest.approx(measurement_variance(1.0, cfg.depth_noise))
     assert with_depth.variance[i, j] > 20 * own.variance[i, j]  # (0.047 / 0.007)^2 ~ 45
+
+
+def test_blended_layers_take_eq1s_own_weights():
+    """A tracked per-frame value is blended as the heights are: feed points whose height is the frame's time (no
+    gate), and the fused height of every cell equals its blended time, through moves of the map and growing
+    variances."""
+    import numpy as np
+
+    from scout_env.mapping.config import ElevationConfig
+    from scout_env.mapping.elevation import ElevationMap
+
+    rng = np.random.default_rng(3)
+    em = ElevationMap(ElevationConfig(size_m=2.0, mahalanobis_gate=1e9, variance_growth_per_s=1e-2))
+    em.track_blended("map_time")
+    for k in range(12):
+        t = 0.5 * k
+        em.move_to((0.1 * k, 0.0))
+        x0, y0 = em.origin
+        xy = np.column_stack([rng.uniform(x0, x0 + 2.0, 400), rng.uniform(y0, y0 + 2.0, 400)])
+        pts = np.column_stack([xy, np.full(len(xy), t)])
+        em.update_world(pts, rng.uniform(0.5, 3.0, len(xy)), time=t, blend={"map_time": t})
+    known = np.isfinite(em.elevation)
+    assert known.sum() > 100
+    np.testing.assert_allclose(em.blended["map_time"][known], em.elevation[known], rtol=0, atol=1e-9)
+    assert np.isnan(em.blended["map_time"][~known]).all()
+    # the latest frames weigh most, but the earlier ones keep a share: blended times lie inside the frames' span
+    assert 0.0 <= em.blended["map_time"][known].min() and em.blended["map_time"][known].max() <= 5.5
+
+
+def test_blended_layers_need_a_value_each():
+    import numpy as np
+    import pytest
+
+    from scout_env.mapping.elevation import ElevationMap
+
+    em = ElevationMap()
+    pts, depth = np.zeros((1, 3)), np.ones(1)
+    em.update_world(pts, depth)  # nothing tracked, nothing to give
+    em.track_blended("map_time", "map_heading_correction")
+    with pytest.raises(ValueError, match=r"blend gives \['map_time'\], but the map tracks \['map_heading_correction', "
+                                         r"'map_time'\]"):
+        em.update_world(pts, depth, blend={"map_time": 1.0})

@@ -249,9 +249,14 @@ class RegistrationConfig:
     # ground mapped less than this long ago says little of the bias (3 deg/min turns 1e-3 rad in 1 s, a tenth of
     # a match's scatter) and is the same few frames seen again: not used
     gyro_bias_min_age_s: float = 5.0
+    # when a cell was mapped (and under which heading correction): the latest frame's time (False, session 33), or
+    # the mean over the frames whose heights the local map blended into the height it merged (True, session 34: the
+    # local map's eq. 1 keeps earlier frames' share, so the frame time makes old ground look younger than it is).
+    # Off by default until measured on missions.
+    gyro_bias_blended_map_time: bool = False
 
     def __post_init__(self):
-        check_bools(self, "enabled", "estimate_yaw", "estimate_gyro_bias")
+        check_bools(self, "enabled", "estimate_yaw", "estimate_gyro_bias", "gyro_bias_blended_map_time")
         check_integers(self, {"iterations": 1, "min_count": 1, "min_points": 3})
         check_numbers(self, positive=("map_sigma_m", "huber_k", "reject_m", "max_horizontal_std_m", "max_correction_m",
                                       "max_yaw_std_rad", "max_yaw_correction_rad", "gyro_bias_prior_std_rad_per_s",
@@ -268,6 +273,9 @@ class RegistrationConfig:
         if self.estimate_gyro_bias and not self.estimate_yaw:
             raise ValueError("RegistrationConfig.estimate_gyro_bias=True needs estimate_yaw=True (the bias is "
                              "measured by the frames' yaw matches)")
+        if self.gyro_bias_blended_map_time and not self.estimate_gyro_bias:
+            raise ValueError("RegistrationConfig.gyro_bias_blended_map_time=True needs estimate_gyro_bias=True (it "
+                             "is how the bias estimate dates the ground)")
 
 
 @dataclass(frozen=True)

@@ -224,6 +224,15 @@ class ElevationMap:
         self.touched = np.zeros((self.n_cells, self.n_cells), dtype=bool)
         self.time: float | None = None
         self.total = ElevationUpdateStats()
+        # per-cell means of per-frame values, weighted as eq. 1 weighs the frames' heights (track_blended)
+        self.blended: dict[str, np.ndarray] = {}
+
+    def track_blended(self, *names: str) -> None:
+        """Keep, per cell, the mean of a per-frame value (`update(..., blend={name: value})`, e.g. when the frame
+        was taken) weighted as eq. 1 weighs that frame's heights, so that it describes the height the cell holds
+        (a blend of every frame that saw the cell while it stayed in the map), not the latest frame alone."""
+        for name in names:
+            self.blended.setdefault(name, np.full(self.elevation.shape, np.nan))
 
     # --- geometry -------------------------------------------------------------------------
     def _origin_cell_for(self, center_xy) -> tuple[int, int]:
@@ -253,6 +262,7 @@ class ElevationMap:
             self.elevation = _shift(self.elevation, di, dj, np.nan)
             self.variance = _shift(self.variance, di, dj, np.nan)
             self.touched = _shift(self.touched, di, dj, False)
+            self.blended = {k: _shift(v, di, dj, np.nan) for k, v in self.blended.items()}
             self.origin_cell = new
         return dj, di
 
@@ -265,14 +275,14 @@ class ElevationMap:
 
     # --- measurement ----------------------------------------------------------------------
     def update(self, points_sensor, sensor_position, sensor_rotation, time: float | None = None,
-               depth=None) -> ElevationUpdateStats:
+               depth=None, blend: dict | None = None) -> ElevationUpdateStats:
         """Fuse one frame of points given in a sensor (or body) frame.
 
         points_sensor (N, 3); sensor_position (3,), sensor_rotation (3, 3) or wxyz quaternion:
         that frame -> world. `depth` (N,) feeds the noise model; without it a point's depth is
         its distance from the frame origin (right for a camera frame, not for a body frame).
         If `time` (s) is given, variances first grow by the process noise since the previous
-        timed update.
+        timed update. `blend`: this frame's value of every track_blended layer.
         """
         pts = np.ascontiguousarray(points_sensor, dtype=np.float64)
         if pts.ndim != 2 or pts.shape[1] != 3:
@@ -288,10 +298,11 @@ class ElevationMap:
             if d.shape[0] != pts.shape[0]:
                 raise ValueError(f"got {pts.shape[0]} points but {d.shape[0]} depths")
             if d.shape[0] == 0:  # an empty depth array means "compute it" to the kernel
-                return self._fuse(np.zeros((0, 3)), d, rot, trans, time)
-        return self._fuse(pts, d, rot, trans, time)
+                return self._fuse(np.zeros((0, 3)), d, rot, trans, time, blend)
+        return self._fuse(pts, d, rot, trans, time, blend)
 
-    def update_world(self, points_world, depth, time: float | None = None) -> ElevationUpdateStats:
+    def update_world(self, points_world, depth, time: float | None = None,
+                     blend: dict | None = None) -> ElevationUpdateStats:
         """Fuse world-frame points (N, 3) with their sensor depths (N,) (m), e.g. DepthSensor.capture.
 
         Points with a NaN/inf coordinate or depth, or a negative depth, count as non-finite.
@@ -305,9 +316,12 @@ class ElevationMap:
         if d.shape[0] == 0:
             d = np.zeros(0)
             pts = np.zeros((0, 3))
-        return self._fuse(pts, d, np.eye(3), np.zeros(3), time)
+        return self._fuse(pts, d, np.eye(3), np.zeros(3), time, blend)
 
-    def _fuse(self, pts, depth, rot, trans, time) -> ElevationUpdateStats:
+    def _fuse(self, pts, depth, rot, trans, time, blend=None) -> ElevationUpdateStats:
+        if set(blend or ()) != set(self.blended):
+            raise ValueError(f"blend gives {sorted(blend or ())}, but the map tracks {sorted(self.blended)}: give "
+                             f"one value per track_blended layer")
         if time is not None:
             if not np.isfinite(time):
                 raise ValueError(f"time must be finite, got {time}")
@@ -320,11 +334,27 @@ class ElevationMap:
         x0, y0 = self.origin
         noise = self.config.depth_noise
         self.touched = np.zeros(self.elevation.shape, dtype=bool)
+        var_before = self.variance.copy() if self.blended else None
         _fuse_points_kernel(pts, depth, rot, trans, x0, y0, self.resolution, self.elevation, self.variance,
                             self.touched, noise.sigma0, noise.k, self.config.mahalanobis_gate ** 2, self.config.gate_cell_variance, out)
         stats = ElevationUpdateStats(len(pts), *(int(v) for v in out))
         self.total = self.total + stats
+        if self.blended:
+            self._blend(var_before, blend)
         return stats
+
+    def _blend(self, var_before: np.ndarray, values: dict) -> None:
+        """Eq. 1 in information form gives the prior height the weight v_new / v_before and the frame's points the
+        rest (a new cell: all of it); the tracked layers take the same weights."""
+        t = self.touched
+        w_old = np.zeros(self.elevation.shape)
+        prior = t & np.isfinite(var_before)
+        w_old[prior] = self.variance[prior] / var_before[prior]
+        for name, layer in self.blended.items():
+            v = float(values[name])
+            old = layer[t]
+            w = w_old[t]
+            layer[t] = np.where(np.isfinite(old), w * old + (1.0 - w) * v, v)
 
     @property
     def observed(self) -> np.ndarray:

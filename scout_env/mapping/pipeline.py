@@ -48,10 +48,12 @@ class TerrainMapper:
         self.local = ElevationMap(config.elevation, center_xy)
         self.proprio = ProprioceptiveEstimator(config.proprio, model_path)
 
-    def update_depth(self, points, position, rotation, robot_xy, time: float | None = None, depth=None) -> DepthUpdate:
-        """One depth frame: points (N, 3) in the frame given by position/rotation (-> world)."""
+    def update_depth(self, points, position, rotation, robot_xy, time: float | None = None, depth=None,
+                     blend: dict | None = None) -> DepthUpdate:
+        """One depth frame: points (N, 3) in the frame given by position/rotation (-> world); `blend`: the frame's
+        values of the local map's track_blended layers."""
         self.local.move_to(robot_xy)
-        stats = self.local.update(points, position, rotation, time=time, depth=depth)
+        stats = self.local.update(points, position, rotation, time=time, depth=depth, blend=blend)
         return self._after_local_update(stats)
 
     def update_depth_world(self, points_world, depth, robot_xy, time: float | None = None) -> DepthUpdate:

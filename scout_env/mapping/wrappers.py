@@ -194,8 +194,11 @@ class ElevationMappingWrapper(gym.Wrapper):
             else:
                 pos, rot = frame_pose
             self._count_frame(info, pos, rot)
+            blend = None
+            if self.mapper.local.blended:
+                blend = {"map_time": float(info["sim_time"]), "map_heading_correction": self._frame_heading_correction}
             info["elevation_update"] = self.mapper.update_depth(points, pos, rot, pos[:2], time=info["sim_time"],
-                                                                depth=info["depth"]).elevation
+                                                                depth=info["depth"], blend=blend).elevation
             if self._mapped_at is not None:
                 self._note_mapped_at(float(info["sim_time"]))
         if self.gyro_bias is not None:
@@ -206,8 +209,11 @@ class ElevationMappingWrapper(gym.Wrapper):
         """The time and heading correction of the frame just fused, on the cells it touched (MAPPED_AT_LAYERS)."""
         local = self.mapper.local
         fused = local.touched & np.isfinite(local.elevation)
-        layers = {"map_time": np.where(fused, t, np.nan),
-                  "map_heading_correction": np.where(fused, self._frame_heading_correction, np.nan)}
+        if local.blended:  # RegistrationConfig.gyro_bias_blended_map_time
+            layers = {name: np.where(fused, local.blended[name], np.nan) for name in MAPPED_AT_LAYERS}
+        else:
+            layers = {"map_time": np.where(fused, t, np.nan),
+                      "map_heading_correction": np.where(fused, self._frame_heading_correction, np.nan)}
         self._mapped_at.merge_local(layers, local.origin, local.resolution, mask=fused)
 
     def _observe_gyro_bias(self, res, points_world, center, t: float, correction: float) -> float:
@@ -344,6 +350,8 @@ class ElevationMappingWrapper(gym.Wrapper):
         bias = reg.enabled and reg.estimate_gyro_bias
         self.gyro_bias = GyroBiasEstimator(reg.gyro_bias_prior_std_rad_per_s) if bias else None
         self._mapped_at = GlobalGridMap(extent, resolution=r, layers=MAPPED_AT_LAYERS) if bias else None
+        if bias and reg.gyro_bias_blended_map_time:
+            self.mapper.local.track_blended(*MAPPED_AT_LAYERS)
         self._frame_heading_correction = 0.0
         return obs, self._update(info)
 
