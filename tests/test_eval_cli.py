@@ -189,10 +189,19 @@ def test_sweep_variants_and_bad_input(capsys):
                       (["--variants", "posenoise_registered", "--registration-gyro-bias"],
                        "--registration-gyro-bias needs --registration-yaw"),
                       (["--variants", "posenoise_registered", "--registration-yaw", "--registration-gyro-bias",
-                        "--heading-fix-period", "10"], "--registration-gyro-bias with --heading-fix-period 10")):
+                        "--heading-fix-period", "10"], "--registration-gyro-bias with --heading-fix-period 10"),
+                      (["--variants", "posenoise_registered", "--registration-yaw", "--registration-gyro-bias-blended"],
+                       "--registration-gyro-bias-blended needs --registration-gyro-bias")):
         with pytest.raises(SystemExit):
             sweep.main(["--out", "x", *argv, "--runner", FAKE])
         assert msg in capsys.readouterr().err
+    # session 34: the ground dated by the local map's blended frame times
+    args = sweep.build_parser().parse_args(["--out", "x", "--variants", "posenoise_registered", "--pose-yaw-drift",
+                                            "3", "--registration-yaw", "--registration-gyro-bias",
+                                            "--registration-gyro-bias-blended"])
+    kw = sweep.variant_kwargs("posenoise_registered", base, sweep.protocol(args)[1])
+    assert kw["pose_registration_gyro_bias_blended"] is True
+    assert MissionConfig(**kw).explore_config().mapping.registration.gyro_bias_blended_map_time is True
     kw = explore.mission_kwargs(explore.build_parser().parse_args(
         ["--roi", "A", "--seed", "0", "--out", "x", "--pose-registration", "--pose-registration-yaw",
          "--pose-gyro-bias"]))
