@@ -157,6 +157,14 @@ def pose_metric(row: dict, key: str) -> float:
     return _num(row, key)
 
 
+def renav_goal_share(row: dict) -> float:
+    """The share of its re-navigation goals an episode reached (NaN where it planned none)."""
+    from eval.report import _num
+
+    n = _num(row, "renav_targets")
+    return _num(row, "renav_targets_reached") / n if n else math.nan
+
+
 def run_sweep_study(ap: argparse.ArgumentParser, argv, stem: str, group, empty, md, figure):
     """The main() of a sweep study: read the folders, group the RoI's rows (`group(rows, roi)`), refuse a study with
     nothing to compare (`empty(groups)` says what is missing, or None), write STEM.md / STEM.png; returns the groups."""

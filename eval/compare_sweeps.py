@@ -12,12 +12,11 @@ CPU models, so every arm should come from one machine: the report names the run 
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
 import numpy as np
 
-from eval.cli import DefaultsFormatter, output_dir, read_sweeps, write_study
+from eval.cli import DefaultsFormatter, output_dir, read_sweeps, renav_goal_share, write_study
 
 STEM = "compare_sweeps"
 METRICS = ("coverage_pct", "time_s", "distance_m", "cot_explore", "cot_renav", "falls", "renav_goal_share",
@@ -32,10 +31,7 @@ def value(row: dict, key: str) -> float:
     """A metric of one episode (NaN where the summary lacks it); the re-navigation goal share is reached / planned."""
     from eval.report import _num
 
-    if key == "renav_goal_share":
-        n = _num(row, "renav_targets")
-        return _num(row, "renav_targets_reached") / n if n else math.nan
-    return _num(row, key)
+    return renav_goal_share(row) if key == "renav_goal_share" else _num(row, key)
 
 
 def index_arm(rows, label: str) -> dict:

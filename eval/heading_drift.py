@@ -18,7 +18,7 @@ import textwrap
 
 import numpy as np
 
-from eval.cli import pose_metric, run_sweep_study, sweep_study_parser
+from eval.cli import pose_metric, renav_goal_share, run_sweep_study, sweep_study_parser
 from eval.explore import yaw_drift_deg_per_min
 
 ARMS = {"truth": "ground-truth poses", "posed": "mapped as posed", "shift": "registered (translation)",
@@ -58,11 +58,8 @@ def arm_of(row) -> str | None:
 
 def value(row, key: str) -> float:
     """A metric of one episode; ground truth maps every frame at the true pose (0 error)."""
-    from eval.report import _num
-
     if key == "renav_goal_share":
-        n = _num(row, "renav_targets")
-        return _num(row, "renav_targets_reached") / n if n else math.nan
+        return renav_goal_share(row)
     if key == "pose_yaw_error_mean_deg":
         return math.degrees(pose_metric(row, "pose_yaw_error_mean_rad"))
     return pose_metric(row, key)

@@ -194,9 +194,7 @@ class ElevationMappingWrapper(gym.Wrapper):
             else:
                 pos, rot = frame_pose
             self._count_frame(info, pos, rot)
-            blend = None
-            if self.mapper.local.blended:
-                blend = {"map_time": float(info["sim_time"]), "map_heading_correction": self._frame_heading_correction}
+            blend = self._frame_mapped_at(float(info["sim_time"])) if self.mapper.local.blended else None
             info["elevation_update"] = self.mapper.update_depth(points, pos, rot, pos[:2], time=info["sim_time"],
                                                                 depth=info["depth"], blend=blend).elevation
             if self._mapped_at is not None:
@@ -205,15 +203,17 @@ class ElevationMappingWrapper(gym.Wrapper):
             info["gyro_bias"] = (self.gyro_bias.mean, self.gyro_bias.std)
         return info
 
+    def _frame_mapped_at(self, t: float) -> dict[str, float]:
+        """MAPPED_AT_LAYERS' values of the frame fused at time t: its time and heading correction."""
+        return dict(zip(MAPPED_AT_LAYERS, (t, self._frame_heading_correction)))
+
     def _note_mapped_at(self, t: float) -> None:
-        """The time and heading correction of the frame just fused, on the cells it touched (MAPPED_AT_LAYERS)."""
+        """The time and heading correction of the frame just fused, on the cells it touched (MAPPED_AT_LAYERS);
+        with RegistrationConfig.gyro_bias_blended_map_time, the local map's blend of them over its frames."""
         local = self.mapper.local
         fused = local.touched & np.isfinite(local.elevation)
-        if local.blended:  # RegistrationConfig.gyro_bias_blended_map_time
-            layers = {name: np.where(fused, local.blended[name], np.nan) for name in MAPPED_AT_LAYERS}
-        else:
-            layers = {"map_time": np.where(fused, t, np.nan),
-                      "map_heading_correction": np.where(fused, self._frame_heading_correction, np.nan)}
+        values = local.blended or self._frame_mapped_at(t)
+        layers = {name: np.where(fused, values[name], np.nan) for name in MAPPED_AT_LAYERS}
         self._mapped_at.merge_local(layers, local.origin, local.resolution, mask=fused)
 
     def _observe_gyro_bias(self, res, points_world, center, t: float, correction: float) -> float:
