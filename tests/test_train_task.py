@@ -241,6 +241,30 @@ def test_env_override_rejects_bad_input(flag, bad, message, capsys):
     assert message in capsys.readouterr().err
 
 
+def test_terrain_override_changes_only_the_named_fields():
+    from train.locomotion import make_config, parse_args
+    base = make_config(parse_args(["--out", "unused"]))
+    c = make_config(parse_args(["--out", "unused", "--terrain", "crater_wall_deg=40", "--terrain",
+                                "column_types=crater, pit,crater"]))
+    assert (c.terrain.crater_wall_deg, c.terrain.column_types) == (40.0, ("crater", "pit", "crater"))
+    assert dataclasses.replace(c, terrain=base.terrain) == base
+    c2 = make_config(parse_args(["--out", "unused", "--recipe", "2", "--terrain", "max_slope_deg=30"]))
+    assert (c2.terrain.crater_wall_deg, c2.terrain.max_slope_deg) == (30.0, 30.0)  # after the recipe
+
+
+@pytest.mark.parametrize("bad, message", [("crater_wall_deg=90", "must be in [0, 90) deg"),
+                                          ("max_slope_deg=-1", "must be in [0, 90) deg"),
+                                          ("rock_height=-0.1", "rock_height=-0.1: must be finite and >= 0"),
+                                          ("levels=3", "'levels' is not a float field of CurriculumTerrainConfig"),
+                                          ("column_types=crater,moon", "unknown ['moon']"),
+                                          ("column_types=", "empty"), ("crater_wall_deg", "expected NAME=VALUE")])
+def test_terrain_override_rejects_bad_input(bad, message, capsys):
+    from train.locomotion import parse_args
+    with pytest.raises(SystemExit):
+        parse_args(["--out", "unused", "--terrain", bad])
+    assert message in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("bad, message", [("energy", "expected NAME=VALUE"), ("energi=-1", "not a float field of RewardConfig"),
                                           ("energy=abc", "not a number"), ("energy=nan", "must be finite")])
 def test_reward_override_rejects_bad_input(bad, message, capsys):

@@ -63,6 +63,28 @@ def _float_field_override(config_name: str, refused: dict[str, str] | None = Non
     return parse
 
 
+def _terrain_field_override(text: str) -> tuple[str, object]:
+    """argparse type for 'name=value' -> (name, value), for a float field of CurriculumTerrainConfig or its
+    `column_types` (comma-separated terrain types, e.g. column_types=crater,pyramid,pit)."""
+    from train.terrain_tiles import TERRAIN_TYPES, CurriculumTerrainConfig
+    name, sep, value = (part.strip() for part in text.partition("="))
+    if name == "column_types" and sep:
+        kinds = tuple(k.strip() for k in value.split(",") if k.strip())
+        bad = [k for k in kinds if k not in TERRAIN_TYPES]
+        if not kinds or bad:
+            raise argparse.ArgumentTypeError(f"column_types={value!r}: {'unknown ' + str(bad) if bad else 'empty'}; "
+                                             f"a comma-separated list of {', '.join(TERRAIN_TYPES)}")
+        return name, kinds
+    floats = [f.name for f in dataclasses.fields(CurriculumTerrainConfig) if f.type in (float, "float")]
+    if sep and name not in floats:
+        raise argparse.ArgumentTypeError(f"{name!r} is not a float field of CurriculumTerrainConfig nor column_types; "
+                                         f"one of {', '.join(floats)}, column_types")
+    return _float_field_override("CurriculumTerrainConfig")(text)
+
+
+_terrain_field_override.__name__ = "CurriculumTerrainConfig field"
+
+
 def _with_defaults(stored: dict, defaults: dict) -> dict:
     """A checkpoint's stored config with fields added since it was written filled in from `defaults`."""
     out = dict(defaults)
@@ -121,6 +143,11 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help="override one float field of EnvConfig (repeatable), e.g. --env forward_command_prob=0.5 "
                         "(not gravity: --gravity sets it); "
                         "applied after --recipe and stored in the checkpoint's config")
+    p.add_argument("--terrain", action="append", default=[], metavar="NAME=VALUE", type=_terrain_field_override,
+                   help="override one float field of the curriculum terrain (repeatable), e.g. --terrain "
+                        "crater_wall_deg=40, or its column types, --terrain column_types=crater,pyramid,pit; applied "
+                        "after --recipe and --tiny-terrain and stored in the checkpoint's config (a resumed slice "
+                        "must repeat it to train on the same ground)")
     p.add_argument("--quiet", action="store_true", help="no per-iteration progress bar")
     p.add_argument("--distributed", action="store_true",
                    help="one rank of a torchrun job (NCCL on cuda, gloo on cpu); --num-envs is per rank")
@@ -224,6 +251,8 @@ def make_config(args):
         cfg = dataclasses.replace(cfg, reward=dataclasses.replace(cfg.reward, **dict(args.reward)))
     if args.env:
         cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, **dict(args.env)))
+    if args.terrain:
+        cfg = dataclasses.replace(cfg, terrain=dataclasses.replace(cfg.terrain, **dict(args.terrain)))
     ppo = {"num_steps_per_env": args.steps_per_env, "entropy_coef": args.entropy_coef,
            "learning_rate": args.learning_rate, "schedule": "fixed" if args.fixed_lr else None}
     ppo = {k: v for k, v in ppo.items() if v is not None}

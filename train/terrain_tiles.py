@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from scout_env.validation import check_numbers
+
 TERRAIN_TYPES = ("pyramid", "pit", "rough", "rocks", "crater", "mixed")
 
 
@@ -45,6 +47,12 @@ class CurriculumTerrainConfig:
         cells = self.tile_size / self.resolution
         if abs(cells - round(cells)) > 1e-6:
             raise ValueError(f"tile_size / resolution = {cells:.6g} must be an integer number of cells")
+        check_numbers(self, non_negative=("border", "rough_amplitude", "rock_height", "plateau", "edge_blend"),
+                      positive=("crater_radius",))
+        for name in ("max_slope_deg", "crater_wall_deg"):  # tan() of them: 90 deg is a wall of infinite height
+            v = getattr(self, name)
+            if not 0.0 <= v < 90.0:
+                raise ValueError(f"CurriculumTerrainConfig.{name}={v!r}: must be in [0, 90) deg")
         bad = [t for t in self.column_types if t not in TERRAIN_TYPES]
         if bad:
             raise ValueError(f"column_types {bad} unknown; allowed {TERRAIN_TYPES}")
