@@ -249,6 +249,17 @@ def test_yaw_is_left_alone_where_the_ground_cannot_show_it():
     assert big.ok == shift.ok and np.all(big.offset == shift.offset)
 
 
+def test_translation_only_drops_the_heading_and_everything_that_needs_it():
+    import dataclasses
+    full = RegistrationConfig(enabled=True, estimate_yaw=True, estimate_gyro_bias=True,
+                              gyro_bias_blended_map_time=True, gain=0.5, max_yaw_std_rad=0.02)
+    plain = full.translation_only()  # constructing it runs the config's own chain of checks
+    assert not (plain.estimate_yaw or plain.estimate_gyro_bias or plain.gyro_bias_blended_map_time)
+    flags = {"estimate_yaw", "estimate_gyro_bias", "gyro_bias_blended_map_time"}
+    assert {f.name: getattr(plain, f.name) for f in dataclasses.fields(plain) if f.name not in flags} == \
+        {f.name: getattr(full, f.name) for f in dataclasses.fields(full) if f.name not in flags}
+
+
 def test_a_frame_that_pins_the_shift_but_not_the_turn_gets_the_translation_fit():
     """Points within 0.5 m of the frame's base: a turn moves them too little to be seen (yaw std > the gate), so
     the four-parameter fit takes the three-parameter steps and lands where translation-only registration does."""

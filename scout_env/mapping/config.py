@@ -7,7 +7,7 @@ choice the paper leaves open; the comment beside it says why it was picked.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from scout_env.validation import check_bools, check_integers, check_numbers
 
@@ -276,6 +276,10 @@ class RegistrationConfig:
         if self.gyro_bias_blended_map_time and not self.estimate_gyro_bias:
             raise ValueError("RegistrationConfig.gyro_bias_blended_map_time=True needs estimate_gyro_bias=True (it "
                              "is how the bias estimate dates the ground)")
+
+    def translation_only(self) -> "RegistrationConfig":
+        """This config without the heading parameter and every option that needs it (the chain checked above)."""
+        return replace(self, estimate_yaw=False, estimate_gyro_bias=False, gyro_bias_blended_map_time=False)
 
 
 @dataclass(frozen=True)

@@ -201,9 +201,7 @@ def _register_with_yaw(p_all, heights, counts, origin, resolution, config, sigma
         if np.abs(t).max() > config.max_correction_m:
             return failed(f"offset {np.round(t, 3).tolist()} m beyond {config.max_correction_m} m")
         if abs(yaw) > config.max_yaw_correction_rad:  # a wrong basin, or a map built under another heading
-            plain = register_to_elevation(p_all, heights, counts, origin, resolution,
-                                          dataclasses.replace(config, estimate_yaw=False, estimate_gyro_bias=False,
-                                                              gyro_bias_blended_map_time=False),
+            plain = register_to_elevation(p_all, heights, counts, origin, resolution, config.translation_only(),
                                           sigma)
             return dataclasses.replace(plain, yaw_std_rad=yaw_std, yaw_rejected=yaw, reason=(
                 f"yaw {yaw:.4f} rad beyond {config.max_yaw_correction_rad} rad: translation only"
