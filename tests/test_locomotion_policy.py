@@ -118,7 +118,8 @@ def test_numpy_backend_matches_torch():
     assert (ctrl.backend, ref.backend) == ("numpy", "torch")
     x = np.random.default_rng(1).normal(scale=2.0, size=(32, spec.OBS_DIM)).astype(np.float32)
     with torch.inference_mode():
-        np.testing.assert_allclose(ctrl._forward(x), ref.actor(torch.from_numpy(x)).numpy(), rtol=0, atol=1e-5)
+        # float32 sums in another order: the error grows with the output (run 4 reaches |a| ~ 16 here)
+        np.testing.assert_allclose(ctrl._forward(x), ref.actor(torch.from_numpy(x)).numpy(), rtol=1e-6, atol=1e-5)
     m = build_model(None, "moon")
     d = _home(m)
     ctrl.reset(m, d)
@@ -143,7 +144,7 @@ def test_numpy_backend_converts_activations_and_refuses_other_modules():
 def test_export_writes_three_files_named_by_the_stem_and_reproduces_the_shipped_actor(tmp_path, capsys):
     from train.export import main as export_main
     stem = tmp_path / "go2_moon.run4"  # a dot in the stem must not be eaten as a suffix
-    assert export_main([str(POLICY_DIR / "ckpt" / "go2_moon_run2_it697.pt"), "--out", str(stem)]) == 0
+    assert export_main([str(POLICY_DIR / "ckpt" / "go2_moon_run4_it2357.pt"), "--out", str(stem)]) == 0
     for ext in (".pt", ".onnx", ".json"):
         assert (tmp_path / f"go2_moon.run4{ext}").is_file()
     assert not (tmp_path / "go2_moon.pt").exists()
