@@ -3,7 +3,8 @@ differ in) better on missions than another?
 
     python -m eval.compare_sweeps BASELINE_SWEEP OTHER_SWEEP [...] [--labels L ...] --out DIR
 
-Each folder is one arm; the first is the baseline. Episodes pair on (variant, RoI, terrain seed), and only pairs
+Each folder is one arm; the first is the baseline. An arm may also be an earlier report's episodes.csv (e.g.
+eval/results/table1/episodes.csv, with the fall_sites.csv beside it), whose run folders are on another machine. Episodes pair on (variant, RoI, terrain seed), and only pairs
 found in both arms count. Writes DIR/compare_sweeps.md (mean +- std per arm and RoI; paired t and Wilcoxon tests
 per RoI and pooled; falls also as an exact Poisson rate per simulated hour, pooled, and by stage, reason and slope
 per arm) and DIR/compare_sweeps.png (each metric per arm and RoI, mean and 95 % CI). Trajectories differ between
@@ -85,7 +86,7 @@ def compare_md(arms: dict, alpha: float = 0.05) -> str:
              "| arm | folder(s) | policy |", "|---|---|---|"]
     for label in labels:
         rows = [arms[label][k] for k in keys]
-        folders = sorted({str(Path(r["dir"]).parents[2]) for r in rows})
+        folders = sorted({str(r.get("from_csv") or Path(r["dir"]).parents[2]) for r in rows})
         policies = sorted({str(r.get("policy", "unknown")) for r in rows})
         lines.append(f"| {label} | {', '.join(folders)} | {'; '.join(policies)} |")
     lines += [""] + environments_md([arms[label][k] for label in labels for k in keys])
@@ -151,11 +152,23 @@ def compare_figure(arms: dict):
     return fig
 
 
+def read_arm(ap: argparse.ArgumentParser, path: Path) -> list[dict]:
+    """One arm's episodes: an eval.sweep folder's, or the rows of an earlier report's episodes.csv."""
+    if path.is_file():
+        from eval.report import load_episodes_csv
+
+        if path.suffix != ".csv":
+            ap.error(f"{path}: a file arm must be an eval.report episodes.csv (or give a sweep folder)")
+        return load_episodes_csv(path)
+    return read_sweeps(ap, [path])
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m eval.compare_sweeps", description=__doc__.splitlines()[0],
                                  formatter_class=DefaultsFormatter)
     ap.add_argument("sweeps", nargs="+", type=Path,
-                    help="eval.sweep output folders, one arm each; the first is the baseline")
+                    help="eval.sweep output folders (or a report's episodes.csv), one arm each; the first is the "
+                         "baseline")
     ap.add_argument("--labels", nargs="+", help="one name per folder (default: each folder's name)")
     ap.add_argument("--alpha", type=float, default=0.05, help="significance level of the tests, in (0, 1)")
     ap.add_argument("--out", required=True, type=output_dir, help=f"where {STEM}.md / .png go")
@@ -175,7 +188,7 @@ def main(argv=None) -> dict:
     if not 0.0 < args.alpha < 1.0:
         ap.error(f"--alpha {args.alpha} must be in (0, 1)")
     try:
-        arms = {label: index_arm(read_sweeps(ap, [p]), label) for label, p in zip(labels, args.sweeps)}
+        arms = {label: index_arm(read_arm(ap, p), label) for label, p in zip(labels, args.sweeps)}
     except ValueError as e:
         ap.error(str(e))
     empty = [str(p) for label, p in zip(labels, args.sweeps) if not arms[label]]

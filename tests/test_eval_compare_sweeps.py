@@ -66,3 +66,26 @@ def test_an_episode_twice_in_one_arm_is_an_error_naming_both():
             {"variant": "paper", "roi": "A", "seed": 1, "dir": "y/paper/A/seed1"}]
     with pytest.raises(ValueError, match="seed 1 found twice .*x/paper/A/seed1.*y/paper/A/seed1"):
         compare_sweeps.index_arm(rows, "run2")
+
+
+def test_an_arm_can_be_an_earlier_reports_episodes_csv(tmp_path, capsys):
+    from eval import report
+    old, new = tmp_path / "old_sweep", tmp_path / "new"
+    for seed in (1, 2, 3):
+        _episode(old, "A", seed, falls=1, cot_explore=2.4)
+        _episode(new, "A", seed, policy="go2_moon (it 2357)", cot_explore=2.1)
+    rows = report.load_episodes(old)
+    csv_path = tmp_path / "results" / "episodes.csv"
+    csv_path.parent.mkdir()
+    report._write_episodes_csv(csv_path, rows)
+    report.write_fall_sites_csv(csv_path.parent / "fall_sites.csv", rows)
+    arms = compare_sweeps.main([str(csv_path), str(new), "--labels", "report", "run4", "--out", str(tmp_path / "o")])
+    assert len(arms["report"]) == 3
+    md = (tmp_path / "o" / "compare_sweeps.md").read_text()
+    assert f"| report | {csv_path} |" in md  # the file is named as the arm's source, not its old run folders
+    assert "| CoT exploring, RoI-A | 3 | 2.100 | 2.400 | -0.300" in md
+    assert "0 in 0.60 h (0.00 per hour) vs 3 in 0.60 h" in md
+    (tmp_path / "notes.txt").write_text("x")
+    with pytest.raises(SystemExit):
+        compare_sweeps.main([str(tmp_path / "notes.txt"), str(new), "--out", str(tmp_path / "o2")])
+    assert "notes.txt: a file arm must be an eval.report episodes.csv" in capsys.readouterr().err
