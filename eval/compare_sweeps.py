@@ -4,8 +4,8 @@ differ in) better on missions than another?
     python -m eval.compare_sweeps BASELINE_SWEEP OTHER_SWEEP [...] [--labels L ...] --out DIR
 
 Each folder is one arm; the first is the baseline. An arm may also be an earlier report's episodes.csv (e.g.
-eval/results/table1/episodes.csv, with the fall_sites.csv beside it), whose run folders are on another machine. Episodes pair on (variant, RoI, terrain seed), and only pairs
-found in both arms count. Writes DIR/compare_sweeps.md (mean +- std per arm and RoI; paired t and Wilcoxon tests
+eval/results/table1/episodes.csv, with the fall_sites.csv beside it), whose run folders are on another machine.
+Episodes pair on (variant, RoI, terrain seed), and only pairs found in both arms count. Writes DIR/compare_sweeps.md (mean +- std per arm and RoI; paired t and Wilcoxon tests
 per RoI and pooled; falls also as an exact Poisson rate per simulated hour, pooled, and by stage, reason and slope
 per arm) and DIR/compare_sweeps.png (each metric per arm and RoI, mean and 95 % CI). Trajectories differ between
 CPU models, so every arm should come from one machine: the report names the run environments of its episodes.

@@ -33,10 +33,11 @@ class _BudgetReached(Exception):
     """Raised from the iteration callback when --max-minutes is used up."""
 
 
-def _float_field_override(config_name: str, refused: dict[str, str] | None = None):
+def _float_field_override(config_name: str, refused: dict[str, str] | None = None, also: tuple[str, ...] = ()):
     """argparse type for 'name=value' -> (name, value), for a float field of train.config's `config_name` class.
 
-    `refused`: field -> why it may not be overridden here (e.g. another option sets it)."""
+    `refused`: field -> why it may not be overridden here (e.g. another option sets it); `also`: other names the
+    caller parses itself, listed among the allowed ones in the error."""
     refused = refused or {}
 
     def parse(text: str) -> tuple[str, float]:
@@ -50,7 +51,7 @@ def _float_field_override(config_name: str, refused: dict[str, str] | None = Non
         if name in refused:
             raise argparse.ArgumentTypeError(f"{name}={value}: {refused[name]}")
         if name not in fields:
-            allowed = [f for f in fields if f not in refused]
+            allowed = [f for f in fields if f not in refused] + list(also)
             raise argparse.ArgumentTypeError(f"{name!r} is not a float field of {config_name}; one of {', '.join(allowed)}")
         try:
             v = float(value)
@@ -66,7 +67,7 @@ def _float_field_override(config_name: str, refused: dict[str, str] | None = Non
 def _terrain_field_override(text: str) -> tuple[str, object]:
     """argparse type for 'name=value' -> (name, value), for a float field of CurriculumTerrainConfig or its
     `column_types` (comma-separated terrain types, e.g. column_types=crater,pyramid,pit)."""
-    from train.terrain_tiles import TERRAIN_TYPES, CurriculumTerrainConfig
+    from train.terrain_tiles import TERRAIN_TYPES
     name, sep, value = (part.strip() for part in text.partition("="))
     if name == "column_types" and sep:
         kinds = tuple(k.strip() for k in value.split(",") if k.strip())
@@ -75,11 +76,7 @@ def _terrain_field_override(text: str) -> tuple[str, object]:
             raise argparse.ArgumentTypeError(f"column_types={value!r}: {'unknown ' + str(bad) if bad else 'empty'}; "
                                              f"a comma-separated list of {', '.join(TERRAIN_TYPES)}")
         return name, kinds
-    floats = [f.name for f in dataclasses.fields(CurriculumTerrainConfig) if f.type in (float, "float")]
-    if sep and name not in floats:
-        raise argparse.ArgumentTypeError(f"{name!r} is not a float field of CurriculumTerrainConfig nor column_types; "
-                                         f"one of {', '.join(floats)}, column_types")
-    return _float_field_override("CurriculumTerrainConfig")(text)
+    return _float_field_override("CurriculumTerrainConfig", also=("column_types",))(text)
 
 
 _terrain_field_override.__name__ = "CurriculumTerrainConfig field"
