@@ -54,7 +54,9 @@ METRICS = ("coverage_pct", "time_s", "distance_m", "targets", "cot_explore", "co
            "stuck_rescues",
            "approach_time_s", "wall_s", "sim_s", "realtime_factor",
            "renav_regolith_distance_m", "explore_regolith_distance_m", "renav_trail_share",
-           "time_to_paper_coverage_s", "distance_to_paper_coverage_m", "pose_error_mean_m", "pose_yaw_error_mean_rad")
+           "time_to_paper_coverage_s", "distance_to_paper_coverage_m", "pose_error_mean_m", "pose_yaw_error_mean_rad",
+           *(f"{stage}_{motion}_s" for stage in ("explore", "renav") for motion in ("walking", "turning", "standing")),
+           "cot_explore_walking", "cot_renav_walking")
 TABLE_METRICS = ("coverage_pct", "time_s", "distance_m", "targets", "cot_explore", "cot_renav", "falls",
                  "rescues", "realtime_factor")
 HEADERS = {"coverage_pct": "Coverage (%)", "time_s": "Time (s)", "distance_m": "Distance (m)",
@@ -193,6 +195,19 @@ def _paper_coverage_metrics(row: dict, trace: dict) -> dict:
     return {"time_to_paper_coverage_s": t, "distance_to_paper_coverage_m": d}
 
 
+def motion_metrics(row: dict) -> dict:
+    """Flat columns of a summary's per-stage motion split (mission._Recorder.motion_summary): time walking,
+    turning in place and standing per stage, and eq. 6 over the walking steps; NaN in summaries written before
+    session 36, which had no split."""
+    out = {}
+    for stage in ("explore", "renav"):
+        split = row.get(f"motion_{stage}") or {}
+        for motion in ("walking", "turning", "standing"):
+            out[f"{stage}_{motion}_s"] = float(split[motion]["time_s"]) if motion in split else math.nan
+        out[f"cot_{stage}_walking"] = float(split.get("cot_walking", math.nan))
+    return out
+
+
 def load_episodes(root) -> list[dict]:
     """One row per finished episode: its summary.json plus 'variant', 'dir' and, from its trajectory.csv,
     'renav_trail_share' and the time and distance to the paper's coverage."""
@@ -201,6 +216,7 @@ def load_episodes(root) -> list[dict]:
         row = json.loads(path.read_text())
         row["variant"] = path.parents[2].name
         row["dir"] = str(path.parent)
+        row.update(motion_metrics(row))
         try:
             trace = load_trace(path.parent)
             row["renav_trail_share"] = renav_trail_share(trace)

@@ -237,10 +237,27 @@ class MissionResult:
     registration_trace: dict = field(default_factory=dict)
 
 
+MOTIONS = ("walking", "turning", "standing")  # what the navigator asked for: the classes of motion_of_command
+# |v_xy| (m/s) and |wz| (rad/s) below which a command axis counts as zero: the trainer's EnvConfig.small_command,
+# so a command the policy was taught to stand (or turn in place) on is classed that way
+COMMAND_AT_REST = 0.05
+
+
+def motion_of_command(vx: float, vy: float, wz: float, at_rest: float = COMMAND_AT_REST) -> str:
+    """'walking' (a planar velocity), 'turning' (in place: yaw rate alone) or 'standing' (all zero)."""
+    if vx * vx + vy * vy >= at_rest * at_rest:
+        return "walking"
+    return "turning" if abs(wz) >= at_rest else "standing"
+
+
 class _Recorder:
-    """Per-stage energy / distance and a ~1 Hz trace, fed every control step."""
+    """Per-stage energy / distance (also split by the commanded motion) and a ~1 Hz trace, fed every control step."""
 
     def __init__(self, period_s: float = 1.0, regolith_patches=()):
+        # per stage and motion class: [time s, energy J, distance m]; why a stage's CoT is what it is
+        # (time spent turning in place or standing costs energy and covers no distance)
+        self.by_motion = [{m: [0.0, 0.0, 0.0] for m in MOTIONS} for _ in range(3)]
+        self._t_prev = None
         self.regolith = tuple(regolith_patches)
         self.regolith_distance = [0.0] * 3  # m of each stage's path on regolith patches
         self.period = period_s
@@ -259,19 +276,26 @@ class _Recorder:
     def __call__(self, info, stage):
         t = info["sim_time"]
         e, d = info.get("energy_abs_J", 0.0), info.get("distance_m", 0.0)
+        if "command" in info:  # the command this step executed
+            vx, vy, wz = info["command"][:3].tolist()
+            self.v_max_seen = max(self.v_max_seen, abs(vx), abs(vy))
         if not self._fed:  # reset info carries no step (its energy and distance are not a step's)
             e = d = 0.0
         else:
             self.energy[stage] += e
             self.distance[stage] += d
+            # a step without a command (plumbing tests' fake infos) gets a class of its own, not a guess
+            motion = motion_of_command(vx, vy, wz) if "command" in info else "uncommanded"
+            acc = self.by_motion[stage].setdefault(motion, [0.0, 0.0, 0.0])
+            acc[0] += max(t - self._t_prev, 0.0)
+            acc[1] += e
+            acc[2] += d
             if self.regolith and d:  # on_regolith's disc test on one point, in Python floats (every control step)
                 x, y = info["base_pos"][:2].tolist()
                 if any((x - p.x) ** 2 + (y - p.y) ** 2 <= p.radius ** 2 for p in self.regolith):
                     self.regolith_distance[stage] += d
         self._fed = True
-        if "command" in info:
-            vx, vy = info["command"][:2].tolist()
-            self.v_max_seen = max(self.v_max_seen, abs(vx), abs(vy))
+        self._t_prev = t
         self._window.append((t, e, d))
         while self._window and self._window[0][0] < t - 10.0:
             self._window.popleft()
@@ -299,6 +323,13 @@ class _Recorder:
         """Eq. 6 over a whole stage: sum |tau qdot| dt / (m g d)."""
         d = self.distance[stage]
         return float(self.energy[stage] / (self.cot_mg * d)) if d > 1.0 else float("nan")
+
+    def motion_summary(self, stage: int) -> dict:
+        """A stage's time, energy and distance per commanded motion, and eq. 6 over its walking steps alone."""
+        out = {m: {"time_s": t, "energy_J": e, "distance_m": d} for m, (t, e, d) in self.by_motion[stage].items()}
+        t, e, d = self.by_motion[stage]["walking"]
+        out["cot_walking"] = float(e / (self.cot_mg * d)) if d > 1.0 else float("nan")
+        return out
 
 
 def regolith_summary(patches, layers: dict, xc, yc, rec: _Recorder) -> dict:
@@ -448,7 +479,10 @@ def _run_protocol(config, progress, env, base, terrain, rec, patches, wall0, tim
         "roi": config.roi, "seed": config.seed, "gravity": config.gravity, "area_m2": env.roi.area_m2,
         "coverage_pct": coverage, "time_s": explore_end_t - env.explore_t0, "distance_m": float(rec.distance[e]),
         "targets": int(len(targets)), "targets_reached": int(sum(s_ in ("reached", "explored") for s_ in env.target_status)),
-        "cot_explore": rec.cot(e), "cot_renav": rec.cot(s), "rescues": tally.rescues + renav["rescues"],
+        "cot_explore": rec.cot(e), "cot_renav": rec.cot(s),
+        # each stage's time / energy / distance by commanded motion (walking, turning in place, standing)
+        "motion_explore": rec.motion_summary(e), "motion_renav": rec.motion_summary(s),
+        "rescues": tally.rescues + renav["rescues"],
         # of the rescues, those of a scout stuck in place (MissionConfig.stuck_rescue_goals), both stages
         "stuck_rescues": tally.stuck + renav["stuck_rescues"],
         # stand-ups (falls, rescues) whose map place lay off the DEM in truth: stood up where it was instead

@@ -700,6 +700,35 @@ def test_mission_recorder_cot_per_stage_and_over_its_10_s_window():
     assert cw[tr["t"] > 30.5] == pytest.approx(1.0 / (mg * 0.01))
 
 
+def test_mission_recorder_splits_each_stage_by_the_commanded_motion():
+    from scout_env.mission import STAGES, _Recorder, motion_of_command
+    assert motion_of_command(0.3, 0.0, 0.5) == "walking" and motion_of_command(0.0, 0.04, 0.0) == "standing"
+    assert motion_of_command(0.0, 0.0, -0.3) == "turning" and motion_of_command(0.04, 0.04, 0.0) == "walking"
+    dt, mg = 0.02, 15.2 * 1.62
+    rec = _Recorder()
+    rec.cot_mg = mg
+    t = 0.0
+    rec({"sim_time": t, "energy_abs_J": 5.0, "distance_m": 1.0, "base_pos": np.zeros(3),
+         "command": np.zeros(3)}, STAGES["explore"])  # reset info: not a step
+    # 10 s walking (3 J, 1 cm per step), 4 s turning in place (2 J, 1 mm), 2 s standing (0.5 J)
+    for n, cmd, e, d in ((500, (0.5, 0.0, 0.2), 3.0, 0.01), (200, (0.0, 0.0, 0.6), 2.0, 0.001),
+                         (100, (0.0, 0.0, 0.0), 0.5, 0.0)):
+        for _ in range(n):
+            t += dt
+            rec({"sim_time": t, "energy_abs_J": e, "distance_m": d, "base_pos": np.zeros(3),
+                 "command": np.array(cmd)}, STAGES["explore"])
+    split = rec.motion_summary(STAGES["explore"])
+    assert [split[m]["time_s"] for m in ("walking", "turning", "standing")] == pytest.approx([10.0, 4.0, 2.0])
+    assert [split[m]["energy_J"] for m in ("walking", "turning", "standing")] == pytest.approx([1500.0, 400.0, 50.0])
+    assert split["turning"]["distance_m"] == pytest.approx(0.2) and split["standing"]["distance_m"] == 0.0
+    # the parts add up to the stage; eq. 6 over the walking steps alone is below the stage's
+    assert sum(split[m]["energy_J"] for m in ("walking", "turning", "standing")) == pytest.approx(
+        rec.energy[STAGES["explore"]])
+    assert split["cot_walking"] == pytest.approx(1500.0 / (mg * 5.0))
+    assert rec.cot(STAGES["explore"]) == pytest.approx(1950.0 / (mg * 5.2))
+    assert np.isnan(rec.motion_summary(STAGES["renav"])["cot_walking"])
+
+
 def test_re_navigation_plans_on_the_costmap_the_mission_names(monkeypatch):
     seen = []
     drive = ScoutExploreEnv.drive
