@@ -467,6 +467,27 @@ def write_results_csv(path, agg) -> None:
             w.writerow(row)
 
 
+def motion_md(agg) -> str:
+    """Each stage's time by commanded motion and eq. 6 over its walking steps beside the stage's, per variant and
+    RoI (means over seeds): whether a stage's CoT comes from its walking or from time spent turning in place."""
+    have = [g for g in agg if np.isfinite(g["stats"]["cot_explore_walking"].mean)
+            or np.isfinite(g["stats"]["cot_renav_walking"].mean)]
+    if not have:
+        return "No episode has the split (summaries written before session 36)."
+    lines = ["| variant | RoI | n | stage | walking s | turning in place s | standing s | walking speed m/s | "
+             "CoT walking | CoT stage |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for g in have:
+        st = g["stats"]
+        for stage, dist, cot in (("explore", "distance_m", "cot_explore"), ("renav", "renav_distance_m", "cot_renav")):
+            walk = st[f"{stage}_walking_s"].mean
+            speed = st[dist].mean / walk if walk > 0 else math.nan  # all but the turns' few cm is walked
+            lines.append("| " + " | ".join([g["variant"], f"RoI-{g['roi']}", str(g["n"]), stage,
+                                            _fmt(walk, 0), _fmt(st[f"{stage}_turning_s"].mean, 0),
+                                            _fmt(st[f"{stage}_standing_s"].mean, 0), _fmt(speed, 3),
+                                            _fmt(st[f"cot_{stage}_walking"].mean, 3), _fmt(st[cot].mean, 3)]) + " |")
+    return "\n".join(lines)
+
+
 def targets_md(rows, variant: str = "paper", targets: IssueTargets = ISSUE_TARGETS, alpha: float = StatsConfig.alpha) -> str:
     """PASS/FAIL of issue 6's targets per RoI, on the means over seeds of `variant`."""
     from eval.stats import describe, paired_test
@@ -799,6 +820,10 @@ def write_report(root, failures=None, meta: dict | None = None, alpha: float = S
            "seconds of the episode on one core.", "",
            "## Issue 6 targets", "", targets_md(rows, main_variant) if rows else "No episodes.", "",
            "## At the paper's coverage", "", paper_coverage_md(rows, main_variant) if rows else "No episodes.", "",
+           "## Where each stage's CoT comes from", "",
+           "Time by the navigator's command (walking: |v_xy| >= 0.05 m/s; turning in place: |wz| >= 0.05 rad/s "
+           "alone; standing: neither), eq. 6 over the walking steps and over the whole stage; walking speed = the "
+           "stage's distance / its walking time.", "", motion_md(agg) if agg else "No episodes.", "",
            "## Falls", "", "Every fall is in `fall_sites.csv` (time, stage, pose, the last second's commands, "
            "ground-truth slope at and within 0.35 m of the base).", "", falls_md(rows), "",
            "## Consistency checks", "", checks_md(rows), "",

@@ -108,6 +108,30 @@ def test_report_from_disk_flags_bad_traces(tmp_path):
     assert "1 episode(s) left out of coverage_all.png" in md and "time runs backwards" in md
 
 
+def test_report_tabulates_each_stage_by_commanded_motion(tmp_path):
+    from eval.report import write_report
+
+    for seed, turning in ((0, 30.0), (1, 50.0)):
+        r = make_result(MissionConfig(roi="A", seed=seed))
+        split = lambda walk_s, turn_s, cot: {"walking": {"time_s": walk_s, "energy_J": 1.0, "distance_m": 1.0},
+                                             "turning": {"time_s": turn_s, "energy_J": 1.0, "distance_m": 0.0},
+                                             "standing": {"time_s": 0.0, "energy_J": 0.0, "distance_m": 0.0},
+                                             "cot_walking": cot}
+        r.summary["motion_explore"] = split(r.summary["distance_m"] / 0.5, turning, 2.0)  # walked at 0.5 m/s
+        r.summary["motion_renav"] = split(10.0, 2 * turning, 2.5)
+        write_outputs(r, tmp_path / "paper" / "A" / f"seed{seed}")
+    md = write_report(tmp_path)["md"].read_text()
+    sec = md.split("## Where each stage's CoT comes from")[1].split("##")[0]
+    explore = next(line for line in sec.splitlines() if "| explore |" in line).split(" | ")
+    renav = next(line for line in sec.splitlines() if "| renav |" in line).split(" | ")
+    assert explore[5] == "40" and explore[7] == "0.500" and explore[8] == "2.000"  # turning mean of 30 and 50 s
+    assert renav[4] == "10" and renav[5] == "80" and renav[8] == "2.500"
+    # summaries without the split (before session 36) say so rather than show zeros
+    old = tmp_path / "old"
+    write_outputs(make_result(MissionConfig(roi="A", seed=0)), old / "paper" / "A" / "seed0")
+    assert "No episode has the split" in write_report(old)["md"].read_text()
+
+
 def test_consistency_checks_catch_bookkeeping_errors(tmp_path):
     from eval.report import episode_checks, write_report
 
