@@ -33,24 +33,15 @@ class CotSpeedConfig:
 
 def walk(controller, gravity: float, slope_deg: float, speed: float, uphill: bool, cfg: CotSpeedConfig) -> dict:
     """One straight walk at `speed` up (+x) or down a `slope_deg` plane: CoT (eq. 6 / (m g)), speed, falls."""
-    from eval.slope_envelope import CONTROL_DT, inclined_plane
-    from eval.tracking import Rollout, cost_of_transport
+    from eval.slope_envelope import inclined_plane
+    from eval.tracking import Rollout, cost_of_transport, walk_straight
     from scout_env.scene import build_model
 
     terrain = inclined_plane(slope_deg)
     ro = Rollout(build_model(terrain, gravity), controller, terrain=terrain)
     ro.reset(yaw=0.0 if uphill else np.pi)
-    cmd = np.array([speed, 0.0, 0.0])
-    energy, dist, speeds, fell = 0.0, 0.0, [], None
-    for k in range(int(round(cfg.duration_s / CONTROL_DT))):
-        xy0 = ro.d.qpos[:2].copy()
-        v, e = ro.step(cmd)
-        if k * CONTROL_DT >= cfg.warmup_s:
-            energy += e
-            dist += float(np.hypot(*(ro.d.qpos[:2] - xy0)))  # along the ground's plan view, as the mission's
-            speeds.append(float(v[0]))
-        if (fell := ro.fall_reason()) is not None:
-            break
+    # distance along the ground's plan view, as the mission's
+    energy, dist, speeds, _, fell = walk_straight(ro, speed, cfg.duration_s, cfg.warmup_s, stop_on_fall=True)
     return {"slope_deg": slope_deg, "direction": "up" if uphill else "down", "speed_cmd": speed,
             "speed_mean": float(np.mean(speeds)) if speeds else float("nan"), "distance_m": dist,
             "energy_J": energy, "cot": cost_of_transport(energy, ro.mass, gravity, dist) if dist > 1.0 else None,

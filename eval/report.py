@@ -17,6 +17,7 @@ import numpy as np
 
 from eval.cli import number
 from eval.stats import StatsConfig
+from scout_env.locomotion.spec import COMMAND_AT_REST, MOTIONS
 
 
 @dataclass(frozen=True)
@@ -55,7 +56,7 @@ METRICS = ("coverage_pct", "time_s", "distance_m", "targets", "cot_explore", "co
            "approach_time_s", "wall_s", "sim_s", "realtime_factor",
            "renav_regolith_distance_m", "explore_regolith_distance_m", "renav_trail_share",
            "time_to_paper_coverage_s", "distance_to_paper_coverage_m", "pose_error_mean_m", "pose_yaw_error_mean_rad",
-           *(f"{stage}_{motion}_s" for stage in ("explore", "renav") for motion in ("walking", "turning", "standing")),
+           *(f"{stage}_{motion}_s" for stage in ("explore", "renav") for motion in MOTIONS),
            "cot_explore_walking", "cot_renav_walking")
 TABLE_METRICS = ("coverage_pct", "time_s", "distance_m", "targets", "cot_explore", "cot_renav", "falls",
                  "rescues", "realtime_factor")
@@ -202,7 +203,7 @@ def motion_metrics(row: dict) -> dict:
     out = {}
     for stage in ("explore", "renav"):
         split = row.get(f"motion_{stage}") or {}
-        for motion in ("walking", "turning", "standing"):
+        for motion in MOTIONS:
             out[f"{stage}_{motion}_s"] = float(split[motion]["time_s"]) if motion in split else math.nan
         out[f"cot_{stage}_walking"] = float(split.get("cot_walking", math.nan))
     return out
@@ -821,9 +822,9 @@ def write_report(root, failures=None, meta: dict | None = None, alpha: float = S
            "## Issue 6 targets", "", targets_md(rows, main_variant) if rows else "No episodes.", "",
            "## At the paper's coverage", "", paper_coverage_md(rows, main_variant) if rows else "No episodes.", "",
            "## Where each stage's CoT comes from", "",
-           "Time by the navigator's command (walking: |v_xy| >= 0.05 m/s; turning in place: |wz| >= 0.05 rad/s "
-           "alone; standing: neither), eq. 6 over the walking steps and over the whole stage; walking speed = the "
-           "stage's distance / its walking time.", "", motion_md(agg) if agg else "No episodes.", "",
+           f"Time by the navigator's command (walking: |v_xy| >= {COMMAND_AT_REST:g} m/s; turning in place: "
+           f"|wz| >= {COMMAND_AT_REST:g} rad/s alone; standing: neither), eq. 6 over the walking steps and over the "
+           "whole stage; walking speed = the stage's distance / its walking time.", "", motion_md(agg) if agg else "No episodes.", "",
            "## Falls", "", "Every fall is in `fall_sites.csv` (time, stage, pose, the last second's commands, "
            "ground-truth slope at and within 0.35 m of the base).", "", falls_md(rows), "",
            "## Consistency checks", "", checks_md(rows), "",

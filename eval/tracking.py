@@ -225,22 +225,34 @@ def run_tracking(controller, gravity: float, seed: int, duration: float, cfg: Tr
     }
 
 
+def walk_straight(ro: Rollout, speed: float, duration_s: float, warmup_s: float, stop_on_fall: bool = False):
+    """Hold (speed, 0, 0) for `duration_s`: (energy J of eq. 6, plan-view distance m, forward speeds) over the steps
+    after `warmup_s`, the number of steps spent fallen and the first fall's reason (or None); with `stop_on_fall`
+    the walk ends at the first fallen step."""
+    cmd = np.array([speed, 0.0, 0.0])
+    energy, dist, speeds, fallen_steps, first_fall = 0.0, 0.0, [], 0, None
+    for k in range(int(round(duration_s / 0.02))):
+        xy0 = ro.d.qpos[:2].copy()
+        v, e = ro.step(cmd)
+        if k * 0.02 >= warmup_s:
+            energy += e
+            dist += float(np.hypot(*(ro.d.qpos[:2] - xy0)))
+            speeds.append(v[0])
+        if (why := ro.fall_reason()) is not None:
+            fallen_steps += 1
+            first_fall = first_fall or why
+            if stop_on_fall:
+                break
+    return energy, dist, speeds, fallen_steps, first_fall
+
+
 def run_straight_cot(controller, gravity: float, cfg: TrackingConfig) -> dict:
     """CoT (eq. 6) of straight walking at cfg.cot_speed on flat ground, normalised by m * g."""
     from scout_env.terrain import flat_terrain
     terrain = flat_terrain(size=2 * cfg.cot_speed * cfg.cot_duration_s + 8.0)
     model = build_model(terrain, gravity)
     ro = Rollout(model, controller, start_xy=(-cfg.cot_speed * cfg.cot_duration_s / 2, 0.0), terrain=terrain)
-    cmd = np.array([cfg.cot_speed, 0.0, 0.0])
-    energy, dist, speeds, falls = 0.0, 0.0, [], 0
-    for k in range(int(round(cfg.cot_duration_s / 0.02))):
-        xy0 = ro.d.qpos[:2].copy()
-        v, e = ro.step(cmd)
-        if k * 0.02 >= cfg.cot_warmup_s:
-            energy += e
-            dist += float(np.hypot(*(ro.d.qpos[:2] - xy0)))
-            speeds.append(v[0])
-        falls += ro.fallen()
+    energy, dist, speeds, falls, _ = walk_straight(ro, cfg.cot_speed, cfg.cot_duration_s, cfg.cot_warmup_s)
     return {"speed_cmd": cfg.cot_speed, "speed_mean": float(np.mean(speeds)), "distance_m": dist,
             "energy_J": energy, "mass_kg": ro.mass, "gravity": gravity,
             "cot": cost_of_transport(energy, ro.mass, gravity, dist) if dist > 0 else None,

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from scout_env.envs.explore import STAGES, ExploreConfig, ScoutExploreEnv, check_roi, stand_up_order
+from scout_env.locomotion.spec import MOTIONS, motion_of_command
 from scout_env.mapping.wrappers import GYRO_BIAS_STATS, PoseNoiseConfig, yaw_error_of
 from scout_env.provenance import runtime_environment
 from scout_env.scene import GRAVITY
@@ -237,19 +238,6 @@ class MissionResult:
     registration_trace: dict = field(default_factory=dict)
 
 
-MOTIONS = ("walking", "turning", "standing")  # what the navigator asked for: the classes of motion_of_command
-# |v_xy| (m/s) and |wz| (rad/s) below which a command axis counts as zero: the trainer's EnvConfig.small_command,
-# so a command the policy was taught to stand (or turn in place) on is classed that way
-COMMAND_AT_REST = 0.05
-
-
-def motion_of_command(vx: float, vy: float, wz: float, at_rest: float = COMMAND_AT_REST) -> str:
-    """'walking' (a planar velocity), 'turning' (in place: yaw rate alone) or 'standing' (all zero)."""
-    if vx * vx + vy * vy >= at_rest * at_rest:
-        return "walking"
-    return "turning" if abs(wz) >= at_rest else "standing"
-
-
 class _Recorder:
     """Per-stage energy / distance (also split by the commanded motion) and a ~1 Hz trace, fed every control step."""
 
@@ -276,16 +264,16 @@ class _Recorder:
     def __call__(self, info, stage):
         t = info["sim_time"]
         e, d = info.get("energy_abs_J", 0.0), info.get("distance_m", 0.0)
+        motion = "uncommanded"  # a step without a command (plumbing tests' fake infos): a class of its own, not a guess
         if "command" in info:  # the command this step executed
             vx, vy, wz = info["command"][:3].tolist()
             self.v_max_seen = max(self.v_max_seen, abs(vx), abs(vy))
+            motion = motion_of_command(vx, vy, wz)
         if not self._fed:  # reset info carries no step (its energy and distance are not a step's)
             e = d = 0.0
         else:
             self.energy[stage] += e
             self.distance[stage] += d
-            # a step without a command (plumbing tests' fake infos) gets a class of its own, not a guess
-            motion = motion_of_command(vx, vy, wz) if "command" in info else "uncommanded"
             acc = self.by_motion[stage].setdefault(motion, [0.0, 0.0, 0.0])
             acc[0] += max(t - self._t_prev, 0.0)
             acc[1] += e
@@ -319,16 +307,19 @@ class _Recorder:
             out["pose_error_m"], out["pose_yaw_error_deg"] = pe[:, 0], pe[:, 1]
         return out
 
+    def _eq6(self, energy: float, distance: float) -> float:
+        """Eq. 6: sum |tau qdot| dt / (m g d); NaN below 1 m walked."""
+        return float(energy / (self.cot_mg * distance)) if distance > 1.0 else float("nan")
+
     def cot(self, stage: int) -> float:
-        """Eq. 6 over a whole stage: sum |tau qdot| dt / (m g d)."""
-        d = self.distance[stage]
-        return float(self.energy[stage] / (self.cot_mg * d)) if d > 1.0 else float("nan")
+        """Eq. 6 over a whole stage."""
+        return self._eq6(self.energy[stage], self.distance[stage])
 
     def motion_summary(self, stage: int) -> dict:
         """A stage's time, energy and distance per commanded motion, and eq. 6 over its walking steps alone."""
         out = {m: {"time_s": t, "energy_J": e, "distance_m": d} for m, (t, e, d) in self.by_motion[stage].items()}
-        t, e, d = self.by_motion[stage]["walking"]
-        out["cot_walking"] = float(e / (self.cot_mg * d)) if d > 1.0 else float("nan")
+        _, e, d = self.by_motion[stage]["walking"]
+        out["cot_walking"] = self._eq6(e, d)
         return out
 
 
