@@ -22,6 +22,7 @@ GRAVITIES = ("moon", "earth")
 RENAV_COSTS = ("combined", "geometric")
 STABILITY_REFERENCES = ("fixed", "gait")  # = scout_env.mission.STABILITY_REFERENCES
 RENAV_WZ_MAX = 0.6  # = MissionConfig.renav_wz_max (not imported here: this module loads no simulator)
+DEPTH_PATTERNS = ("grid", "ground", "grid+far")  # = scout_env.sensors.depth.DEPTH_PATTERNS (likewise)
 
 
 def add_protocol_arguments(ap: argparse.ArgumentParser) -> None:
@@ -47,6 +48,30 @@ def add_protocol_arguments(ap: argparse.ArgumentParser) -> None:
                     help="stand the scout up (a counted rescue) when N drives in a row gave up after their "
                          "recoveries within 1 m of one spot (MissionConfig.stuck_rescue_goals; in re-navigation "
                          "only with --renav-rescue); 0 = off, as in reports made before session 26")
+    ap.add_argument("--lambda-i", type=number(float, 0.0, True, "eq. 17 information-gain weight"), default=None,
+                    help="eq. 17's information-gain weight lambda_i [m per m^2] (default ExplorationConfig."
+                         "lambda_i, 0.25)")
+    ap.add_argument("--depth-pattern", choices=DEPTH_PATTERNS, default=None,
+                    help="the depth sensor's rays (DepthSensorConfig.pattern; default 'grid', the 64 x 48 grid; "
+                         "'grid+far' adds rays for the 3-5.7 m ground band)")
+
+
+def apply_sensing_options(kw: dict, args: argparse.Namespace) -> dict:
+    """`kw` (MissionConfig kwargs) with --lambda-i (into kw['explore'], kept otherwise) and --depth-pattern applied;
+    unchanged when neither is given."""
+    import dataclasses
+
+    if args.lambda_i is not None:
+        from scout_env.envs.explore import ExploreConfig  # simulator imports: only when the option is used
+
+        e = kw.get("explore") or ExploreConfig()
+        kw = {**kw, "explore": dataclasses.replace(
+            e, exploration=dataclasses.replace(e.exploration, lambda_i=args.lambda_i))}
+    if args.depth_pattern is not None:
+        from scout_env.sensors.depth import DepthSensorConfig
+
+        kw = {**kw, "depth": DepthSensorConfig(pattern=args.depth_pattern)}
+    return kw
 
 
 def add_mission_arguments(ap: argparse.ArgumentParser) -> None:
@@ -159,7 +184,7 @@ def mission_kwargs(args: argparse.Namespace) -> dict:
         kw["regolith"] = RegolithConfig(**({} if args.regolith_friction is None else {"friction": args.regolith_friction}))
     elif args.regolith_friction is not None:
         raise ValueError(f"--regolith-friction {args.regolith_friction} needs --regolith")
-    return kw
+    return apply_sensing_options(kw, args)
 
 
 def load_runner(spec: str):

@@ -21,6 +21,7 @@ from scout_env.locomotion.spec import MOTIONS, motion_of_command
 from scout_env.mapping.wrappers import GYRO_BIAS_STATS, PoseNoiseConfig, yaw_error_of
 from scout_env.provenance import runtime_environment
 from scout_env.scene import GRAVITY
+from scout_env.sensors.depth import DepthSensorConfig
 from scout_env.terrain.regolith import RegolithConfig, on_regolith, regolith_patches
 from scout_env.validation import check_bools, check_choice, check_integers, check_numbers
 
@@ -110,6 +111,8 @@ class MissionConfig:
     # loose-regolith patches (low friction, invisible to geometry; scout_env.terrain.regolith) on the terrain,
     # seeded by `seed`; None = the paper's terrain
     regolith: RegolithConfig | None = None
+    # the scout's depth sensor (ScoutLocomotion-v0's LocomotionConfig.depth: ray pattern, range, noise)
+    depth: DepthSensorConfig = field(default_factory=DepthSensorConfig)
     explore: ExploreConfig = field(default_factory=ExploreConfig)  # everything else (RoI centre, mapping, ...)
 
     def __post_init__(self):
@@ -160,6 +163,8 @@ class MissionConfig:
         check_choice(self, "stability_reference", STABILITY_REFERENCES)
         if self.regolith is not None and not isinstance(self.regolith, RegolithConfig):
             raise ValueError(f"MissionConfig.regolith={self.regolith!r}: must be None or a RegolithConfig")
+        if not isinstance(self.depth, DepthSensorConfig):
+            raise ValueError(f"MissionConfig.depth={self.depth!r}: must be a DepthSensorConfig")
 
     def _check_explore_overrides(self) -> None:
         """explore_config() sets these ExploreConfig fields from the mission's own; a different value set on
@@ -357,7 +362,7 @@ def run_mission(config: MissionConfig = MissionConfig(), progress: bool = True, 
     (the kinematic test double); every reported figure comes from the default full physics.
     `video`: a `scout_env.envs.render.VideoConfig` for a chase-camera time-lapse of the whole mission (needs
     OpenGL, e.g. MUJOCO_GL=egl; rendering only reads the state, so the run is the same, only slower)."""
-    from scout_env.envs.locomotion import ScoutLocomotionEnv
+    from scout_env.envs.locomotion import LocomotionConfig, ScoutLocomotionEnv
     from scout_env.locomotion.policy import load_policy
     from scout_env.terrain import generate_terrain
 
@@ -367,10 +372,13 @@ def run_mission(config: MissionConfig = MissionConfig(), progress: bool = True, 
         controller = load_policy(config.policy_path, gravity=config.gravity) if config.policy_path else "policy"
         patches = regolith_patches(terrain, config.regolith, seed=config.seed) if config.regolith else ()
         base = ScoutLocomotionEnv(terrain=terrain, gravity=config.gravity, controller=controller,
-                                  regolith_patches=patches)
+                                  regolith_patches=patches, config=LocomotionConfig(depth=config.depth))
     else:
         if config.regolith is not None:
             raise ValueError("MissionConfig.regolith with a base_env: build the base env with its patches instead")
+        if config.depth != DepthSensorConfig():
+            raise ValueError("MissionConfig.depth other than the default with a base_env: build the base env with "
+                             "that depth sensor instead")
         base, terrain = base_env, base_env.terrain
     patches = tuple(getattr(base, "regolith_patches", ()))
     rec = _Recorder(regolith_patches=patches)

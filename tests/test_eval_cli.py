@@ -381,3 +381,53 @@ def test_explore_summary_lines_show_the_pose_error_only_under_pose_noise():
     lines = explore.summary_lines({**s, "rescues": 2, "stuck_rescues": 1}, 1.0)
     k = next(k for k, line in enumerate(lines) if line.startswith("rescues"))
     assert lines[k].split()[-1] == "2" and "stuck in place" in lines[k + 1] and lines[k + 1].split()[-1] == "1"
+
+
+def test_lambda_i_and_depth_pattern_reach_the_mission_config(tmp_path, monkeypatch):
+    from scout_env.mission import MissionConfig as RealMissionConfig
+    from scout_env.sensors.depth import DEPTH_PATTERNS, DepthSensorConfig
+    assert explore.DEPTH_PATTERNS == DEPTH_PATTERNS  # the CLI's copy (it imports no simulator) is the library's
+    args = explore.build_parser().parse_args(["--roi", "A", "--seed", "0", "--out", "x", "--lambda-i", "0.1",
+                                              "--depth-pattern", "grid+far"])
+    cfg = RealMissionConfig(**explore.mission_kwargs(args))
+    assert cfg.explore.exploration.lambda_i == 0.1 and cfg.depth == DepthSensorConfig(pattern="grid+far")
+    assert cfg.explore_config().exploration.lambda_i == 0.1  # survives the mission's own settings
+    # eval.sweep: the same options on top of the fusion ones, which stay
+    planned = {}
+    real_plan = sweep.plan_episodes
+
+    def capture(*args, **kwargs):  # eval.sweep.main's own plan, then stop
+        planned["eps"] = real_plan(*args, **kwargs)
+        raise SystemExit(0)
+
+    monkeypatch.setattr(sweep, "plan_episodes", capture)
+    with pytest.raises(SystemExit):
+        sweep.main(["--rois", "A", "--seeds", "1", "--out", str(tmp_path), "--list", "--t-p0", "0.6",
+                    "--lambda-i", "0", "--depth-pattern", "ground"])
+    kw = planned["eps"][0].kwargs
+    assert kw["explore"].mapping.fusion.t_p0 == 0.6 and kw["explore"].exploration.lambda_i == 0.0
+    assert kw["depth"].pattern == "ground"
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--lambda-i", "-0.1"], "'-0.1' must be >= 0"),
+    (["--depth-pattern", "lidar"], "'lidar'"),
+])
+def test_sensing_options_name_a_bad_value(argv, message, capsys):
+    with pytest.raises(SystemExit) as e:
+        explore.build_parser().parse_args(["--roi", "A", "--seed", "0", "--out", "x", *argv])
+    assert e.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_mission_config_depth_must_be_a_depth_sensor_config():
+    from scout_env.mission import MissionConfig as RealMissionConfig, run_mission
+    from scout_env.sensors.depth import DepthSensorConfig
+    with pytest.raises(ValueError, match="MissionConfig.depth='grid'"):
+        RealMissionConfig(depth="grid")
+    with pytest.raises(ValueError, match="DepthSensorConfig.pattern='lidar'"):
+        DepthSensorConfig(pattern="lidar")
+
+    class Double:  # never stepped: the check comes first
+        terrain = None
+    with pytest.raises(ValueError, match="depth other than the default with a base_env"):
+        run_mission(RealMissionConfig(depth=DepthSensorConfig(pattern="grid+far")), progress=False, base_env=Double())

@@ -14,6 +14,9 @@ import numpy as np
 from scout_env.validation import check_numbers
 
 
+DEPTH_PATTERNS = ("grid", "ground", "grid+far")  # DepthSensorConfig.pattern's choices (explained there)
+
+
 @dataclass(frozen=True)
 class DepthSensorConfig:
     width: int = 64              # rays per row; 64 x 48 = 3,072 points per frame
@@ -58,8 +61,8 @@ class DepthSensorConfig:
         check_numbers(self, positive=("rate_hz", "max_range"), non_negative=("min_range", "noise_sigma0", "noise_k"))
         if not 0.0 <= self.min_range < self.max_range:
             raise ValueError(f"DepthSensorConfig range [{self.min_range}, {self.max_range}]: need 0 <= min_range < max_range")
-        if self.pattern not in ("grid", "ground", "grid+far"):
-            raise ValueError(f"DepthSensorConfig.pattern={self.pattern!r}: expected 'grid', 'ground' or 'grid+far'")
+        if self.pattern not in DEPTH_PATTERNS:
+            raise ValueError(f"DepthSensorConfig.pattern={self.pattern!r}: expected one of {DEPTH_PATTERNS}")
         if not (self.ground_spacing_m > 0 and self.mount_height_m > 0 and 0 < self.mount_pitch_deg < 90):
             raise ValueError(f"DepthSensorConfig ground pattern: ground_spacing_m={self.ground_spacing_m}, "
                              f"mount_height_m={self.mount_height_m} must be > 0 and mount_pitch_deg="
