@@ -190,3 +190,15 @@ def test_shipped_policy_is_picked_by_gravity_magnitude():
         shipped_policy_for(3.7)
     with pytest.raises(ValueError, match="5.5 m/s\\^2 matches no shipped policy"):
         shipped_policy_for(5.5)
+
+
+def test_the_numpy_actor_check_catches_a_conversion_that_drops_a_bias():
+    from scout_env.locomotion.policy import NumpyActor, check_numpy_actor
+    torch.manual_seed(0)
+    actor = torch.nn.Sequential(torch.nn.Linear(spec.OBS_DIM, 64), torch.nn.ELU(), torch.nn.Linear(64, 12))
+    good = NumpyActor.from_torch(actor)
+    assert good is not None and check_numpy_actor(actor, good) < 1e-5
+    w, b = good.layers[-1]
+    broken = NumpyActor([*good.layers[:-1], (w, np.zeros_like(b))])
+    with pytest.raises(RuntimeError, match="numpy actor differs"):
+        check_numpy_actor(actor, broken)

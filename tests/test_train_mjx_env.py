@@ -19,7 +19,10 @@ def test_first_step_after_reset_has_no_foot_velocity_artefact():
     from train.config import TINY_TERRAIN, TrainConfig
     from train.mjx_env import MjxLocomotionEnv
 
-    cfg = dataclasses.replace(TrainConfig(), terrain=TINY_TERRAIN)
+    # with the body-clearance probes on at a level that never ends a standing episode: they run inside the jitted
+    # step (tests/test_train_mujoco_env.py checks that they end one, on the shared task.has_fallen)
+    cfg = dataclasses.replace(TrainConfig(), terrain=TINY_TERRAIN,
+                              env=dataclasses.replace(TrainConfig().env, body_fall_clearance=-0.1))
     env = MjxLocomotionEnv(cfg, 4, seed=0)
     st = env.reset(jax.random.PRNGKey(0))
     assert bool(jnp.all(st.fresh))
@@ -30,6 +33,7 @@ def test_first_step_after_reset_has_no_foot_velocity_artefact():
         clearance.append(float(out.log["Reward/feet_clearance"]))
         assert np.isfinite(float(out.log["Reward/feet_slip"]))
         assert not bool(jnp.any(st.fresh & ~out.done))  # only a reset marks a step fresh
+        assert 0.1 < float(out.log["Metrics/body_clearance"]) < 0.3  # the trunk's underside over the tiles
     # the state from reset is committed to the model's device like a stepped one, so _step_batch compiled once
     # (twice before: ~50 s more per trainer start on this CPU, and on the GPU)
     assert env._step_jit._cache_size() == 1

@@ -171,3 +171,16 @@ def test_solver_warm_start_matches_mj_step():
     traj = np.zeros((1, 1, 1 + nq + m.nv))
     traj[0, 0, 1 + nq:] = 1.0
     np.testing.assert_allclose(warmstart_from_states(traj, np.zeros((1, m.nv)), nq, 0.5), 2.0)
+
+
+def test_body_clearance_fall_resets_the_env():
+    # the standing trunk's underside is ~0.2 m over the ground: a 0.3 m clearance is a fall at once, -0.1 never
+    env = MujocoLocomotionEnv(_flat_cfg(body_fall_clearance=0.3), 2, seed=0, threads=1, variants=1)
+    env.reset(randomize_episode_step=False)
+    out = env.step(np.zeros((2, 12), np.float32))
+    assert out.done.all() and not out.time_out.any()
+    assert 0.1 < out.log["Metrics/body_clearance"] < 0.3
+    env = MujocoLocomotionEnv(_flat_cfg(body_fall_clearance=-0.1), 2, seed=0, threads=1, variants=1)
+    env.reset(randomize_episode_step=False)
+    out = env.step(np.zeros((2, 12), np.float32))
+    assert not out.done.any() and 0.1 < out.log["Metrics/body_clearance"] < 0.3

@@ -313,3 +313,87 @@ def test_penalty_scale_cli_applies_before_reward_overrides():
     from train.config import PENALTY_WARMUP_SCALE, scale_penalties
     bare = make_config(parse_args(["--out", "unused", "--recipe", "2", "--penalty-scale"]))  # the named default
     assert bare.reward == scale_penalties(R, PENALTY_WARMUP_SCALE) and PENALTY_WARMUP_SCALE == 0.25
+
+
+def _quat_axis(axis, angle):
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    return np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis])
+
+
+def test_quat_rotate_undoes_quat_rotate_inverse():
+    q = _quat_axis([1.0, 2.0, -0.5], 0.7)
+    v = np.array([[0.3, -1.0, 2.0], [1.0, 0.0, 0.0]])
+    np.testing.assert_allclose(spec.quat_rotate_inverse(q, spec.quat_rotate(q, v)), v, atol=1e-12)
+    # a quarter turn about z takes x to y
+    np.testing.assert_allclose(spec.quat_rotate(_quat_axis([0, 0, 1], np.pi / 2), np.array([1.0, 0, 0])), [0, 1, 0],
+                               atol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def go2_probes():
+    from scout_env.scene import build_model
+    return task.body_probes(build_model(None, "moon"))
+
+
+def test_body_probes_are_the_trunk_box_corners_and_the_head_sphere(go2_probes):
+    points, radii = go2_probes
+    assert points.shape == (9, 3) and radii.shape == (9,)
+    np.testing.assert_allclose(np.sort(np.abs(points[:8]), axis=0), np.tile([0.1881, 0.04675, 0.057], (8, 1)), atol=1e-6)
+    np.testing.assert_allclose(points[8], [0.285, 0.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(radii, [0.0] * 8 + [0.05], atol=1e-7)
+
+
+@pytest.mark.parametrize("xp", [np, jnp])
+def test_body_clearance_on_analytic_poses(go2_probes, xp):
+    points, radii = go2_probes
+    flat = lambda x, y: 0.0 * x  # noqa: E731
+    h = 0.30
+    level = np.array([0.0, 0.0, h, *_quat_axis([0, 0, 1], 0.3)])
+    # level: the trunk's underside (half-height 0.057) is lower than the head sphere's (radius 0.05)
+    assert float(task.body_clearance(xp.asarray(level), points, radii, flat, xp)) == pytest.approx(h - 0.057, abs=1e-6)
+    # rolled by phi: the lowest corner drops by 0.04675 sin phi + 0.057 cos phi
+    phi = np.deg2rad(30.0)
+    rolled = np.array([0.0, 0.0, h, *_quat_axis([1, 0, 0], phi)])
+    want = h - (0.04675 * np.sin(phi) + 0.057 * np.cos(phi))
+    assert float(task.body_clearance(xp.asarray(rolled), points, radii, flat, xp)) == pytest.approx(want, abs=1e-6)
+    # pitched nose down by theta: the head (0.285 m ahead) goes lowest
+    th = np.deg2rad(40.0)
+    pitched = np.array([0.0, 0.0, h, *_quat_axis([0, 1, 0], th)])
+    head = h - 0.285 * np.sin(th) - 0.05
+    corner = h - 0.1881 * np.sin(th) - 0.057 * np.cos(th)
+    got = float(task.body_clearance(xp.asarray(pitched), points, radii, flat, xp))
+    assert got == pytest.approx(min(head, corner), abs=1e-6) and head < corner
+    # a rock (a step 0.2 m high from x = 0.1 m on) under the level trunk's front: the front corners' clearance
+    step = lambda x, y: xp.where(x > 0.1, 0.2, 0.0)  # noqa: E731
+    assert float(task.body_clearance(xp.asarray(level), points, radii, step, xp)) == pytest.approx(h - 0.057 - 0.2,
+                                                                                                   abs=1e-6)
+    # batched: (n, nq) -> (n,)
+    both = xp.asarray(np.stack([np.r_[level, np.zeros(12)], np.r_[rolled, np.zeros(12)]]))
+    assert task.body_clearance(both, points, radii, flat, xp).shape == (2,)
+
+
+def test_body_fall_clearance_ends_episodes_only_when_set():
+    grav = np.array([[0.0, 0.0, -1.0]] * 2)
+    ok = np.array([True, True])
+    base_h = np.array([0.3, 0.3])
+    clearance = np.array([0.2, -0.01])
+    assert not task.has_fallen(grav, base_h, ok, E, np).any()  # off by default: no clearance needed
+    on = dataclasses.replace(E, body_fall_clearance=0.0)
+    np.testing.assert_array_equal(task.has_fallen(grav, base_h, ok, on, np, clearance), [False, True])
+    with pytest.raises(ValueError, match="needs the body clearance"):
+        task.has_fallen(grav, base_h, ok, on, np)
+
+
+@pytest.mark.parametrize("bad", [0.5, -0.2, float("nan"), "0"])
+def test_body_fall_clearance_must_be_none_or_a_small_clearance(bad):
+    with pytest.raises(ValueError, match=f"body_fall_clearance={bad!r}"):
+        EnvConfig(body_fall_clearance=bad)
+
+
+def test_env_override_of_an_optional_field_takes_none():
+    from train.locomotion import make_config, parse_args
+    c = make_config(parse_args(["--out", "unused", "--env", "body_fall_clearance=0.01"]))
+    assert c.env.body_fall_clearance == 0.01
+    c = make_config(parse_args(["--out", "unused", "--env", "body_fall_clearance=0.01", "--env",
+                                "body_fall_clearance=None"]))
+    assert c.env.body_fall_clearance is None

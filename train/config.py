@@ -38,6 +38,11 @@ class EnvConfig:
     small_command: float = 0.05      # |v| (m/s) and |wz| (rad/s) below which a command axis counts as zero
     fall_height: float = 0.12        # m base clearance: stands in for trunk-ground contact (the trunk does not collide in MJX)
     fall_tilt_deg: float = 60.0      # base tilt; same as ScoutLocomotion-v0's fall test
+    # m; a fall also when the trunk's corners or the head come closer than this to the ground under them
+    # (task.body_clearance): ScoutLocomotion-v0 counts trunk / head contact a fall, and 15 of run 4's 23 falls on
+    # navigation commands were such contacts, most beside 0.14-0.36 m rocks the trunk passes through in MJX.
+    # None = off, as every recipe and runs 1-4 trained (a continuation sets it: --env body_fall_clearance=0.0).
+    body_fall_clearance: float | None = None
     spawn_clearance: float = 0.03    # m feet above the highest ground under the footprint at reset
     spawn_jitter: float = 0.4        # m random offset of the spawn point from the tile centre
     contact_distance: float = 0.005  # m; a foot sphere closer than this to the ground counts as in contact
@@ -53,6 +58,11 @@ class EnvConfig:
         total = sum(getattr(self, name) for name in shares)
         if total > 1.0 + 1e-9:  # 0.34 + 0.56 + 0.1 is 1.0000000000000002 in floats
             raise ValueError(f"EnvConfig {' + '.join(shares)} = {total!r}: must be <= 1")
+        c = self.body_fall_clearance
+        if c is not None and not (isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c)
+                                  and -0.1 <= c <= 0.3):
+            raise ValueError(f"EnvConfig.body_fall_clearance={c!r}: must be None (off) or a clearance in "
+                             f"[-0.1, 0.3] m (the trunk's underside rides ~0.2 m over the ground standing)")
         vx_high = float(spec.COMMAND_HIGH[0])
         if self.forward_vx_max > vx_high + 1e-6:
             raise ValueError(f"EnvConfig.forward_vx_max={self.forward_vx_max!r}: must be <= {vx_high:g} m/s, the "

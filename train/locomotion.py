@@ -40,10 +40,11 @@ def _float_field_override(config_name: str, refused: dict[str, str] | None = Non
     caller parses itself, listed among the allowed ones in the error."""
     refused = refused or {}
 
-    def parse(text: str) -> tuple[str, float]:
+    def parse(text: str) -> tuple[str, float | None]:
         import train.config
         cls = getattr(train.config, config_name)
-        fields = [f.name for f in dataclasses.fields(cls) if f.type in (float, "float")]
+        fields = [f.name for f in dataclasses.fields(cls) if f.type in (float, "float", "float | None")]
+        optional = {f.name for f in dataclasses.fields(cls) if f.type == "float | None"}
         name, sep, value = text.partition("=")
         name = name.strip()
         if not sep:
@@ -53,6 +54,8 @@ def _float_field_override(config_name: str, refused: dict[str, str] | None = Non
         if name not in fields:
             allowed = [f for f in fields if f not in refused] + list(also)
             raise argparse.ArgumentTypeError(f"{name!r} is not a float field of {config_name}; one of {', '.join(allowed)}")
+        if name in optional and value.strip().lower() == "none":  # an optional setting switched off
+            return name, None
         try:
             v = float(value)
         except ValueError:

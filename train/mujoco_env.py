@@ -143,6 +143,7 @@ class MujocoLocomotionEnv:
             raise RuntimeError(f"full-physics state has {self.nstate} entries, expected 1 + nq + nv = {1 + base.nq + base.nv}")
         self.episode_steps = int(round(cfg.env.episode_s / cfg.env.ctrl_dt))
         self.home_qpos = base.key("home").qpos.astype(np.float32)
+        self.probe_points, self.probe_radii = task.body_probes(base)
         self.heights = self.terrain.heights
         self.centres = tile_centres(cfg.terrain)
         self.origin = tuple(float(o) for o in self.terrain.origin)
@@ -279,7 +280,9 @@ class MujocoLocomotionEnv:
 
         # --- termination -----------------------------------------------------------------
         finite = np.isfinite(qpos).all(axis=-1) & np.isfinite(qvel).all(axis=-1)
-        fell = task.has_fallen(grav, base_h, finite, e, np)
+        clearance = None if e.body_fall_clearance is None else task.body_clearance(
+            qpos, self.probe_points, self.probe_radii, self._ground, np)
+        fell = task.has_fallen(grav, base_h, finite, e, np, clearance)
         reward = task.step_reward(terms, finite, fell, r, dt, np)
         step = self.step_count + 1
         timeout = step >= self.episode_steps
@@ -340,4 +343,6 @@ class MujocoLocomotionEnv:
             "Metrics/reward": float(np.mean(reward)),
             "Curriculum/mean_level": float(np.mean(self.level)), "Curriculum/max_level": float(np.max(self.level)),
         })
+        if clearance is not None:
+            log["Metrics/body_clearance"] = float(np.mean(np.nan_to_num(clearance)))
         return StepOut(obs, priv, reward.astype(np.float32), done, time_out, log)

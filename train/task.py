@@ -164,10 +164,50 @@ def step_reward(terms: dict, finite, fell, r: RewardConfig, dt: float, xp=np):
     return xp.where(finite, total, 0.0) + r.termination * fell
 
 
-def has_fallen(gravity_body, base_height, finite, e: EnvConfig, xp=np):
-    """Training termination: tilt over `fall_tilt_deg`, base clearance under `fall_height`, or non-finite."""
+def body_probes(model, geoms=("trunk", "head")) -> tuple[np.ndarray, np.ndarray]:
+    """(points (P, 3) in the base frame, radii (P,)) standing for `geoms` of a MuJoCo model: a box's 8 corners
+    (radius 0), a sphere's centre (its radius). The trunk does not collide in MJX; these points let both backends
+    tell when it would touch the ground (`body_clearance`)."""
+    import mujoco
+
+    points, radii = [], []
+    for name in geoms:
+        g = model.geom(name)
+        if int(g.bodyid[0]) != 1:
+            raise ValueError(f"geom {name!r} is on body {int(g.bodyid[0])}, not the base (1): probes are base-frame")
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, g.quat)
+        rot = rot.reshape(3, 3)
+        if g.type[0] == mujoco.mjtGeom.mjGEOM_BOX:
+            signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1], indexing="ij")).reshape(3, -1).T
+            points += list(g.pos + (signs * g.size) @ rot.T)
+            radii += [0.0] * 8
+        elif g.type[0] == mujoco.mjtGeom.mjGEOM_SPHERE:
+            points.append(g.pos.copy())
+            radii.append(float(g.size[0]))
+        else:
+            raise ValueError(f"geom {name!r}: body probes know boxes and spheres only")
+    return np.asarray(points, np.float32), np.asarray(radii, np.float32)
+
+
+def body_clearance(qpos, probes, radii, ground_at, xp=np):
+    """(...,) m: the least height of the body probes over the ground under each (a sphere's lowest point, its
+    centre minus the radius); < 0 is a probe inside the terrain. `ground_at(x, y)` -> terrain height."""
+    world = qpos[..., None, 0:3] + spec.quat_rotate(qpos[..., None, 3:7], xp.asarray(probes), xp)
+    h = world[..., 2] - xp.asarray(radii) - ground_at(world[..., 0], world[..., 1])
+    return xp.min(h, axis=-1)
+
+
+def has_fallen(gravity_body, base_height, finite, e: EnvConfig, xp=np, clearance=None):
+    """Training termination: tilt over `fall_tilt_deg`, base clearance under `fall_height`, non-finite, or, with
+    `e.body_fall_clearance` set, the trunk or head (`clearance`, from body_clearance) closer to the ground."""
     up_z = -gravity_body[..., 2]
-    return (up_z < np.cos(np.deg2rad(e.fall_tilt_deg))) | (base_height < e.fall_height) | ~finite
+    fell = (up_z < np.cos(np.deg2rad(e.fall_tilt_deg))) | (base_height < e.fall_height) | ~finite
+    if e.body_fall_clearance is not None:
+        if clearance is None:
+            raise ValueError("EnvConfig.body_fall_clearance is set: has_fallen needs the body clearance")
+        fell = fell | (clearance < e.body_fall_clearance)
+    return fell
 
 
 def next_level(level, timeout, fell, done, score, u_level, cc: CurriculumConfig, n_levels: int, xp=np):

@@ -135,11 +135,13 @@ class NumpyActor:
         return x
 
 
-def check_numpy_actor(actor, np_actor: NumpyActor, n: int = 64, tol: float = 1e-5) -> float:
+def check_numpy_actor(actor, np_actor: NumpyActor, n: int = 64, tol: float = 1e-4) -> float:
     """Max |numpy - torch| / max(1, |torch|) over `n` random observations; raises if above `tol`.
 
     Both are float32 with different summation orders: on the shipped policy the absolute
-    difference reaches ~9e-6 where actions are ~10, hence relative beyond 1."""
+    difference reaches ~9e-6 where actions are ~10, hence relative beyond 1, and a later
+    checkpoint (session 37) reached 1.2e-5; a wrong conversion (a layer, bias or transpose
+    missed) is off by order 1, so 1e-4 still catches it."""
     import torch
     x = np.random.default_rng(0).normal(scale=2.0, size=(n, spec.OBS_DIM)).astype(np.float32)
     with torch.inference_mode():

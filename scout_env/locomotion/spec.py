@@ -71,6 +71,15 @@ def quat_rotate_inverse(quat_wxyz, v, xp=np):
     return v * (2.0 * w * w - 1.0) - 2.0 * w * xp.cross(u, v) + 2.0 * u * uv
 
 
+def quat_rotate(quat_wxyz, v, xp=np):
+    """Rotate body-frame vector(s) `v` into the world by unit quaternion `quat_wxyz` (R v)."""
+    w = quat_wxyz[..., 0:1]
+    u = quat_wxyz[..., 1:4]
+    # R v = v (2w^2 - 1) + 2w (u x v) + 2u (u . v)
+    uv = xp.sum(u * v, axis=-1, keepdims=True)
+    return v * (2.0 * w * w - 1.0) + 2.0 * w * xp.cross(u, v) + 2.0 * u * uv
+
+
 def yaw_rotate_inverse(quat_wxyz, v, xp=np):
     """World vector(s) `v` (..., 3) expressed in the base *yaw* frame (heading only, no tilt)."""
     w, x, y, z = (quat_wxyz[..., i] for i in range(4))
