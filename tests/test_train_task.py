@@ -335,12 +335,16 @@ def go2_probes():
     return task.body_probes(build_model(None, "moon"))
 
 
-def test_body_probes_are_the_trunk_box_corners_and_the_head_sphere(go2_probes):
+def test_body_probes_grid_the_trunk_box_faces_and_keep_the_head_sphere(go2_probes):
     points, radii = go2_probes
-    assert points.shape == (9, 3) and radii.shape == (9,)
-    np.testing.assert_allclose(np.sort(np.abs(points[:8]), axis=0), np.tile([0.1881, 0.04675, 0.057], (8, 1)), atol=1e-6)
-    np.testing.assert_allclose(points[8], [0.285, 0.0, 0.0], atol=1e-6)
-    np.testing.assert_allclose(radii, [0.0] * 8 + [0.05], atol=1e-7)
+    assert points.shape == (31, 3) and radii.shape == (31,)  # 5 x 3 on the top and the bottom face, the head
+    box = points[:30]
+    np.testing.assert_allclose(np.abs(box[:, 2]), 0.057, atol=1e-6)  # on the faces
+    assert np.all(np.abs(box[:, 0]) <= 0.1881 + 1e-6) and np.all(np.abs(box[:, 1]) <= 0.04675 + 1e-6)
+    corners = {tuple(np.round(np.abs(q).astype(float), 5).tolist()) for q in box if abs(abs(q[0]) - 0.1881) < 1e-6 and abs(q[1]) > 0.04}
+    assert corners == {(0.1881, 0.04675, 0.057)} and np.sum(np.all(np.abs(box[:, :2]) < 1e-6, axis=1)) == 2
+    np.testing.assert_allclose(points[30], [0.285, 0.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(radii, [0.0] * 30 + [0.05], atol=1e-7)
 
 
 @pytest.mark.parametrize("xp", [np, jnp])
@@ -366,6 +370,10 @@ def test_body_clearance_on_analytic_poses(go2_probes, xp):
     # a rock (a step 0.2 m high from x = 0.1 m on) under the level trunk's front: the front corners' clearance
     step = lambda x, y: xp.where(x > 0.1, 0.2, 0.0)  # noqa: E731
     assert float(task.body_clearance(xp.asarray(level), points, radii, step, xp)) == pytest.approx(h - 0.057 - 0.2,
+                                                                                                   abs=1e-6)
+    # a 0.1 m-wide rock under the middle of the level trunk, where no corner is: the face grid sees it
+    bump = lambda x, y: xp.where(xp.abs(x) < 0.05, 0.2, 0.0)  # noqa: E731
+    assert float(task.body_clearance(xp.asarray(level), points, radii, bump, xp)) == pytest.approx(h - 0.057 - 0.2,
                                                                                                    abs=1e-6)
     # batched: (n, nq) -> (n,)
     both = xp.asarray(np.stack([np.r_[level, np.zeros(12)], np.r_[rolled, np.zeros(12)]]))

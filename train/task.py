@@ -164,10 +164,11 @@ def step_reward(terms: dict, finite, fell, r: RewardConfig, dt: float, xp=np):
     return xp.where(finite, total, 0.0) + r.termination * fell
 
 
-def body_probes(model, geoms=("trunk", "head")) -> tuple[np.ndarray, np.ndarray]:
-    """(points (P, 3) in the base frame, radii (P,)) standing for `geoms` of a MuJoCo model: a box's 8 corners
-    (radius 0), a sphere's centre (its radius). The trunk does not collide in MJX; these points let both backends
-    tell when it would touch the ground (`body_clearance`)."""
+def body_probes(model, geoms=("trunk", "head"), box_grid=(5, 3)) -> tuple[np.ndarray, np.ndarray]:
+    """(points (P, 3) in the base frame, radii (P,)) standing for `geoms` of a MuJoCo model: a box's top and bottom
+    faces sampled on a `box_grid` (x, y) grid, corners included (radius 0: a rock under the middle of the trunk
+    touches no corner), a sphere's centre (its radius). The trunk does not collide in MJX; these points let both
+    backends tell when it would touch the ground (`body_clearance`)."""
     import mujoco
 
     points, radii = [], []
@@ -179,9 +180,10 @@ def body_probes(model, geoms=("trunk", "head")) -> tuple[np.ndarray, np.ndarray]
         mujoco.mju_quat2Mat(rot, g.quat)
         rot = rot.reshape(3, 3)
         if g.type[0] == mujoco.mjtGeom.mjGEOM_BOX:
-            signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1], indexing="ij")).reshape(3, -1).T
-            points += list(g.pos + (signs * g.size) @ rot.T)
-            radii += [0.0] * 8
+            u = np.array(np.meshgrid(np.linspace(-1, 1, box_grid[0]), np.linspace(-1, 1, box_grid[1]), [-1, 1],
+                                     indexing="ij")).reshape(3, -1).T
+            points += list(g.pos + (u * g.size) @ rot.T)
+            radii += [0.0] * len(u)
         elif g.type[0] == mujoco.mjtGeom.mjGEOM_SPHERE:
             points.append(g.pos.copy())
             radii.append(float(g.size[0]))
