@@ -335,49 +335,59 @@ def go2_probes():
     return task.body_probes(build_model(None, "moon"))
 
 
-def test_body_probes_grid_the_trunk_box_faces_and_keep_the_head_sphere(go2_probes):
-    points, radii = go2_probes
-    assert points.shape == (31, 3) and radii.shape == (31,)  # 5 x 3 on the top and the bottom face, the head
-    box = points[:30]
-    np.testing.assert_allclose(np.abs(box[:, 2]), 0.057, atol=1e-6)  # on the faces
+def test_body_probes_grid_the_trunk_box_faces_and_ring_the_head_sphere(go2_probes):
+    points, offsets, drops = go2_probes
+    assert points.shape == (71, 3) and offsets.shape == (71, 2) and drops.shape == (71,)
+    box = points[:54]  # 9 x 3 on the top and the bottom face
+    np.testing.assert_allclose(np.abs(box[:, 2]), 0.057, atol=1e-6)
     assert np.all(np.abs(box[:, 0]) <= 0.1881 + 1e-6) and np.all(np.abs(box[:, 1]) <= 0.04675 + 1e-6)
-    corners = {tuple(np.round(np.abs(q).astype(float), 5).tolist()) for q in box if abs(abs(q[0]) - 0.1881) < 1e-6 and abs(q[1]) > 0.04}
+    corners = {tuple(np.round(np.abs(q).astype(float), 5).tolist()) for q in box
+               if abs(abs(q[0]) - 0.1881) < 1e-6 and abs(q[1]) > 0.04}
     assert corners == {(0.1881, 0.04675, 0.057)} and np.sum(np.all(np.abs(box[:, :2]) < 1e-6, axis=1)) == 2
-    np.testing.assert_allclose(points[30], [0.285, 0.0, 0.0], atol=1e-6)
-    np.testing.assert_allclose(radii, [0.0] * 30 + [0.05], atol=1e-7)
+    np.testing.assert_allclose(offsets[:54], 0.0) and np.testing.assert_allclose(drops[:54], 0.0)
+    # the head: its centre 17 times; ground samples under it and on rings of 0.6 r and r (r = 0.05), where the
+    # sphere's surface is sqrt(r^2 - rho^2) under the centre
+    np.testing.assert_allclose(points[54:], np.tile([0.285, 0.0, 0.0], (17, 1)), atol=1e-6)
+    rho = np.hypot(*offsets[54:].T)
+    np.testing.assert_allclose(np.sort(rho), [0.0] + [0.03] * 8 + [0.05] * 8, atol=1e-6)
+    np.testing.assert_allclose(drops[54:], np.sqrt(np.maximum(0.05 ** 2 - rho ** 2, 0.0)), atol=1e-6)
 
 
 @pytest.mark.parametrize("xp", [np, jnp])
 def test_body_clearance_on_analytic_poses(go2_probes, xp):
-    points, radii = go2_probes
+    probes = go2_probes
     flat = lambda x, y: 0.0 * x  # noqa: E731
     h = 0.30
     level = np.array([0.0, 0.0, h, *_quat_axis([0, 0, 1], 0.3)])
     # level: the trunk's underside (half-height 0.057) is lower than the head sphere's (radius 0.05)
-    assert float(task.body_clearance(xp.asarray(level), points, radii, flat, xp)) == pytest.approx(h - 0.057, abs=1e-6)
+    assert float(task.body_clearance(xp.asarray(level), probes, flat, xp)) == pytest.approx(h - 0.057, abs=1e-6)
     # rolled by phi: the lowest corner drops by 0.04675 sin phi + 0.057 cos phi
     phi = np.deg2rad(30.0)
     rolled = np.array([0.0, 0.0, h, *_quat_axis([1, 0, 0], phi)])
     want = h - (0.04675 * np.sin(phi) + 0.057 * np.cos(phi))
-    assert float(task.body_clearance(xp.asarray(rolled), points, radii, flat, xp)) == pytest.approx(want, abs=1e-6)
+    assert float(task.body_clearance(xp.asarray(rolled), probes, flat, xp)) == pytest.approx(want, abs=1e-6)
     # pitched nose down by theta: the head (0.285 m ahead) goes lowest
     th = np.deg2rad(40.0)
     pitched = np.array([0.0, 0.0, h, *_quat_axis([0, 1, 0], th)])
     head = h - 0.285 * np.sin(th) - 0.05
     corner = h - 0.1881 * np.sin(th) - 0.057 * np.cos(th)
-    got = float(task.body_clearance(xp.asarray(pitched), points, radii, flat, xp))
+    got = float(task.body_clearance(xp.asarray(pitched), probes, flat, xp))
     assert got == pytest.approx(min(head, corner), abs=1e-6) and head < corner
     # a rock (a step 0.2 m high from x = 0.1 m on) under the level trunk's front: the front corners' clearance
     step = lambda x, y: xp.where(x > 0.1, 0.2, 0.0)  # noqa: E731
-    assert float(task.body_clearance(xp.asarray(level), points, radii, step, xp)) == pytest.approx(h - 0.057 - 0.2,
-                                                                                                   abs=1e-6)
+    assert float(task.body_clearance(xp.asarray(level), probes, step, xp)) == pytest.approx(h - 0.057 - 0.2, abs=1e-6)
     # a 0.1 m-wide rock under the middle of the level trunk, where no corner is: the face grid sees it
     bump = lambda x, y: xp.where(xp.abs(x) < 0.05, 0.2, 0.0)  # noqa: E731
-    assert float(task.body_clearance(xp.asarray(level), points, radii, bump, xp)) == pytest.approx(h - 0.057 - 0.2,
-                                                                                                   abs=1e-6)
+    assert float(task.body_clearance(xp.asarray(level), probes, bump, xp)) == pytest.approx(h - 0.057 - 0.2, abs=1e-6)
+    # a wall rising beside the head, 0.05 m (one radius) to its left, up to the head centre's height: it touches
+    # the sphere's side although the ground under the sphere's lowest point is flat
+    nose = np.array([0.0, 0.0, h, 1.0, 0.0, 0.0, 0.0])  # yaw 0: the head centre at (0.285, 0, h)
+    wall = lambda x, y: xp.where(y > 0.05 - 1e-6, h, 0.0)  # noqa: E731
+    got = float(task.body_clearance(xp.asarray(nose), probes, wall, xp))
+    assert got == pytest.approx(0.0, abs=1e-6)  # the ring sample at rho = r meets the wall at the centre's height
     # batched: (n, nq) -> (n,)
     both = xp.asarray(np.stack([np.r_[level, np.zeros(12)], np.r_[rolled, np.zeros(12)]]))
-    assert task.body_clearance(both, points, radii, flat, xp).shape == (2,)
+    assert task.body_clearance(both, probes, flat, xp).shape == (2,)
 
 
 def test_body_fall_clearance_ends_episodes_only_when_set():
@@ -405,3 +415,33 @@ def test_env_override_of_an_optional_field_takes_none():
     c = make_config(parse_args(["--out", "unused", "--env", "body_fall_clearance=0.01", "--env",
                                 "body_fall_clearance=None"]))
     assert c.env.body_fall_clearance is None
+
+
+def test_body_clearance_agrees_with_cpu_mujocos_trunk_and_head_contacts():
+    """The training termination's probes against ScoutLocomotion-v0's fall test (trunk / head touching the
+    hfield): the base swept level (two headings) over a 0.25 m rock with the trunk's underside 0.12 m up, and past
+    it with the rock 0.12 m to the side; wherever the probes read a clear margin either way, MuJoCo agrees."""
+    import mujoco
+    from eval.tracking import rock_terrain
+    from scout_env.envs.locomotion import fall_geom_ids, fall_reason
+    from scout_env.scene import build_model
+    checked = {True: 0, False: 0}
+    for rock_y, yaws in ((0.0, (0.0, 0.7)), (0.12, (0.0,))):
+        terrain = rock_terrain(0.25, 0.3, x=0.0, y=rock_y)
+        m = build_model(terrain, "moon")
+        d = mujoco.MjData(m)
+        probes, geoms = task.body_probes(m), fall_geom_ids(m)
+        ground = lambda x, y: terrain.height_at(np.ravel(x), np.ravel(y)).reshape(np.shape(x))  # noqa: E731
+        for yaw in yaws:
+            for x in np.arange(-0.6, 0.6, 0.02):
+                mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
+                d.qpos[:7] = [x, 0.0, 0.12 + 0.057, np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
+                d.qpos[7:] = [0.0, 1.4, -2.6] * 4  # legs tucked up: only the body can touch
+                mujoco.mj_forward(m, d)
+                c = float(task.body_clearance(d.qpos[:7].copy(), probes, ground, np))
+                if abs(c) < 0.01:  # within the probes' sampling of the surfaces: either answer is fair
+                    continue
+                touching = fall_reason(m, d, geoms) == "body contact"
+                assert touching == (c < 0), (rock_y, yaw, round(x, 2), c)
+                checked[touching] += 1
+    assert checked[True] >= 20 and checked[False] >= 50, checked

@@ -41,7 +41,8 @@ class EnvConfig:
     # m; a fall also when the trunk's corners or the head come closer than this to the ground under them
     # (task.body_clearance): ScoutLocomotion-v0 counts trunk / head contact a fall, and 15 of run 4's 23 falls on
     # navigation commands were such contacts, most beside 0.14-0.36 m rocks the trunk passes through in MJX.
-    # None = off, as every recipe and runs 1-4 trained (a continuation sets it: --env body_fall_clearance=0.0).
+    # None = off, as every recipe and runs 1-4 trained (a continuation sets it: --env body_fall_clearance=0.01; on
+    # six of run 4's contact falls replayed in CPU MuJoCo the probes read <= 0.0099 m, train/NOTES session 37).
     body_fall_clearance: float | None = None
     spawn_clearance: float = 0.03    # m feet above the highest ground under the footprint at reset
     spawn_jitter: float = 0.4        # m random offset of the spawn point from the tile centre

@@ -89,7 +89,7 @@ class MjxLocomotionEnv:
         self.foot_sites = np.array([m.site(f).id for f in FEET])
         self.terrain_geom = m.geom("terrain").id
         self.base_body = m.body("base").id
-        self.probe_points, self.probe_radii = (jnp.asarray(a) for a in task.body_probes(m))
+        self.body_probes = task.BodyProbes(*(jnp.asarray(a) for a in task.body_probes(m)))
         self.home_qpos = jnp.asarray(m.key("home").qpos, dtype=jnp.float32)
         # put_model commits the model to its device; commit the terrain too, so the state from reset() is
         # committed like every later step's (else the first step compiles _step_batch a second time)
@@ -232,8 +232,7 @@ class MjxLocomotionEnv:
         # --- termination -----------------------------------------------------------------
         finite = jnp.all(jnp.isfinite(qpos)) & jnp.all(jnp.isfinite(qvel))
         clearance = None if e.body_fall_clearance is None else task.body_clearance(
-            qpos, self.probe_points, self.probe_radii,
-            lambda x, y: height_at(heights, self.origin, self.terrain.resolution, x, y, jnp), jnp)
+            qpos, self.body_probes, lambda x, y: height_at(heights, self.origin, self.terrain.resolution, x, y, jnp), jnp)
         fell = task.has_fallen(grav, base_h, finite, e, jnp, clearance)
         reward = task.step_reward(terms, finite, fell, r, dt, jnp)
         step = st.step + 1

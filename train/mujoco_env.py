@@ -143,7 +143,7 @@ class MujocoLocomotionEnv:
             raise RuntimeError(f"full-physics state has {self.nstate} entries, expected 1 + nq + nv = {1 + base.nq + base.nv}")
         self.episode_steps = int(round(cfg.env.episode_s / cfg.env.ctrl_dt))
         self.home_qpos = base.key("home").qpos.astype(np.float32)
-        self.probe_points, self.probe_radii = task.body_probes(base)
+        self.body_probes = task.body_probes(base)
         self.heights = self.terrain.heights
         self.centres = tile_centres(cfg.terrain)
         self.origin = tuple(float(o) for o in self.terrain.origin)
@@ -281,7 +281,7 @@ class MujocoLocomotionEnv:
         # --- termination -----------------------------------------------------------------
         finite = np.isfinite(qpos).all(axis=-1) & np.isfinite(qvel).all(axis=-1)
         clearance = None if e.body_fall_clearance is None else task.body_clearance(
-            qpos, self.probe_points, self.probe_radii, self._ground, np)
+            qpos, self.body_probes, self._ground, np)
         fell = task.has_fallen(grav, base_h, finite, e, np, clearance)
         reward = task.step_reward(terms, finite, fell, r, dt, np)
         step = self.step_count + 1

@@ -164,14 +164,24 @@ def step_reward(terms: dict, finite, fell, r: RewardConfig, dt: float, xp=np):
     return xp.where(finite, total, 0.0) + r.termination * fell
 
 
-def body_probes(model, geoms=("trunk", "head"), box_grid=(5, 3)) -> tuple[np.ndarray, np.ndarray]:
-    """(points (P, 3) in the base frame, radii (P,)) standing for `geoms` of a MuJoCo model: a box's top and bottom
-    faces sampled on a `box_grid` (x, y) grid, corners included (radius 0: a rock under the middle of the trunk
-    touches no corner), a sphere's centre (its radius). The trunk does not collide in MJX; these points let both
-    backends tell when it would touch the ground (`body_clearance`)."""
+class BodyProbes(NamedTuple):
+    """Points standing for the trunk and head (`body_probes`), for `body_clearance`."""
+    points: object   # (P, 3) m in the base frame
+    offsets: object  # (P, 2) m horizontal world offset of the ground sample from the point (a sphere's ring)
+    drops: object    # (P,) m from the point down to the body's surface above that sample
+
+
+def body_probes(model, geoms=("trunk", "head"), box_grid=(9, 3), sphere_rings=(0.6, 1.0),
+                ring_directions: int = 8) -> BodyProbes:
+    """Probes for `geoms` of a MuJoCo model: a box's top and bottom faces sampled on a `box_grid` (x, y) grid,
+    corners included (a rock under the middle of the trunk touches no corner; the Go2 trunk's 9 x 3 grid is 0.047 m
+    apart, the DEMs' 0.05 m, as a 5 x 3 grid missed a rock between its points); a sphere by its lowest point and, on
+    rings of `sphere_rings` x its radius, the ground beside it (a rock's flank meets the head off its bottom: the
+    sphere's surface over a sample at horizontal distance rho is sqrt(r^2 - rho^2) under its centre). The trunk
+    does not collide in MJX; these let both backends tell when it would touch the ground."""
     import mujoco
 
-    points, radii = [], []
+    points, offsets, drops = [], [], []
     for name in geoms:
         g = model.geom(name)
         if int(g.bodyid[0]) != 1:
@@ -183,20 +193,28 @@ def body_probes(model, geoms=("trunk", "head"), box_grid=(5, 3)) -> tuple[np.nda
             u = np.array(np.meshgrid(np.linspace(-1, 1, box_grid[0]), np.linspace(-1, 1, box_grid[1]), [-1, 1],
                                      indexing="ij")).reshape(3, -1).T
             points += list(g.pos + (u * g.size) @ rot.T)
-            radii += [0.0] * len(u)
+            offsets += [(0.0, 0.0)] * len(u)
+            drops += [0.0] * len(u)
         elif g.type[0] == mujoco.mjtGeom.mjGEOM_SPHERE:
-            points.append(g.pos.copy())
-            radii.append(float(g.size[0]))
+            r = float(g.size[0])
+            angles = 2 * np.pi * np.arange(ring_directions) / ring_directions
+            rings = [(0.0, 0.0, r)] + [(k * r * np.cos(a), k * r * np.sin(a), r * np.sqrt(max(1.0 - k * k, 0.0)))
+                                       for k in sphere_rings for a in angles]
+            for ox, oy, drop in rings:
+                points.append(g.pos.copy())
+                offsets.append((ox, oy))
+                drops.append(drop)
         else:
             raise ValueError(f"geom {name!r}: body probes know boxes and spheres only")
-    return np.asarray(points, np.float32), np.asarray(radii, np.float32)
+    return BodyProbes(np.asarray(points, np.float32), np.asarray(offsets, np.float32), np.asarray(drops, np.float32))
 
 
-def body_clearance(qpos, probes, radii, ground_at, xp=np):
-    """(...,) m: the least height of the body probes over the ground under each (a sphere's lowest point, its
-    centre minus the radius); < 0 is a probe inside the terrain. `ground_at(x, y)` -> terrain height."""
-    world = qpos[..., None, 0:3] + spec.quat_rotate(qpos[..., None, 3:7], xp.asarray(probes), xp)
-    h = world[..., 2] - xp.asarray(radii) - ground_at(world[..., 0], world[..., 1])
+def body_clearance(qpos, probes: BodyProbes, ground_at, xp=np):
+    """(...,) m: the least height of the body's surface over the ground at the probes' samples; < 0 is the body
+    inside the terrain there. `ground_at(x, y)` -> terrain height."""
+    world = qpos[..., None, 0:3] + spec.quat_rotate(qpos[..., None, 3:7], xp.asarray(probes.points), xp)
+    xy = world[..., 0:2] + xp.asarray(probes.offsets)
+    h = world[..., 2] - xp.asarray(probes.drops) - ground_at(xy[..., 0], xy[..., 1])
     return xp.min(h, axis=-1)
 
 
