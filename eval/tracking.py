@@ -171,7 +171,10 @@ def _fall_site(terrain, xy, t, cmd) -> dict:
                 "diameter_m": round(float(rock.diameter), 2)}}
 
 
-def run_tracking(controller, gravity: float, seed: int, duration: float, cfg: TrackingConfig) -> dict:
+def run_tracking(controller, gravity: float, seed: int, duration: float, cfg: TrackingConfig, watch=None) -> dict:
+    """300 s (`duration`) of random commands on a seeded terrain; falls are counted and the robot respawned.
+    `watch(rollout, fall_reason)`, if given, is called after every control step (fall_reason None unless it fell),
+    before a respawn: for checks that read the state (e.g. eval.body_probes)."""
     from scout_env.terrain import TerrainConfig, generate_terrain
     t_cfg = TerrainConfig(size=cfg.terrain_size, keep_out_points=((0.0, 0.0),), crater_free_radius=cfg.spawn_keep_out)
     terrain = generate_terrain(seed, t_cfg)
@@ -208,9 +211,12 @@ def run_tracking(controller, gravity: float, seed: int, duration: float, cfg: Tr
         err_w.append(ew)
         steady.append(since >= settle)
         since += 1
-        if ro.fallen():
+        why = ro.fall_reason()
+        if watch is not None:
+            watch(ro, why)
+        if why is not None:
             falls += 1
-            fall_sites.append({"reason": ro.fall_reason(), **_fall_site(terrain, ro.d.qpos[:2], k * 0.02, cmd)})
+            fall_sites.append({"reason": why, **_fall_site(terrain, ro.d.qpos[:2], k * 0.02, cmd)})
             ro.reset(yaw=float(rng.uniform(-np.pi, np.pi)))
     err_v, err_w, steady = np.array(err_v), np.array(err_w), np.array(steady, dtype=bool)
     return {

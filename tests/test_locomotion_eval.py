@@ -77,3 +77,31 @@ def test_random_command_sets():
     for bad in ({"command_set": "sideways"}, {"turn_in_place_prob": 1.5}, {"zero_prob": -0.1}):
         with pytest.raises(ValueError, match=next(iter(bad))):
             TrackingConfig(**bad)
+
+
+def test_body_probes_replay_reads_every_step_and_names_bad_input(tmp_path, capsys):
+    import json
+    from eval import body_probes
+    out = body_probes.main(["--seeds", "1006", "--duration", "2", "--json", str(tmp_path / "p.json")])
+    assert out["steps"] == 100 and out["seeds"] == [1006]  # one reading per 50 Hz step
+    assert 0.1 < out["median_m"] < 0.3 and out["share_below"]["0.01"] <= out["share_below"]["0.03"]
+    assert json.loads((tmp_path / "p.json").read_text())["steps"] == 100
+    with pytest.raises(SystemExit):
+        body_probes.parse_args(["--seeds", "-3", "--json", str(tmp_path / "q.json")])
+    assert "'-3' must be >= 0" in capsys.readouterr().err
+
+
+def test_clearance_watch_records_a_falls_clearance():
+    from eval.body_probes import ClearanceWatch, summarise
+    from eval.tracking import Rollout
+    from scout_env.scene import build_model
+    m = build_model(None, "moon")
+    ro = Rollout(m, StanceController())
+    w = ClearanceWatch()
+    w(ro, None)
+    ro.d.qpos[2] = 0.05  # the trunk's underside (0.057 under the base) below the plane
+    w(ro, "body contact")
+    s = summarise(w)
+    assert s["steps"] == 2 and s["body_contact_falls"] == 1
+    assert s["falls"][0]["clearance_m"] == pytest.approx(0.05 - 0.057, abs=1e-6)
+    assert s["body_contact_max_clearance_m"] == s["falls"][0]["clearance_m"] and s["share_below"]["0"] == 0.5
