@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from eval.cli import DefaultsFormatter, existing_file, number, output_file, policy_gravity_error
+from eval.cli import DefaultsFormatter, add_policy_arguments, check_policy_arguments, number, output_file
 from eval.tracking import COMMAND_SETS, COMMANDS_HELP, TrackingConfig, run_tracking
 
 LEVELS_M = (0.0, 0.01, 0.03)  # clearances whose step shares are reported
@@ -61,14 +61,9 @@ def parse_args(argv=None):
     p.add_argument("--duration", type=number(float, 0.02, True, "s of random commands"), default=60.0,
                    help="s of random commands per seed")
     p.add_argument("--json", type=output_file, required=True, help="output file; missing folders are created")
-    p.add_argument("--gravity", choices=("moon", "earth"), default="moon")
-    p.add_argument("--policy", type=existing_file, default=None,
-                   help="TorchScript policy or train.locomotion checkpoint (default: the shipped one for --gravity)")
+    add_policy_arguments(p)
     p.add_argument("--commands", choices=COMMAND_SETS, default="navigation", help=COMMANDS_HELP)
-    a = p.parse_args(argv)
-    if a.policy is not None and (why := policy_gravity_error(a.policy, a.gravity)):
-        p.error(why)
-    return a
+    return check_policy_arguments(p, p.parse_args(argv))
 
 
 def main(argv=None) -> dict:

@@ -127,6 +127,22 @@ def policy_gravity_error(path: str, gravity: str, flag: str = "--policy") -> str
     return None
 
 
+def add_policy_arguments(p: argparse.ArgumentParser) -> None:
+    """--gravity and --policy of a command that drives one policy in CPU MuJoCo (check them with
+    `check_policy_arguments` after parsing)."""
+    p.add_argument("--gravity", choices=("moon", "earth"), default="moon",
+                   help="scene gravity; the shipped policy of that gravity drives unless --policy")
+    p.add_argument("--policy", type=existing_file, default=None,
+                   help="TorchScript policy or train.locomotion checkpoint (default: the shipped one for --gravity)")
+
+
+def check_policy_arguments(p: argparse.ArgumentParser, a: argparse.Namespace) -> argparse.Namespace:
+    """`a`, or a usage error when its --policy was trained for another --gravity."""
+    if a.policy is not None and (why := policy_gravity_error(a.policy, a.gravity)):
+        p.error(why)
+    return a
+
+
 # ---------------------------------------------------------------- studies over sweep folders
 def sweep_study_parser(prog: str, description: str, stem: str) -> argparse.ArgumentParser:
     """The command line of a study that reads eval.sweep folders and writes STEM.md / STEM.png into --out."""

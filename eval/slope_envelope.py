@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from eval.cli import command, existing_file, number, output_file, policy_gravity_error
+from eval.cli import add_policy_arguments, check_policy_arguments, command, number, output_file
 from scout_env.locomotion import spec
 
 DEFAULT_SLOPES = (10.0, 20.0, 25.0, 30.0, 35.0)
@@ -173,14 +173,9 @@ def parse_args(argv=None):
     p.add_argument("--headings", type=number(int, 1, True, "start yaws per cell"), default=16,
                    help="start yaws per cell, evenly spread")
     p.add_argument("--seconds", type=number(float, 0.0, False, "s"), default=15.0, help="s each command is held")
-    p.add_argument("--gravity", choices=("moon", "earth"), default="moon")
-    p.add_argument("--policy", type=existing_file, default=None,
-                   help="TorchScript policy or train.locomotion checkpoint (default: the shipped one for --gravity)")
+    add_policy_arguments(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    a = p.parse_args(argv)
-    if a.policy is not None and (why := policy_gravity_error(a.policy, a.gravity)):
-        p.error(why)
-    return a
+    return check_policy_arguments(p, p.parse_args(argv))
 
 
 def main(argv=None) -> int:

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from eval.cli import DefaultsFormatter, existing_file, number, output_file, policy_gravity_error
+from eval.cli import DefaultsFormatter, add_policy_arguments, check_policy_arguments, number, output_file
 from scout_env.envs.locomotion import fall_geom_ids, fall_reason
 from scout_env.locomotion import spec
 from scout_env.scene import build_model, resolve_gravity
@@ -341,19 +341,13 @@ def parse_args(argv=None):
                    help="s of random commands (>= one 0.02 s control step)")
     p.add_argument("--json", type=output_file, required=True,
                    help="output file (the metrics, fall sites, settings); missing folders are created")
-    p.add_argument("--gravity", choices=("moon", "earth"), default="moon",
-                   help="scene gravity; the shipped policy of that gravity drives unless --policy")
-    p.add_argument("--policy", type=existing_file, default=None,
-                   help="TorchScript policy or train.locomotion checkpoint (default: the shipped one for --gravity)")
+    add_policy_arguments(p)
     p.add_argument("--hold", type=number(float, 0.02, True, "s each random command is held"),
                    default=TrackingConfig.hold_s, help="s each random command is held (default %(default)s)")
     p.add_argument("--commands", choices=COMMAND_SETS, default=TrackingConfig.command_set, help=COMMANDS_HELP)
     p.add_argument("--skip-cot", action="store_true",
                    help="only the random-command run: skip the flat-ground CoT, stand, slope and rock tests")
-    a = p.parse_args(argv)
-    if a.policy is not None and (why := policy_gravity_error(a.policy, a.gravity)):
-        p.error(why)
-    return a
+    return check_policy_arguments(p, p.parse_args(argv))
 
 
 def main(argv=None) -> int:
