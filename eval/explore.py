@@ -56,7 +56,7 @@ def add_protocol_arguments(ap: argparse.ArgumentParser) -> None:
                          "'grid+far' adds rays for the 3-5.7 m ground band)")
 
 
-def apply_sensing_options(kw: dict, args: argparse.Namespace) -> dict:
+def apply_exploration_options(kw: dict, args: argparse.Namespace) -> dict:
     """`kw` (MissionConfig kwargs) with --lambda-i (into kw['explore'], kept otherwise) and --depth-pattern applied;
     unchanged when neither is given."""
     import dataclasses
@@ -184,7 +184,7 @@ def mission_kwargs(args: argparse.Namespace) -> dict:
         kw["regolith"] = RegolithConfig(**({} if args.regolith_friction is None else {"friction": args.regolith_friction}))
     elif args.regolith_friction is not None:
         raise ValueError(f"--regolith-friction {args.regolith_friction} needs --regolith")
-    return apply_sensing_options(kw, args)
+    return apply_exploration_options(kw, args)
 
 
 def load_runner(spec: str):

@@ -26,7 +26,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from eval.cli import DefaultsFormatter, existing_file, number, output_dir, policy_gravity_error
-from eval.explore import (DEFAULT_RUNNER, GRAVITIES, ROIS, add_protocol_arguments, apply_sensing_options,
+from eval.explore import (DEFAULT_RUNNER, GRAVITIES, ROIS, add_protocol_arguments, apply_exploration_options,
                           gait_table_error, gyro_bias_error, heading_fix_error, load_runner, yaw_drift_deg_per_min,
                           yaw_drift_rad_per_s)
 
@@ -384,7 +384,7 @@ def protocol(args) -> tuple[dict, SweepConfig]:
     fusion = (args.proprio_weights, args.t_p0, args.proprio_spread, args.beta_minus)
     if any(v is not None for v in fusion):
         base["explore"] = _fusion_explore_config(*fusion)
-    base = apply_sensing_options(base, args)
+    base = apply_exploration_options(base, args)
     if cfg.regolith_friction is not None or cfg.regolith_area_fraction is not None:
         variant_kwargs("regolith", base, cfg)  # the patches' limits (friction <= the feet's), checked before any run
     return base, cfg

@@ -38,8 +38,8 @@ class EnvConfig:
     small_command: float = 0.05      # |v| (m/s) and |wz| (rad/s) below which a command axis counts as zero
     fall_height: float = 0.12        # m base clearance: stands in for trunk-ground contact (the trunk does not collide in MJX)
     fall_tilt_deg: float = 60.0      # base tilt; same as ScoutLocomotion-v0's fall test
-    # m; a fall also when the trunk's corners or the head come closer than this to the ground under them
-    # (task.body_clearance): ScoutLocomotion-v0 counts trunk / head contact a fall, and 15 of run 4's 23 falls on
+    # m; a fall also when the trunk or the head comes closer than this to the ground (task.body_clearance, probes
+    # over the heightfield): ScoutLocomotion-v0 counts trunk / head contact a fall, and 15 of run 4's 23 falls on
     # navigation commands were such contacts, most beside 0.14-0.36 m rocks the trunk passes through in MJX.
     # None = off, as every recipe and runs 1-4 trained (a continuation sets it: --env body_fall_clearance=0.01; on
     # six of run 4's contact falls replayed in CPU MuJoCo the probes read <= 0.0099 m, train/NOTES session 37).
