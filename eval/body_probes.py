@@ -26,19 +26,19 @@ class ClearanceWatch:
     """eval.tracking.run_tracking's `watch`: the body clearance of every step, and of each fall's step."""
 
     def __init__(self):
+        from train import task  # numpy only (no JAX)
+
+        self._clearance = task.body_clearance
+        self._probes_of = task.body_probes
         self.steps: list[float] = []
         self.falls: list[dict] = []
         self._probes = None
 
     def __call__(self, ro, fall_reason) -> None:
-        from train import task  # numpy only (no JAX)
-
-        if self._probes is None:
-            self._probes = task.body_probes(ro.m)
-        terrain = ro.terrain
-        ground = (lambda x, y: 0.0 * x) if terrain is None else (
-            lambda x, y: terrain.height_at(np.ravel(x), np.ravel(y)).reshape(np.shape(x)))
-        c = float(task.body_clearance(ro.d.qpos[:7].copy(), self._probes, ground, np))
+        if self._probes is None:  # the Go2 model is the same for every seed's rollout
+            self._probes = self._probes_of(ro.m)
+        ground = (lambda x, y: 0.0 * x) if ro.terrain is None else ro.terrain.height_at  # any array shape
+        c = float(self._clearance(ro.d.qpos[:7].copy(), self._probes, ground, np))
         self.steps.append(c)
         if fall_reason is not None:
             self.falls.append({"reason": fall_reason, "clearance_m": c, "min_last_0.2s_m": min(self.steps[-10:])})

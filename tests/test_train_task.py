@@ -431,14 +431,13 @@ def test_body_clearance_agrees_with_cpu_mujocos_trunk_and_head_contacts():
         m = build_model(terrain, "moon")
         d = mujoco.MjData(m)
         probes, geoms = task.body_probes(m), fall_geom_ids(m)
-        ground = lambda x, y: terrain.height_at(np.ravel(x), np.ravel(y)).reshape(np.shape(x))  # noqa: E731
         for yaw in yaws:
             for x in np.arange(-0.6, 0.6, 0.02):
                 mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
                 d.qpos[:7] = [x, 0.0, 0.12 + 0.057, np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
                 d.qpos[7:] = [0.0, 1.4, -2.6] * 4  # legs tucked up: only the body can touch
                 mujoco.mj_forward(m, d)
-                c = float(task.body_clearance(d.qpos[:7].copy(), probes, ground, np))
+                c = float(task.body_clearance(d.qpos[:7].copy(), probes, terrain.height_at, np))
                 if abs(c) < 0.01:  # within the probes' sampling of the surfaces: either answer is fair
                     continue
                 touching = fall_reason(m, d, geoms) == "body contact"

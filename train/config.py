@@ -35,7 +35,7 @@ class EnvConfig:
     # recipe so far; a continuation can weight training towards the mission (`--env forward_command_prob=0.5`).
     forward_command_prob: float = 0.0
     forward_vx_max: float = 0.6      # m/s; NavigationConfig.v_max, the issues' v_max <= 0.6 m/s
-    small_command: float = 0.05      # |v| (m/s) and |wz| (rad/s) below which a command axis counts as zero
+    small_command: float = spec.COMMAND_AT_REST  # 0.05: |v| (m/s), |wz| (rad/s) below which an axis counts as zero
     fall_height: float = 0.12        # m base clearance: stands in for trunk-ground contact (the trunk does not collide in MJX)
     fall_tilt_deg: float = 60.0      # base tilt; same as ScoutLocomotion-v0's fall test
     # m; a fall also when the trunk or the head comes closer than this to the ground (task.body_clearance, probes

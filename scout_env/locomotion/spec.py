@@ -25,8 +25,8 @@ ACTION_CLIP = 10.0   # |action| bound before scaling (2.5 rad): only guards agai
 # Velocity commands (issue #3): vx, vy in m/s, wz in rad/s, in the base yaw frame.
 COMMAND_LOW = np.array([-0.6, -0.4, -1.0], dtype=np.float32)
 COMMAND_HIGH = np.array([0.8, 0.4, 1.0], dtype=np.float32)
-# |v_xy| (m/s) and |wz| (rad/s) below which a command axis counts as zero: the trainer's EnvConfig.small_command,
-# so a command the policy was taught to stand (or turn in place) on is classed that way
+# |v_xy| (m/s) and |wz| (rad/s) below which a command axis counts as zero: the trainer's EnvConfig.small_command
+# default, so a command the policy was taught to stand (or turn in place) on is classed that way
 COMMAND_AT_REST = 0.05
 MOTIONS = ("walking", "turning", "standing")  # the classes of motion_of_command
 
