@@ -37,3 +37,27 @@ def test_cli_names_the_bad_value(argv, message, capsys, tmp_path):
     with pytest.raises(SystemExit):
         cot_speed.parse_args(argv + ["--json", str(tmp_path / "c.json")])
     assert message in capsys.readouterr().err
+
+
+def test_cells_average_the_repeats_and_count_the_falls():
+    walks = [{"slope_deg": 10.0, "direction": "up", "speed_cmd": 0.3, "repeat": r, "speed_mean": v, "cot": c,
+              "fell": f} for r, (v, c, f) in enumerate([(0.3, 1.0, None), (0.4, 2.0, None), (0.1, None, "tilt"),
+                                                         (0.5, 3.0, None)])]
+    (c,) = cot_speed.cells(walks)
+    assert (c["walks"], c["n"], c["fell"]) == (4, 3, 1)
+    assert c["cot_mean"] == pytest.approx(2.0) and c["cot_std"] == pytest.approx(1.0)  # sample std of 1, 2, 3
+    assert c["speed_mean"] == pytest.approx(0.4)
+    assert "2.00 +- 1.00 (1 of 4 fell)" in cot_speed.table({"a": walks})
+
+
+def test_repeats_start_from_other_gait_phases():
+    from scout_env.locomotion.policy import load_policy
+    from scout_env.scene import resolve_gravity
+
+    cfg = cot_speed.CotSpeedConfig(speeds=(0.4,), slopes_deg=(0.0,), duration_s=4.0, warmup_s=1.0, repeats=2)
+    w0, w1 = cot_speed.curve(load_policy(None, gravity="moon"), resolve_gravity("moon"), cfg, progress=False)
+    assert (w0["repeat"], w1["repeat"]) == (0, 1)
+    assert w0["energy_J"] != w1["energy_J"]  # deterministic physics: only the jittered start can differ
+    assert abs(w0["cot"] - w1["cot"]) < 0.5 * w0["cot"]  # same command, same gait: not another regime
+    with pytest.raises(ValueError, match="repeats=0"):
+        cot_speed.CotSpeedConfig(repeats=0)
