@@ -119,15 +119,17 @@ def heading_fix_error(args: argparse.Namespace) -> str | None:
     return None
 
 
-def gyro_bias_error(gyro_bias: bool, registration_yaw: bool, heading_fix_period: float, flag: str,
-                    yaw_flag: str) -> str | None:
-    """Why the gyro-bias option cannot run (without the yaw fit, or with heading fixes), else None; `flag` and
-    `yaw_flag` are the calling command's names of the two options."""
-    if gyro_bias and not registration_yaw:
-        return f"{flag} needs {yaw_flag} (the bias is measured by the frames' yaw matches)"
-    if gyro_bias and heading_fix_period:
-        return (f"{flag} with --heading-fix-period {heading_fix_period:g}: use one or the other (the bias model "
-                f"assumes a heading error that grows from the start alone)")
+def registration_error(flags: dict[str, bool], names: dict[str, str], heading_fix_period: float) -> str | None:
+    """Why a command's registration flags cannot run (one on without the one it needs, REGISTRATION_NEEDS; the
+    gyro bias with heading fixes), else None. `flags` and `names` map RegistrationConfig options to the flags' values
+    and the command's names for them."""
+    from scout_env.mapping.config import registration_needs_error  # here: the parser itself loads no scout_env
+
+    if why := registration_needs_error(flags, names):
+        return why
+    if flags.get("estimate_gyro_bias") and heading_fix_period:
+        return (f"{names['estimate_gyro_bias']} with --heading-fix-period {heading_fix_period:g}: use one or the "
+                f"other (the bias model assumes a heading error that grows from the start alone)")
     return None
 
 
@@ -240,10 +242,10 @@ def main(argv=None) -> dict:
     run_mission, MissionConfig = load_runner(args.runner)
     if args.policy is not None and (why := policy_gravity_error(args.policy, args.gravity)):
         ap.error(why)
-    if args.pose_registration_yaw and not args.pose_registration:
-        ap.error("--pose-registration-yaw needs --pose-registration (the yaw is a fourth parameter of the registration)")
-    if why := gyro_bias_error(args.pose_gyro_bias, args.pose_registration_yaw, args.heading_fix_period,
-                              "--pose-gyro-bias", "--pose-registration-yaw"):
+    if why := registration_error({"enabled": args.pose_registration, "estimate_yaw": args.pose_registration_yaw,
+                                  "estimate_gyro_bias": args.pose_gyro_bias},
+                                 {"enabled": "--pose-registration", "estimate_yaw": "--pose-registration-yaw",
+                                  "estimate_gyro_bias": "--pose-gyro-bias"}, args.heading_fix_period):
         ap.error(why)
     if why := heading_fix_error(args):
         ap.error(why)

@@ -27,7 +27,7 @@ from pathlib import Path
 
 from eval.cli import DefaultsFormatter, existing_file, number, output_dir, policy_gravity_error
 from eval.explore import (DEFAULT_RUNNER, GRAVITIES, ROIS, add_protocol_arguments, apply_exploration_options,
-                          gait_table_error, gyro_bias_error, heading_fix_error, load_runner, yaw_drift_deg_per_min,
+                          gait_table_error, heading_fix_error, load_runner, registration_error, yaw_drift_deg_per_min,
                           yaw_drift_rad_per_s)
 
 
@@ -410,12 +410,14 @@ def main(argv=None) -> dict:
     _only_with_variants({"--registration-yaw": args.registration_yaw,
                          "--registration-gyro-bias": args.registration_gyro_bias}, "posenoise_registered", variants,
                         "posenoise_registered variant", "posenoise_registered")
-    if why := gyro_bias_error(args.registration_gyro_bias, args.registration_yaw, args.heading_fix_period,
-                              "--registration-gyro-bias", "--registration-yaw"):
+    # the variant registers (MissionConfig.pose_registration), so the chain starts at the yaw
+    if why := registration_error({"enabled": True, "estimate_yaw": args.registration_yaw,
+                                  "estimate_gyro_bias": args.registration_gyro_bias,
+                                  "gyro_bias_blended_map_time": args.registration_gyro_bias_blended},
+                                 {"estimate_yaw": "--registration-yaw", "estimate_gyro_bias": "--registration-gyro-bias",
+                                  "gyro_bias_blended_map_time": "--registration-gyro-bias-blended"},
+                                 args.heading_fix_period):
         build_parser().error(why)
-    if args.registration_gyro_bias_blended and not args.registration_gyro_bias:
-        build_parser().error("--registration-gyro-bias-blended needs --registration-gyro-bias (it is how the bias "
-                             "estimate dates the ground)")
     if args.policy is not None and all(v == "earth" for v in variants):
         build_parser().error("--policy drives the lunar variants; the earth variant takes --earth-policy")
     episodes = plan_episodes(rois, seeds, variants, base, args.out, cfg, args.earth_policy)

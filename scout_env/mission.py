@@ -18,6 +18,7 @@ import numpy as np
 
 from scout_env.envs.explore import STAGES, ExploreConfig, ScoutExploreEnv, check_roi, stand_up_order
 from scout_env.locomotion.spec import MOTIONS, motion_of_command
+from scout_env.mapping.config import REGISTRATION_OPTIONS, registration_needs_error
 from scout_env.mapping.wrappers import GYRO_BIAS_STATS, PoseNoiseConfig, yaw_error_of
 from scout_env.provenance import runtime_environment
 from scout_env.scene import GRAVITY
@@ -32,6 +33,12 @@ def _is_number(v) -> bool:
     return isinstance(v, numbers.Real) and not isinstance(v, bool)
 POSE_NOISE_MODEL = "white noise on each depth frame's registration, drift in the state estimate"
 STABILITY_REFERENCES = ("fixed", "gait")
+
+
+# MissionConfig's registration switches by the RegistrationConfig option each sets (REGISTRATION_NEEDS' chain)
+REGISTRATION_FIELDS = dict(zip(REGISTRATION_OPTIONS, ("pose_registration", "pose_registration_yaw",
+                                                      "pose_registration_gyro_bias",
+                                                      "pose_registration_gyro_bias_blended"), strict=True))
 
 
 @dataclass(frozen=True)
@@ -124,15 +131,9 @@ class MissionConfig:
                       positive=("stuck_rescue_radius_m",))
         check_bools(self, "renavigate", "renav_rescue", "renav_rescue_fallback", "pose_registration",
                     "pose_registration_yaw", "pose_registration_gyro_bias", "pose_registration_gyro_bias_blended")
-        if self.pose_registration_yaw and not self.pose_registration:
-            raise ValueError("MissionConfig.pose_registration_yaw=True needs pose_registration=True (the yaw is a "
-                             "fourth parameter of the registration)")
-        if self.pose_registration_gyro_bias and not self.pose_registration_yaw:
-            raise ValueError("MissionConfig.pose_registration_gyro_bias=True needs pose_registration_yaw=True (the "
-                             "bias is measured by the frames' yaw matches)")
-        if self.pose_registration_gyro_bias_blended and not self.pose_registration_gyro_bias:
-            raise ValueError("MissionConfig.pose_registration_gyro_bias_blended=True needs "
-                             "pose_registration_gyro_bias=True (it is how the bias estimate dates the ground)")
+        if why := registration_needs_error({option: getattr(self, name) for option, name in REGISTRATION_FIELDS.items()},
+                                           REGISTRATION_FIELDS, owner="MissionConfig.", on="=True"):
+            raise ValueError(why)
         if self.pose_registration_gyro_bias and self.pose_heading_fix_period_s > 0:
             raise ValueError(f"MissionConfig.pose_registration_gyro_bias=True with pose_heading_fix_period_s="
                              f"{self.pose_heading_fix_period_s!r}: the bias model assumes a heading error that grows "
@@ -184,14 +185,10 @@ class MissionConfig:
 
     def explore_config(self) -> ExploreConfig:
         e = self.explore
-        if self.pose_registration:
-            yaw = {"estimate_yaw": True} if self.pose_registration_yaw else {}
-            if self.pose_registration_gyro_bias:
-                yaw["estimate_gyro_bias"] = True
-            if self.pose_registration_gyro_bias_blended:
-                yaw["gyro_bias_blended_map_time"] = True
+        if self.pose_registration:  # each option on sets its RegistrationConfig field; off keeps the explore's
+            on = {option: True for option, name in REGISTRATION_FIELDS.items() if getattr(self, name)}
             e = dataclasses.replace(e, mapping=dataclasses.replace(e.mapping, registration=dataclasses.replace(
-                e.mapping.registration, enabled=True, **yaw)))
+                e.mapping.registration, **on)))
         if self.stability_reference == "gait":
             e = dataclasses.replace(e, mapping=dataclasses.replace(e.mapping, proprio=dataclasses.replace(
                 e.mapping.proprio, gait_margin=self.gait_margin_table())))

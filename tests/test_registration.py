@@ -464,3 +464,29 @@ def test_registration_trace_has_one_row_per_frame_and_agrees_with_the_stats():
     env.reset(seed=0, options={"pose": (-3.0, 0.0, 0.0)})
     env.step(np.zeros(3))
     assert all(len(v) == 0 for v in env.get_wrapper_attr("registration_trace").values())
+
+
+def test_each_registration_option_needs_the_one_before_it_in_every_layer():
+    """REGISTRATION_NEEDS is one chain (enabled -> yaw -> gyro bias -> blended): each option on with everything but
+    its prerequisite is refused, by RegistrationConfig and MissionConfig in their own names; the whole chain on is
+    accepted, and MissionConfig's switches set exactly their RegistrationConfig options."""
+    from scout_env.mapping.config import REGISTRATION_NEEDS, REGISTRATION_OPTIONS, registration_needs_error
+    from scout_env.mission import REGISTRATION_FIELDS, MissionConfig
+
+    assert [needed for _, needed, _ in REGISTRATION_NEEDS] == list(REGISTRATION_OPTIONS[:-1])
+    for option, needed, why in REGISTRATION_NEEDS:
+        on = {name: name != needed for name in REGISTRATION_OPTIONS}
+        with pytest.raises(ValueError, match=f"RegistrationConfig.{option}=True needs {needed}=True"):
+            RegistrationConfig(**on)
+        with pytest.raises(ValueError, match=f"MissionConfig.{REGISTRATION_FIELDS[option]}=True needs "
+                                             f"{REGISTRATION_FIELDS[needed]}=True"):
+            MissionConfig(**{REGISTRATION_FIELDS[name]: v for name, v in on.items()})
+        assert registration_needs_error(on, {n: f"--{n}" for n in on}) == f"--{option} needs --{needed} ({why})"
+    full = RegistrationConfig(**dict.fromkeys(REGISTRATION_OPTIONS, True))
+    assert not any(getattr(full.translation_only(), n) for n in REGISTRATION_OPTIONS[1:])
+    assert full.translation_only().enabled
+    for k in range(1, len(REGISTRATION_OPTIONS) + 1):  # the first k switches on: those k options set, the rest off
+        mission = MissionConfig(**{REGISTRATION_FIELDS[n]: True for n in REGISTRATION_OPTIONS[:k]})
+        registration = mission.explore_config().mapping.registration
+        assert [getattr(registration, n) for n in REGISTRATION_OPTIONS] == [i < k for i in range(len(REGISTRATION_OPTIONS))]
+    assert registration_needs_error({"estimate_yaw": False}, {}) is None  # a missing option is off

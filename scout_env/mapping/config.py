@@ -164,6 +164,28 @@ class FusionConfig:
         check_numbers(self, unit_interval=("t_p0",), non_negative=("beta_plus", "beta_minus"))
 
 
+# RegistrationConfig's options that need another one on, in chain order: (option, the option it needs, why). One
+# table for the three places that check it (RegistrationConfig, MissionConfig's pose_registration* fields, the
+# command lines), so a new option is added once.
+REGISTRATION_NEEDS = (
+    ("estimate_yaw", "enabled", "the yaw is a fourth parameter of the registration"),
+    ("estimate_gyro_bias", "estimate_yaw", "the bias is measured by the frames' yaw matches"),
+    ("gyro_bias_blended_map_time", "estimate_gyro_bias", "it is how the bias estimate dates the ground"),
+)
+REGISTRATION_OPTIONS = ("enabled",) + tuple(option for option, _, _ in REGISTRATION_NEEDS)
+
+
+def registration_needs_error(flags: dict, names: dict, owner: str = "", on: str = "") -> str | None:
+    """Why a set of registration options cannot run (one is on without the one it needs; REGISTRATION_NEEDS),
+    else None. `flags` maps RegistrationConfig option -> bool (a missing one is off); `names` maps it to the
+    caller's name for it (a CLI flag, a MissionConfig field), `owner` prefixes the bad option's name and `on` follows
+    both (e.g. "=True")."""
+    for option, needed, why in REGISTRATION_NEEDS:
+        if flags.get(option) and not flags.get(needed):
+            return f"{owner}{names[option]}{on} needs {names[needed]}{on} ({why})"
+    return None
+
+
 @dataclass(frozen=True)
 class RegistrationConfig:
     """Scan-to-map registration of each depth frame against the global elevation layer (beyond the paper,
@@ -267,19 +289,14 @@ class RegistrationConfig:
             raise ValueError("RegistrationConfig.gain=0.0: must be in (0, 1] (0 never corrects the pose)")
         if self.yaw_gain == 0.0:
             raise ValueError("RegistrationConfig.yaw_gain=0.0: must be in (0, 1] (0 never corrects the heading)")
-        if self.estimate_yaw and not self.enabled:
-            raise ValueError("RegistrationConfig.estimate_yaw=True needs enabled=True (it is a fourth parameter of "
-                             "the registration)")
-        if self.estimate_gyro_bias and not self.estimate_yaw:
-            raise ValueError("RegistrationConfig.estimate_gyro_bias=True needs estimate_yaw=True (the bias is "
-                             "measured by the frames' yaw matches)")
-        if self.gyro_bias_blended_map_time and not self.estimate_gyro_bias:
-            raise ValueError("RegistrationConfig.gyro_bias_blended_map_time=True needs estimate_gyro_bias=True (it "
-                             "is how the bias estimate dates the ground)")
+        if why := registration_needs_error({name: getattr(self, name) for name in REGISTRATION_OPTIONS},
+                                           {name: name for name in REGISTRATION_OPTIONS},
+                                           owner="RegistrationConfig.", on="=True"):
+            raise ValueError(why)
 
     def translation_only(self) -> "RegistrationConfig":
-        """This config without the heading parameter and every option that needs it (the chain checked above)."""
-        return replace(self, estimate_yaw=False, estimate_gyro_bias=False, gyro_bias_blended_map_time=False)
+        """This config without the heading parameter and every option that needs it (REGISTRATION_NEEDS)."""
+        return replace(self, **{name: False for name in REGISTRATION_OPTIONS[1:]})
 
 
 @dataclass(frozen=True)
