@@ -184,3 +184,20 @@ def test_body_clearance_fall_resets_the_env():
     env.reset(randomize_episode_step=False)
     out = env.step(np.zeros((2, 12), np.float32))
     assert not out.done.any() and 0.1 < out.log["Metrics/body_clearance"] < 0.3
+
+
+def test_cli_resumes_a_plain_checkpoint_with_the_height_scan_and_refuses_the_reverse(tmp_path):
+    from scout_env.locomotion import spec
+    from train.widen import input_size
+    _cli(tmp_path, "--iterations", "1")
+    plain = torch.load(tmp_path / "model.pt", weights_only=False, map_location="cpu")
+    _cli(tmp_path, "--iterations", "2", "--resume", str(tmp_path / "model.pt"), "--height-scan")
+    ck = torch.load(tmp_path / "model.pt", weights_only=False, map_location="cpu")
+    assert input_size(ck["actor_state_dict"]) == spec.obs_dim(True) and ck["infos"]["config"]["env"]["height_scan"]
+    # the old inputs' first-layer weights moved on from the plain checkpoint's (PPO trained the widened net)
+    assert not torch.equal(ck["actor_state_dict"]["mlp.0.weight"][:, :spec.OBS_DIM], plain["actor_state_dict"]["mlp.0.weight"])
+    r = subprocess.run([sys.executable, "-m", "train.locomotion", "--backend", "mujoco", "--threads", "1", "--num-envs",
+                        "8", "--steps-per-env", "4", "--tiny-terrain", "--quiet", "--out", str(tmp_path / "b"),
+                        "--iterations", "3", "--resume", str(tmp_path / "model.pt")],
+                       cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert r.returncode != 0 and "takes 118 observations, this recipe's 48" in r.stderr and "--height-scan" in r.stderr

@@ -44,6 +44,10 @@ class EnvConfig:
     # None = off, as every recipe and runs 1-4 trained (a continuation sets it: --env body_fall_clearance=0.01; on
     # six of run 4's contact falls replayed in CPU MuJoCo the probes read <= 0.0099 m, train/NOTES session 37).
     body_fall_clearance: float | None = None
+    # append spec's "height_scan" (the ground under a 10 x 7 grid around the base) to the actor observation, so the
+    # policy sees rocks before its shanks meet them (a 0.15 m rock stops run 4 head-on). False in runs 1-4; a run 4
+    # checkpoint resumes with it (train.widen: zero weights on the new inputs, so it starts as run 4 acts).
+    height_scan: bool = False
     spawn_clearance: float = 0.03    # m feet above the highest ground under the footprint at reset
     spawn_jitter: float = 0.4        # m random offset of the spawn point from the tile centre
     contact_distance: float = 0.005  # m; a foot sphere closer than this to the ground counts as in contact
@@ -119,6 +123,9 @@ class RandomizationConfig:
     noise_gravity: float = 0.05
     noise_joint_pos: float = 0.03
     noise_joint_vel: float = 1.5
+    # m on each height-scan point (EnvConfig.height_scan): half legged_gym's 0.1 m, as a 0.15 m rock is the scale
+    # that matters here and the CPU runner reads the scan from the true terrain
+    noise_height_scan: float = 0.05
 
 
 @dataclass(frozen=True)

@@ -66,6 +66,7 @@ def git_commit() -> str:
 def model_card(ckpt: dict, extra: dict | None = None) -> dict:
     infos = ckpt.get("infos") or {}
     from scout_env.locomotion import spec
+    scan = bool(infos.get("config", {}).get("env", {}).get("height_scan", False))
     card = {
         "name": f"go2_{infos.get('gravity', 'unknown')}",
         "gravity": infos.get("gravity"), "iteration": infos.get("iteration"), "num_envs": infos.get("num_envs"),
@@ -75,7 +76,9 @@ def model_card(ckpt: dict, extra: dict | None = None) -> dict:
         # one entry per training command: backend (mjx / mujoco), device, iterations, env steps, wall time
         "training_segments": infos.get("segments"),
         "physics_steps_per_s": infos.get("physics_steps_per_s"),
-        "obs_dim": spec.OBS_DIM, "act_dim": spec.NUM_ACTIONS, "obs_layout": spec.OBS_LAYOUT,
+        "obs_dim": spec.obs_dim(scan), "act_dim": spec.NUM_ACTIONS, "obs_layout": spec.obs_layout(scan),
+        "height_scan": ({"x": list(spec.HEIGHT_SCAN_X), "y": list(spec.HEIGHT_SCAN_Y), "offset": spec.HEIGHT_SCAN_OFFSET,
+                         "clip": spec.HEIGHT_SCAN_CLIP, "scale": spec.SCALE_HEIGHT_SCAN} if scan else None),
         "action_scale": spec.ACTION_SCALE, "default_pose": spec.DEFAULT_POSE.tolist(),
         "command_low": spec.COMMAND_LOW.tolist(), "command_high": spec.COMMAND_HIGH.tolist(),
         "control_dt": infos.get("config", {}).get("env", {}).get("ctrl_dt"),

@@ -143,6 +143,10 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help="override one float field of EnvConfig (repeatable), e.g. --env forward_command_prob=0.5 "
                         "(not gravity: --gravity sets it); "
                         "applied after --recipe and stored in the checkpoint's config")
+    p.add_argument("--height-scan", action="store_true",
+                   help="append the ground's height under a 10 x 7 grid around the base to the actor observation "
+                        "(EnvConfig.height_scan; a --resume checkpoint without it is widened with zero weights on "
+                        "the new inputs); stored in the checkpoint's config, so a resumed slice must repeat it")
     p.add_argument("--terrain", action="append", default=[], metavar="NAME=VALUE", type=_terrain_field_override,
                    help="override one float field of the curriculum terrain (repeatable), e.g. --terrain "
                         "crater_wall_deg=40, or its column types, --terrain column_types=crater,pyramid,pit; applied "
@@ -188,6 +192,32 @@ def parse_args(argv=None) -> argparse.Namespace:
         p.error(str(e))
     args.resume_infos = _resume_infos(p, args.resume)  # read once, before main creates --out; main uses it
     return args
+
+
+def _load_resume(runner, path: Path, actor_inputs: int, device) -> None:
+    """runner.load of the --resume checkpoint; one with a narrower actor observation (run 4 resumed with
+    --height-scan) is widened first (train.widen: the new inputs start with zero weight)."""
+    import tempfile
+
+    import torch
+
+    from train.export import load_checkpoint
+    from train.widen import input_size, widen_checkpoint
+
+    ckpt = load_checkpoint(path)
+    old = input_size(ckpt["actor_state_dict"])
+    if old == actor_inputs:
+        runner.load(str(path), map_location=device)
+        return
+    if old > actor_inputs:
+        raise SystemExit(f"--resume {path}: its actor takes {old} observations, this recipe's {actor_inputs} "
+                         f"(a height-scan checkpoint needs --height-scan)")
+    with tempfile.TemporaryDirectory() as tmp:
+        widened = Path(tmp) / "widened.pt"
+        torch.save(widen_checkpoint(ckpt, actor_inputs), widened)
+        runner.load(str(widened), map_location=device)
+    print(f"[train] widened {path}'s observation {old} -> {actor_inputs} (new inputs start at zero weight)",
+          flush=True)
 
 
 def _resume_infos(p: argparse.ArgumentParser, resume: Path | None) -> dict:
@@ -251,6 +281,8 @@ def make_config(args):
         cfg = dataclasses.replace(cfg, reward=dataclasses.replace(cfg.reward, **dict(args.reward)))
     if args.env:
         cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, **dict(args.env)))
+    if args.height_scan:
+        cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, height_scan=True))
     if args.terrain:
         cfg = dataclasses.replace(cfg, terrain=dataclasses.replace(cfg.terrain, **dict(args.terrain)))
     ppo = {"num_steps_per_env": args.steps_per_env, "entropy_coef": args.entropy_coef,
@@ -332,7 +364,8 @@ def main(argv=None) -> int:
                   OnPolicyRunner(venv, train_cfg, log_dir=str(args.out), device=torch_device))
     runner.logger.git_status_repos = []  # the model card records the commit; keep DIR small
     if args.resume is not None:
-        runner.load(str(args.resume), map_location=torch_device)
+        from scout_env.locomotion import spec
+        _load_resume(runner, args.resume, spec.obs_dim(cfg.env.height_scan), torch_device)
         if args.learning_rate is not None:  # the loaded optimizer state carries the checkpoint's rate
             runner.alg.learning_rate = args.learning_rate
             for group in runner.alg.optimizer.param_groups:

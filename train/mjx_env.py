@@ -50,7 +50,7 @@ class EnvState(NamedTuple):
 
 
 class StepOut(NamedTuple):
-    obs: jax.Array           # (N, OBS_DIM) noisy actor observation
+    obs: jax.Array           # (N, spec.obs_dim(height_scan)) noisy actor observation
     privileged: jax.Array    # (N, PRIVILEGED_DIM)
     reward: jax.Array        # (N,)
     done: jax.Array          # (N,) bool
@@ -97,7 +97,7 @@ class MjxLocomotionEnv:
         self.heights = jax.device_put(jnp.asarray(self.terrain.heights), self.device)
         self.centres = jnp.asarray(tile_centres(cfg.terrain))
         self.origin = tuple(float(o) for o in self.terrain.origin)
-        self.noise_scale = jnp.asarray(task.noise_scale_vector(cfg.randomization))
+        self.noise_scale = jnp.asarray(task.noise_scale_vector(cfg.randomization, cfg.env.height_scan))
         self.half_extent = self.terrain.size / 2
         self.model_batch, self.model_axes, self.dr = self._randomize_models(jax.random.PRNGKey(seed + 7919))
         self._step_jit = jax.jit(self._step_batch)
@@ -187,8 +187,12 @@ class MjxLocomotionEnv:
         return self._reset_jit(self.heights, k3, levels, steps)
 
     # ---------------------------------------------------------------- observation
-    def _observe(self, data, command, last_action, key):
-        clean = spec.observation(data.qpos, data.qvel, command, last_action, jnp)
+    def _ground_at(self, heights):
+        """ground_at(x, y) -> the curriculum terrain's height (train.terrain_tiles.height_at on `heights`)."""
+        return lambda x, y: height_at(heights, self.origin, self.terrain.resolution, x, y, jnp)
+
+    def _observe(self, heights, data, command, last_action, key):
+        clean = task.actor_obs(data.qpos, data.qvel, command, last_action, self._ground_at(heights), self.cfg.env, jnp)
         noise = jax.random.uniform(key, clean.shape, minval=-1.0, maxval=1.0) * self.noise_scale
         return clean + noise
 
@@ -232,7 +236,7 @@ class MjxLocomotionEnv:
         # --- termination -----------------------------------------------------------------
         finite = jnp.all(jnp.isfinite(qpos)) & jnp.all(jnp.isfinite(qvel))
         clearance = None if e.body_fall_clearance is None else task.body_clearance(
-            qpos, self.body_probes, lambda x, y: height_at(heights, self.origin, self.terrain.resolution, x, y, jnp), jnp)
+            qpos, self.body_probes, self._ground_at(heights), jnp)
         fell = task.has_fallen(grav, base_h, finite, e, jnp, clearance)
         reward = task.step_reward(terms, finite, fell, r, dt, jnp)
         step = st.step + 1
@@ -275,7 +279,7 @@ class MjxLocomotionEnv:
             step=jnp.where(done, 0, step), air_time=jnp.where(done, 0.0, air_time),
             last_contact=jnp.where(done, False, contact), level=level, col=col,
             track_sum=jnp.where(done, 0.0, track_sum), track_n=jnp.where(done, 0, track_n), key=key, fresh=done)
-        obs = self._observe(data, command, last_action, k_obs)
+        obs = self._observe(heights, data, command, last_action, k_obs)
         h_now = qpos[2] - height_at(heights, self.origin, self.terrain.resolution, qpos[0], qpos[1], jnp)
         priv = task.privileged_obs(qpos, qvel, h_now, contact, dr, jnp)
         metrics = {f"Reward/{k}": jnp.nan_to_num(v * dt) for k, v in terms.items()}
@@ -307,7 +311,7 @@ class MjxLocomotionEnv:
     def observe(self, state: EnvState) -> tuple[jax.Array, jax.Array]:
         """(actor obs, privileged obs) of the current state (noise included), without stepping."""
         def one(heights, st, dr):
-            obs = self._observe(st.data, st.command, st.last_action, st.key)
+            obs = self._observe(heights, st.data, st.command, st.last_action, st.key)
             q = st.data.qpos
             h = q[2] - height_at(heights, self.origin, self.terrain.resolution, q[0], q[1], jnp)
             return obs, task.privileged_obs(q, st.data.qvel, h, st.last_contact, dr, jnp)

@@ -43,7 +43,7 @@ __all__ = ["MujocoLocomotionEnv", "StepOut", "PRIVILEGED_DIM"]
 
 
 class StepOut(NamedTuple):
-    obs: np.ndarray          # (N, OBS_DIM) float32 noisy actor observation
+    obs: np.ndarray          # (N, spec.obs_dim(height_scan)) float32 noisy actor observation
     privileged: np.ndarray   # (N, PRIVILEGED_DIM) float32
     reward: np.ndarray       # (N,) float32
     done: np.ndarray         # (N,) bool
@@ -148,7 +148,7 @@ class MujocoLocomotionEnv:
         self.centres = tile_centres(cfg.terrain)
         self.origin = tuple(float(o) for o in self.terrain.origin)
         self.half_extent = self.terrain.size / 2
-        self.noise_scale = task.noise_scale_vector(cfg.randomization)
+        self.noise_scale = task.noise_scale_vector(cfg.randomization, cfg.env.height_scan)
         self.col_tau = _sensor_columns(base, [f"train_tau_{a}" for a in (base.actuator(i).name for i in range(base.nu))])
         self.col_feet = _sensor_columns(base, [f"train_pos_{f}" for f in FEET])
         self.col_contact = _sensor_columns(base, [f"train_contact_{f}" for f in FEET])
@@ -231,7 +231,7 @@ class MujocoLocomotionEnv:
     def observe(self) -> tuple[np.ndarray, np.ndarray]:
         """(actor obs, privileged obs) of the current state (fresh noise), without stepping."""
         qpos, qvel = self.qpos, self.qvel
-        clean = spec.observation(qpos, qvel, self.command, self.last_action, np)
+        clean = task.actor_obs(qpos, qvel, self.command, self.last_action, self._ground, self.cfg.env, np)
         noise = self.rng.uniform(-1.0, 1.0, clean.shape) * self.noise_scale
         h = qpos[:, 2] - self._ground(qpos[:, 0], qpos[:, 1])
         priv = task.privileged_obs(qpos, qvel, h, self.last_contact_now, self.dr, np)

@@ -241,16 +241,26 @@ def next_level(level, timeout, fell, done, score, u_level, cc: CurriculumConfig,
     return xp.where(done, new, level)
 
 
-def noise_scale_vector(rc: RandomizationConfig) -> np.ndarray:
+def noise_scale_vector(rc: RandomizationConfig, height_scan: bool = False) -> np.ndarray:
     """Per-entry uniform noise amplitude of the actor observation (in observation units)."""
-    v = np.zeros(spec.OBS_DIM, dtype=np.float32)
-    L = spec.OBS_LAYOUT
+    v = np.zeros(spec.obs_dim(height_scan), dtype=np.float32)
+    L = spec.obs_layout(height_scan)
+    if height_scan:
+        v[slice(*L["height_scan"])] = rc.noise_height_scan * spec.SCALE_HEIGHT_SCAN
     v[slice(*L["base_lin_vel"])] = rc.noise_lin_vel * spec.SCALE_LIN_VEL
     v[slice(*L["base_ang_vel"])] = rc.noise_ang_vel * spec.SCALE_ANG_VEL
     v[slice(*L["projected_gravity"])] = rc.noise_gravity
     v[slice(*L["joint_pos"])] = rc.noise_joint_pos
     v[slice(*L["joint_vel"])] = rc.noise_joint_vel * spec.SCALE_JOINT_VEL
     return v
+
+
+def actor_obs(qpos, qvel, command, last_action, ground_at, e: EnvConfig, xp=np):
+    """Clean actor observation (..., spec.obs_dim(e.height_scan)): spec.observation, then the height scan when on."""
+    obs = spec.observation(qpos, qvel, command, last_action, xp)
+    if not e.height_scan:
+        return obs
+    return xp.concatenate([obs, spec.height_scan(qpos, ground_at, xp).astype(obs.dtype)], axis=-1)
 
 
 def privileged_obs(qpos, qvel, base_height, contact, dr, xp=np):

@@ -135,7 +135,7 @@ class NumpyActor:
         return x
 
 
-def check_numpy_actor(actor, np_actor: NumpyActor, n: int = 64, tol: float = 1e-4) -> float:
+def check_numpy_actor(actor, np_actor: NumpyActor, n: int = 64, tol: float = 1e-4, obs_dim: int = spec.OBS_DIM) -> float:
     """Max |numpy - torch| / max(1, |torch|) over `n` random observations; raises if above `tol`.
 
     Both are float32 with different summation orders: on the shipped policy the absolute
@@ -143,7 +143,7 @@ def check_numpy_actor(actor, np_actor: NumpyActor, n: int = 64, tol: float = 1e-
     checkpoint (session 37) reached 1.2e-5; a wrong conversion (a layer, bias or transpose
     missed) is off by order 1, so 1e-4 still catches it."""
     import torch
-    x = np.random.default_rng(0).normal(scale=2.0, size=(n, spec.OBS_DIM)).astype(np.float32)
+    x = np.random.default_rng(0).normal(scale=2.0, size=(n, obs_dim)).astype(np.float32)
     with torch.inference_mode():
         ref = actor(torch.from_numpy(x)).numpy()
     err = float(np.max(np.abs(np_actor(x) - ref) / np.maximum(1.0, np.abs(ref))))
@@ -165,7 +165,7 @@ class PolicyController:
 
     name = "policy"
 
-    def __init__(self, actor, card: dict | None = None, backend: str = "auto"):
+    def __init__(self, actor, card: dict | None = None, backend: str = "auto", height_scan: bool = False):
         import torch
         if backend not in BACKENDS:
             raise ValueError(f"backend={backend!r}: expected one of {BACKENDS}")
@@ -178,12 +178,16 @@ class PolicyController:
         self.card = card or {}
         self.last_action = np.zeros(spec.NUM_ACTIONS, dtype=np.float32)
         self._addr = None
+        # a policy trained with EnvConfig.height_scan reads the ground around the base (spec.height_scan): the
+        # environment hands it the terrain by set_ground (ScoutLocomotion-v0 does at every reset)
+        self.height_scan = bool(height_scan)
+        self.ground_at = None
         # a stateful actor (reset()) has no plain-MLP equivalent
         np_actor = None if (backend == "torch" or hasattr(actor, "reset")) else NumpyActor.from_torch(actor)
         if backend == "numpy" and np_actor is None:
             raise ValueError(f"backend='numpy': the actor ({_module_kind(actor)}) is not a Linear/activation Sequential")
         if np_actor is not None:
-            check_numpy_actor(actor, np_actor)
+            check_numpy_actor(actor, np_actor, obs_dim=spec.obs_dim(self.height_scan))
         self._np_actor = np_actor
         self.backend = "numpy" if np_actor is not None else "torch"
 
@@ -193,11 +197,22 @@ class PolicyController:
         if hasattr(self.actor, "reset"):
             self.actor.reset()
 
+    def set_ground(self, ground_at) -> None:
+        """The terrain a height-scan policy reads: ground_at(x, y) -> height (m) for arrays of points."""
+        self.ground_at = ground_at
+
     def observation(self, model, data, command) -> np.ndarray:
         if self._addr is None:
             self._addr = _joint_addresses(model)
         qpos, qvel = _robot_state(model, data, *self._addr)
-        return observation_one(qpos, qvel, np.asarray(command, dtype=np.float64).reshape(3), self.last_action)
+        obs = observation_one(qpos, qvel, np.asarray(command, dtype=np.float64).reshape(3), self.last_action)
+        if not self.height_scan:
+            return obs
+        if self.ground_at is None:
+            raise RuntimeError("this policy reads a height scan (trained with EnvConfig.height_scan) but has no "
+                               "terrain: call controller.set_ground(terrain.height_at) first (ScoutLocomotion-v0 "
+                               "does at reset)")
+        return np.concatenate([obs, spec.height_scan(qpos, self.ground_at, np).astype(np.float32)])
 
     def _forward(self, obs: np.ndarray) -> np.ndarray:
         if self._np_actor is not None:
@@ -213,12 +228,15 @@ class PolicyController:
         return spec.action_to_target(a, np).astype(np.float64)
 
 
-def check_sizes(obs_dim: int, act_dim: int, source: str = "checkpoint") -> None:
-    """Raise PolicySizeError naming both sizes when a policy does not match the spec."""
-    if obs_dim != spec.OBS_DIM or act_dim != spec.NUM_ACTIONS:
+def check_sizes(obs_dim: int, act_dim: int, source: str = "checkpoint") -> bool:
+    """Whether the policy reads a height scan (its input is spec.obs_dim(True)); raises PolicySizeError naming
+    both sizes when a policy matches neither observation of the spec or returns another number of actions."""
+    if obs_dim not in (spec.OBS_DIM, spec.obs_dim(True)) or act_dim != spec.NUM_ACTIONS:
         raise PolicySizeError(
             f"{source}: policy takes {obs_dim} observations and returns {act_dim} actions, but the spec "
-            f"(scout_env.locomotion.spec) has OBS_DIM={spec.OBS_DIM} and NUM_ACTIONS={spec.NUM_ACTIONS}")
+            f"(scout_env.locomotion.spec) has OBS_DIM={spec.OBS_DIM} (or {spec.obs_dim(True)} with the height "
+            f"scan) and NUM_ACTIONS={spec.NUM_ACTIONS}")
+    return obs_dim == spec.obs_dim(True)
 
 
 def _linear_sizes(state_dict) -> tuple[int, int]:
@@ -294,10 +312,10 @@ def load_policy(path: str | Path | None = None, gravity: str | None = "moon", ba
         extra = {"model_card.json": ""}
         actor = torch.jit.load(str(path), map_location="cpu", _extra_files=extra)
         card = json.loads(extra["model_card.json"]) if extra["model_card.json"] else {}
-        check_sizes(*_linear_sizes(actor.state_dict()), source=str(path))
+        scan = check_sizes(*_linear_sizes(actor.state_dict()), source=str(path))
         _check_gravity(card, gravity, path)
         actor.eval()
-        return PolicyController(actor, card, backend)
+        return PolicyController(actor, card, backend, height_scan=scan)
     except RuntimeError as e:
         if "constants.pkl" not in str(e) and "archive" not in str(e).lower() and "PytorchStreamReader" not in str(e):
             raise
@@ -307,8 +325,8 @@ def load_policy(path: str | Path | None = None, gravity: str | None = "moon", ba
         raise not_a_policy from e
     if not isinstance(ckpt, dict) or "actor_state_dict" not in ckpt:
         raise not_a_policy
-    check_sizes(*_linear_sizes(ckpt["actor_state_dict"]), source=str(path))
+    scan = check_sizes(*_linear_sizes(ckpt["actor_state_dict"]), source=str(path))
     infos = ckpt.get("infos") or {}
     _check_gravity(infos, gravity, path)
     from train.export import actor_from_checkpoint  # training-side helper, only needed for raw checkpoints
-    return PolicyController(actor_from_checkpoint(ckpt), infos, backend)
+    return PolicyController(actor_from_checkpoint(ckpt), infos, backend, height_scan=scan)

@@ -61,6 +61,48 @@ OBS_LAYOUT = {
 }
 OBS_DIM = 48
 
+# Optional terrain input (beyond the paper; legged_gym's "measured heights" on rough terrain; off in runs 1-4): the
+# ground's height under a grid around the base, in its yaw frame, appended to the observation as "height_scan".
+# The Go2's feet stand at x +-0.19, y +-0.14 m; the grid reaches 0.6 m ahead (a stride and a half at the mission's
+# 0.6 m/s), 0.3 m behind and to each side (turns near rocks), 0.1 m apart: a 0.15 m rock covers 2-3 points.
+HEIGHT_SCAN_X = tuple(round(-0.3 + 0.1 * i, 1) for i in range(10))  # m, forward in the base yaw frame
+HEIGHT_SCAN_Y = tuple(round(-0.3 + 0.1 * i, 1) for i in range(7))   # m, left
+HEIGHT_SCAN_DIM = len(HEIGHT_SCAN_X) * len(HEIGHT_SCAN_Y)
+# value = clip(base z - ground - HEIGHT_SCAN_OFFSET, +-HEIGHT_SCAN_CLIP) * SCALE_HEIGHT_SCAN: 0 on flat ground at
+# the home pose's 0.27 m base height (RewardConfig.base_height_target), +-1 m covers the curriculum's steps and
+# crater walls within the grid, and legged_gym's scale 5 brings a 0.15 m rock to 0.75
+HEIGHT_SCAN_OFFSET = 0.27
+HEIGHT_SCAN_CLIP = 1.0
+SCALE_HEIGHT_SCAN = 5.0
+OBS_LAYOUT_HEIGHT_SCAN = {**OBS_LAYOUT, "height_scan": (OBS_DIM, OBS_DIM + HEIGHT_SCAN_DIM)}
+_SCAN_X, _SCAN_Y = (a.ravel().astype(np.float32) for a in np.meshgrid(HEIGHT_SCAN_X, HEIGHT_SCAN_Y, indexing="ij"))
+
+
+def obs_dim(height_scan: bool = False) -> int:
+    """Size of the actor observation, with or without the height scan."""
+    return OBS_DIM + (HEIGHT_SCAN_DIM if height_scan else 0)
+
+
+def obs_layout(height_scan: bool = False) -> dict:
+    """name -> (start, stop) of the actor observation, with or without the height scan."""
+    return OBS_LAYOUT_HEIGHT_SCAN if height_scan else OBS_LAYOUT
+
+
+def height_scan_points(qpos, xp=np):
+    """World (x, y) of the scan grid, each (..., HEIGHT_SCAN_DIM), from the base position and heading in qpos."""
+    yaw = base_yaw(qpos[..., 3:7], xp)[..., None]
+    c, s = xp.cos(yaw), xp.sin(yaw)
+    px, py = xp.asarray(_SCAN_X), xp.asarray(_SCAN_Y)
+    return qpos[..., 0:1] + c * px - s * py, qpos[..., 1:2] + s * px + c * py
+
+
+def height_scan(qpos, ground_at, xp=np):
+    """The "height_scan" observation (..., HEIGHT_SCAN_DIM): base height over the ground at each grid point, less
+    HEIGHT_SCAN_OFFSET, clipped and scaled. `ground_at(x, y)` -> terrain height (arrays of any shape)."""
+    x, y = height_scan_points(qpos, xp)
+    rel = qpos[..., 2:3] - ground_at(x, y) - HEIGHT_SCAN_OFFSET
+    return xp.clip(rel, -HEIGHT_SCAN_CLIP, HEIGHT_SCAN_CLIP) * SCALE_HEIGHT_SCAN
+
 
 def quat_rotate_inverse(quat_wxyz, v, xp=np):
     """Rotate world vector(s) `v` into the frame of unit quaternion `quat_wxyz` (R^T v)."""
@@ -80,10 +122,15 @@ def quat_rotate(quat_wxyz, v, xp=np):
     return v * (2.0 * w * w - 1.0) + 2.0 * w * xp.cross(u, v) + 2.0 * u * uv
 
 
+def base_yaw(quat_wxyz, xp=np):
+    """Heading (...,) rad of unit quaternion(s): the yaw of its z-y-x Euler angles."""
+    w, x, y, z = (quat_wxyz[..., i] for i in range(4))
+    return xp.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
 def yaw_rotate_inverse(quat_wxyz, v, xp=np):
     """World vector(s) `v` (..., 3) expressed in the base *yaw* frame (heading only, no tilt)."""
-    w, x, y, z = (quat_wxyz[..., i] for i in range(4))
-    yaw = xp.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    yaw = base_yaw(quat_wxyz, xp)
     c, s = xp.cos(yaw), xp.sin(yaw)
     return xp.stack([c * v[..., 0] + s * v[..., 1], -s * v[..., 0] + c * v[..., 1], v[..., 2]], axis=-1)
 

@@ -1,0 +1,211 @@
+"""The optional height-scan observation: analytic ground, numpy == jax, widening a checkpoint, the CPU runner."""
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from scout_env.locomotion import spec
+from scout_env.locomotion.policy import POLICY_DIR, PolicyController, PolicySizeError, check_sizes, load_policy
+from train import task
+from train.config import EnvConfig, RandomizationConfig
+from train.widen import input_size, widen_checkpoint
+
+RUN4 = POLICY_DIR / "ckpt" / "go2_moon_run4_it2357.pt"
+N_SCAN = spec.HEIGHT_SCAN_DIM
+
+
+def _qpos(x=0.0, y=0.0, z=0.27, yaw=0.0):
+    q = np.zeros(19)
+    q[:3] = x, y, z
+    q[3:7] = np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)
+    q[7:] = spec.DEFAULT_POSE
+    return q
+
+
+def test_grid_is_ten_by_seven_points_a_decimetre_apart_around_the_base():
+    assert (len(spec.HEIGHT_SCAN_X), len(spec.HEIGHT_SCAN_Y), N_SCAN) == (10, 7, 70)
+    assert spec.obs_dim(True) == spec.OBS_DIM + 70 and spec.obs_dim(False) == spec.OBS_DIM
+    assert spec.obs_layout(True)["height_scan"] == (spec.OBS_DIM, spec.OBS_DIM + 70)
+    x, y = spec.height_scan_points(_qpos(1.0, 2.0))
+    assert (x.min(), x.max(), y.min(), y.max()) == pytest.approx((0.7, 1.6, 1.7, 2.3))
+    assert np.diff(np.unique(x.round(6))) == pytest.approx(0.1)
+
+
+def test_flat_ground_reads_the_height_above_the_home_pose_scaled():
+    flat = lambda x, y: np.full(np.shape(x), 0.5)
+    np.testing.assert_allclose(spec.height_scan(_qpos(z=0.5 + spec.HEIGHT_SCAN_OFFSET), flat), 0.0, atol=1e-6)
+    np.testing.assert_allclose(spec.height_scan(_qpos(z=0.5 + spec.HEIGHT_SCAN_OFFSET + 0.1), flat),
+                               0.1 * spec.SCALE_HEIGHT_SCAN, rtol=1e-5)
+    # a 3 m drop (a crater beyond the grid's reach) is clipped at HEIGHT_SCAN_CLIP, not passed through
+    np.testing.assert_allclose(spec.height_scan(_qpos(z=3.5), flat), spec.HEIGHT_SCAN_CLIP * spec.SCALE_HEIGHT_SCAN)
+
+
+@pytest.mark.parametrize("yaw", [0.0, np.pi / 2, -2.0])
+def test_a_plane_tilted_uphill_along_world_x_reads_its_slope_in_the_base_yaw_frame(yaw):
+    slope = np.tan(np.radians(15.0))
+    plane = lambda x, y: slope * x
+    z = 0.27 + 0.05
+    scan = spec.height_scan(_qpos(z=z, yaw=yaw), plane).reshape(len(spec.HEIGHT_SCAN_X), len(spec.HEIGHT_SCAN_Y))
+    gx, gy = np.meshgrid(spec.HEIGHT_SCAN_X, spec.HEIGHT_SCAN_Y, indexing="ij")
+    ground = slope * (np.cos(yaw) * gx - np.sin(yaw) * gy)  # world x of each base-frame grid point
+    np.testing.assert_allclose(scan, (z - ground - spec.HEIGHT_SCAN_OFFSET) * spec.SCALE_HEIGHT_SCAN, atol=1e-5)
+    if yaw == 0.0:  # heading uphill: the ground rises ahead, so the base stands lower over points further forward
+        assert np.all(np.diff(scan, axis=0) < 0) and np.allclose(np.diff(scan, axis=1), 0.0, atol=1e-6)
+
+
+def test_numpy_and_jax_agree_on_a_batch():
+    jnp = pytest.importorskip("jax.numpy")
+    rng = np.random.default_rng(3)
+    q = np.stack([_qpos(*rng.uniform(-1, 1, 2), 0.3 + rng.uniform(0, 0.2), rng.uniform(-3, 3)) for _ in range(5)])
+    bumps = lambda x, y, xp=np: 0.1 * xp.sin(3 * x) * xp.cos(2 * y)
+    a = spec.height_scan(q.astype(np.float32), bumps)
+    b = spec.height_scan(jnp.asarray(q, dtype=jnp.float32), lambda x, y: bumps(x, y, jnp), jnp)
+    assert a.shape == (5, N_SCAN)
+    np.testing.assert_allclose(a, np.asarray(b), atol=1e-5)
+
+
+def test_actor_obs_appends_the_scan_only_when_asked_and_the_noise_vector_covers_it():
+    q, qd = _qpos(z=0.4), np.zeros(18)
+    ground = lambda x, y: np.zeros(np.shape(x))
+    off = task.actor_obs(q, qd, np.zeros(3), np.zeros(12), ground, EnvConfig())
+    on = task.actor_obs(q, qd, np.zeros(3), np.zeros(12), ground, dataclasses.replace(EnvConfig(), height_scan=True))
+    assert off.shape == (spec.OBS_DIM,) and on.shape == (spec.obs_dim(True),)
+    np.testing.assert_array_equal(on[:spec.OBS_DIM], off)
+    np.testing.assert_allclose(on[spec.OBS_DIM:], (0.4 - spec.HEIGHT_SCAN_OFFSET) * spec.SCALE_HEIGHT_SCAN, rtol=1e-5)
+    rc = dataclasses.replace(RandomizationConfig(), noise_height_scan=0.02)
+    v, v0 = task.noise_scale_vector(rc, height_scan=True), task.noise_scale_vector(rc)
+    assert v.shape == (spec.obs_dim(True),)
+    np.testing.assert_array_equal(v[:spec.OBS_DIM], v0)
+    np.testing.assert_allclose(v[spec.OBS_DIM:], 0.02 * spec.SCALE_HEIGHT_SCAN)
+
+
+def test_check_sizes_accepts_either_observation_and_names_both_otherwise():
+    assert check_sizes(spec.OBS_DIM, 12) is False and check_sizes(spec.obs_dim(True), 12) is True
+    with pytest.raises(PolicySizeError, match=r"60 observations.*OBS_DIM=48 \(or 118 with the height scan\)"):
+        check_sizes(60, 12)
+
+
+def _adam_state(model, inputs):
+    """An Adam state dict after one step on `model`, so its moments are non-zero."""
+    opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+    model(inputs).square().sum().backward()
+    opt.step()
+    return opt.state_dict()
+
+
+@pytest.mark.skipif(not RUN4.is_file(), reason="no run-4 checkpoint")
+def test_a_widened_checkpoint_computes_what_it_did_whatever_the_scan_reads():
+    from train.export import actor_from_checkpoint, load_checkpoint
+    ckpt = load_checkpoint(RUN4)
+    wide = widen_checkpoint(ckpt, spec.obs_dim(True))
+    assert input_size(wide["actor_state_dict"]) == spec.obs_dim(True)
+    assert input_size(wide["critic_state_dict"]) == input_size(ckpt["critic_state_dict"]) + N_SCAN
+    g = torch.Generator().manual_seed(0)
+    obs = torch.randn(32, spec.OBS_DIM, generator=g) * 2
+    scan = torch.randn(32, N_SCAN, generator=g) * 5  # far outside anything the terrain gives
+    old, new = actor_from_checkpoint(ckpt), actor_from_checkpoint(wide)
+    with torch.no_grad():
+        # float32 sums in another order differ by ~1e-6; a scan that leaked through would move it by order 1
+        torch.testing.assert_close(new(torch.cat([obs, scan], 1)), old(obs), rtol=1e-5, atol=1e-5)
+
+    # the critic: its input is [actor obs, privileged]; the scan goes between them, with zero weight
+    def first_layer(sd, x):
+        norm = (x - sd["obs_normalizer._mean"]) / (sd["obs_normalizer._std"] + 1e-2)
+        return norm @ sd["mlp.0.weight"].T + sd["mlp.0.bias"]
+    priv = torch.randn(32, input_size(ckpt["critic_state_dict"]) - spec.OBS_DIM, generator=g)
+    torch.testing.assert_close(first_layer(wide["critic_state_dict"], torch.cat([obs, scan, priv], 1)),
+                               first_layer(ckpt["critic_state_dict"], torch.cat([obs, priv], 1)), rtol=0, atol=1e-4)
+    # Adam's moments of the two first-layer weights are widened with zeros; other tensors are untouched
+    widened = [v for s in wide["optimizer_state_dict"]["state"].values() for v in s.values()
+               if torch.is_tensor(v) and v.ndim == 2 and v.shape[1] in (spec.obs_dim(True), 59 + N_SCAN)]
+    assert len(widened) == 4 and all(torch.all(v[:, spec.OBS_DIM:spec.obs_dim(True)] == 0) for v in widened)
+    assert widen_checkpoint(ckpt, spec.OBS_DIM) is ckpt
+    with pytest.raises(ValueError, match="takes 48 inputs, more than the 40"):
+        widen_checkpoint(ckpt, 40)
+
+
+def test_widening_keeps_an_adam_state_usable():
+    """A toy model: the widened optimiser state loads into an optimiser over the widened parameters."""
+    from train.widen import widen_model
+    lin = torch.nn.Sequential(torch.nn.Linear(4, 3), torch.nn.ELU(), torch.nn.Linear(3, 2))
+    state = {f"mlp.{k}": v for k, v in lin.state_dict().items()}
+    ckpt = {"actor_state_dict": state, "critic_state_dict": state, "optimizer_state_dict": _adam_state(lin, torch.randn(5, 4))}
+    wide = widen_checkpoint(ckpt, 6)
+    big = torch.nn.Sequential(torch.nn.Linear(6, 3), torch.nn.ELU(), torch.nn.Linear(3, 2))
+    big.load_state_dict({k[4:]: v for k, v in wide["actor_state_dict"].items()})
+    opt = torch.optim.Adam(big.parameters(), lr=1e-3)
+    opt.load_state_dict(wide["optimizer_state_dict"])
+    big(torch.randn(5, 6)).sum().backward()
+    opt.step()  # shapes agree, so the step runs
+    assert widen_model(state, 2, 1)["mlp.0.weight"].shape == (3, 5)
+
+
+class _ScanProbe:
+    """A stand-in actor that records what it is given and returns zeros (the home pose)."""
+
+    def __init__(self):
+        self.seen = []
+
+    def __call__(self, x):
+        self.seen.append(x.detach().numpy().copy())
+        return torch.zeros(x.shape[0], spec.NUM_ACTIONS)
+
+    def reset(self):  # stateful, so PolicyController keeps it on the torch backend
+        pass
+
+
+def test_a_height_scan_controller_needs_the_ground_and_reads_it():
+    import mujoco
+
+    from scout_env.scene import build_model
+    m = build_model(None, "moon")
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
+    mujoco.mj_forward(m, d)
+    probe = _ScanProbe()
+    ctrl = PolicyController(probe, backend="torch", height_scan=True)
+    ctrl.reset(m, d)
+    with pytest.raises(RuntimeError, match="set_ground"):
+        ctrl.compute(m, d, np.zeros(3))
+    ctrl.set_ground(lambda x, y: np.full(np.shape(x), -0.1))
+    ctrl.compute(m, d, np.zeros(3))
+    obs = probe.seen[-1].reshape(-1)
+    assert obs.shape == (spec.obs_dim(True),)
+    np.testing.assert_allclose(obs[spec.OBS_DIM:], (d.qpos[2] + 0.1 - spec.HEIGHT_SCAN_OFFSET) * spec.SCALE_HEIGHT_SCAN,
+                               rtol=1e-4)
+
+
+@pytest.mark.skipif(not RUN4.is_file(), reason="no run-4 checkpoint")
+def test_scout_locomotion_runs_a_widened_checkpoint_as_the_original_walks(tmp_path):
+    """Zero weights on the scan: the widened policy must walk the same path in full physics, and it gets the
+    terrain from the environment (set_ground at reset)."""
+    import gymnasium as gym
+
+    import scout_env  # noqa: F401  (registers the environments)
+    from train.export import load_checkpoint
+    path = tmp_path / "wide.pt"
+    torch.save(widen_checkpoint(load_checkpoint(RUN4), spec.obs_dim(True)), path)
+    tracks, starts = [], []
+    for p in (RUN4, path):
+        ctrl = load_policy(p)
+        env = gym.make("scout_env/ScoutLocomotion-v0", controller=ctrl, terrain_seed=5)
+        env.reset(seed=0)
+        starts.append(env.unwrapped.data.qpos[:2].copy())
+        for _ in range(40):
+            obs, *_ = env.step(np.array([0.5, 0.0, 0.3]))
+        tracks.append(env.unwrapped.data.qpos.copy())
+        assert ctrl.height_scan == (p == path) and ctrl.ground_at is not None
+        env.close()
+    assert np.hypot(*(tracks[0][:2] - starts[0])) > 0.2  # it walked (0.8 s at 0.5 m/s)
+    np.testing.assert_array_equal(starts[1], starts[0])
+    np.testing.assert_allclose(tracks[1], tracks[0], atol=1e-4)
+
+
+def test_the_model_card_describes_the_scan_of_a_height_scan_checkpoint():
+    from train.export import model_card
+    card = model_card({"infos": {"config": {"env": {"height_scan": True}}}})
+    assert card["obs_dim"] == spec.obs_dim(True) and tuple(card["obs_layout"]["height_scan"]) == (48, 118)
+    assert card["height_scan"]["x"][0] == -0.3 and len(card["height_scan"]["y"]) == 7
+    plain = model_card({"infos": {"config": {"env": {}}}})
+    assert plain["obs_dim"] == spec.OBS_DIM and plain["height_scan"] is None
