@@ -77,6 +77,11 @@ def cost_of_transport(energy_J: float, mass: float, gravity: float, distance: fl
     return energy_J / (mass * gravity * distance)
 
 
+def _flat_ground(x, y) -> np.ndarray:
+    """The ground plane of a rollout without terrain (z = 0)."""
+    return np.zeros(np.broadcast(x, y).shape)
+
+
 class Rollout:
     """Go2 in C MuJoCo with a controller at 50 Hz; records tracking errors, energy, distance, falls."""
 
@@ -103,6 +108,8 @@ class Rollout:
         d.qpos[:3] = [x, y, g + 0.27 + 0.02]
         d.qpos[3:7] = [np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]
         mujoco.mj_forward(m, d)
+        if hasattr(self.ctrl, "set_ground"):  # a height-scan policy reads the ground around the base
+            self.ctrl.set_ground(_flat_ground if self.terrain is None else self.terrain.height_at_clamped)
         self.ctrl.reset(m, d)
 
     def fall_reason(self) -> str | None:

@@ -209,3 +209,32 @@ def test_the_model_card_describes_the_scan_of_a_height_scan_checkpoint():
     assert card["height_scan"]["x"][0] == -0.3 and len(card["height_scan"]["y"]) == 7
     plain = model_card({"infos": {"config": {"env": {}}}})
     assert plain["obs_dim"] == spec.OBS_DIM and plain["height_scan"] is None
+
+
+def test_height_at_clamped_takes_the_edge_beyond_the_dem():
+    from scout_env.terrain import TerrainConfig, generate_terrain
+    t = generate_terrain(2, TerrainConfig(size=8.0))
+    xmin, xmax, ymin, ymax = t.extent
+    x, y = np.array([0.3, xmax + 0.6, xmin - 2.0]), np.array([-0.2, 0.1, ymax + 0.5])
+    np.testing.assert_array_equal(t.height_at_clamped(x[:1], y[:1]), t.height_at(x[:1], y[:1]))
+    np.testing.assert_array_equal(t.height_at_clamped(x[1:], y[1:]), t.height_at([xmax, xmin], [0.1, ymax]))
+    with pytest.raises(ValueError, match="outside the terrain extent"):
+        t.height_at(x, y)
+
+
+def test_eval_tracking_hands_the_terrain_to_a_height_scan_policy():
+    from eval.tracking import Rollout
+    from scout_env.scene import build_model
+    from scout_env.terrain import TerrainConfig, generate_terrain
+    terrain = generate_terrain(4, TerrainConfig(size=8.0))
+    for t in (terrain, None):  # None: the flat plane z = 0 of the stand and CoT tests
+        probe = _ScanProbe()
+        ro = Rollout(build_model(t, "moon"), PolicyController(probe, backend="torch", height_scan=True), terrain=t)
+        ro.step(np.zeros(3))
+        ground = (lambda x, y: np.zeros(np.shape(x))) if t is None else t.height_at_clamped
+        qpos = ro.d.qpos.copy()
+        ro.reset()
+        ro.ctrl.compute(ro.m, ro.d, np.zeros(3))  # the observation at the reset pose
+        np.testing.assert_allclose(probe.seen[-1].reshape(-1)[spec.OBS_DIM:],
+                                   spec.height_scan(ro.d.qpos, ground).astype(np.float32), rtol=1e-6)
+        assert np.isfinite(qpos).all()

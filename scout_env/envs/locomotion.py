@@ -279,13 +279,8 @@ class ScoutLocomotionEnv(gym.Env):
         d.ctrl[:] = self.model.key("home").ctrl
         mujoco.mj_forward(self.model, d)
         if hasattr(self.controller, "set_ground"):  # a height-scan policy reads the terrain around the base
-            self.controller.set_ground(self._ground_clamped)
+            self.controller.set_ground(self.terrain.height_at_clamped)
         self.controller.reset(self.model, d)
-
-    def _ground_clamped(self, x, y) -> np.ndarray:
-        """Terrain height at (x, y), points beyond the DEM taking its edge (a scan reaches 0.6 m past the base)."""
-        xmin, xmax, ymin, ymax = self.terrain.extent
-        return self.terrain.height_at(np.clip(x, xmin, xmax), np.clip(y, ymin, ymax))
 
     # --- pictures --------------------------------------------------------------------------
     def render(self):

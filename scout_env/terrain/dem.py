@@ -103,6 +103,12 @@ class Terrain:
         """Bilinear height (m) at world (x, y); vectorised; ValueError if any point is outside the extent."""
         return self._bilinear(self.heights, *self._cell_coords(x, y))
 
+    def height_at_clamped(self, x, y) -> np.ndarray:
+        """height_at with points beyond the extent taking the nearest edge's height: for a sensor that reaches past
+        the DEM (a policy's height scan around a scout at the map's edge), where height_at raises."""
+        xmin, xmax, ymin, ymax = self.extent
+        return self.height_at(np.clip(x, xmin, xmax), np.clip(y, ymin, ymax))
+
     @cached_property
     def _gradient(self) -> tuple[np.ndarray, np.ndarray]:
         gy, gx = np.gradient(self.heights.astype(np.float64), self.resolution)
