@@ -202,13 +202,21 @@ def test_scout_locomotion_runs_a_widened_checkpoint_as_the_original_walks(tmp_pa
     np.testing.assert_allclose(tracks[1], tracks[0], atol=1e-4)
 
 
-def test_the_model_card_describes_the_scan_of_a_height_scan_checkpoint():
-    from train.export import model_card
-    card = model_card({"infos": {"config": {"env": {"height_scan": True}}}})
-    assert card["obs_dim"] == spec.obs_dim(True) and tuple(card["obs_layout"]["height_scan"]) == (48, 118)
-    assert card["height_scan"]["x"][0] == -0.3 and len(card["height_scan"]["y"]) == 7
-    plain = model_card({"infos": {"config": {"env": {}}}})
-    assert plain["obs_dim"] == spec.OBS_DIM and plain["height_scan"] is None
+@pytest.mark.skipif(not RUN4.is_file(), reason="no run-4 checkpoint")
+def test_export_of_a_height_scan_checkpoint_loads_as_one(tmp_path):
+    """The card follows the actor's input size (a widened checkpoint's stored config still says no scan)."""
+    from train.export import load_checkpoint, main as export_main, model_card
+    ckpt = load_checkpoint(RUN4)
+    assert model_card(ckpt)["obs_dim"] == spec.OBS_DIM and model_card(ckpt)["height_scan"] is None
+    wide = tmp_path / "wide.pt"
+    torch.save(widen_checkpoint(ckpt, spec.obs_dim(True)), wide)
+    assert export_main([str(wide), "--out", str(tmp_path / "go2_scan")]) == 0
+    ctrl = load_policy(tmp_path / "go2_scan.pt")
+    card = ctrl.card
+    assert ctrl.height_scan and card["obs_dim"] == spec.obs_dim(True)
+    assert tuple(card["obs_layout"]["height_scan"]) == (48, 118)
+    assert card["height_scan"]["x"] == list(spec.HEIGHT_SCAN_X) and card["height_scan"]["scale"] == spec.SCALE_HEIGHT_SCAN
+
 
 
 def test_height_at_clamped_takes_the_edge_beyond_the_dem():

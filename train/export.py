@@ -66,7 +66,9 @@ def git_commit() -> str:
 def model_card(ckpt: dict, extra: dict | None = None) -> dict:
     infos = ckpt.get("infos") or {}
     from scout_env.locomotion import spec
-    scan = bool(infos.get("config", {}).get("env", {}).get("height_scan", False))
+    # the actor's own input size says whether it reads the scan (a widened, untrained checkpoint's config does not)
+    from train.widen import input_size
+    scan = input_size(ckpt["actor_state_dict"]) == spec.obs_dim(True)
     card = {
         "name": f"go2_{infos.get('gravity', 'unknown')}",
         "gravity": infos.get("gravity"), "iteration": infos.get("iteration"), "num_envs": infos.get("num_envs"),
