@@ -84,8 +84,13 @@ class Terrain:
                 f"point (x={x.ravel()[k]:.6g}, y={y.ravel()[k]:.6g}) is outside the terrain extent {self.extent} "
                 f"({bad.size} of {inside.size} points outside)"
             )
+        return self._grid_coords(x, y)
+
+    def _grid_coords(self, x, y):
+        """Bilinear cell indices and fractions of (x, y) with points beyond the grid clipped to its edge (for
+        checked points that clips only the _EDGE_TOL round-off)."""
         n = self.heights.shape[0]
-        u = np.clip((x - self.origin[0]) / self.resolution, 0.0, n - 1)  # clip only the _EDGE_TOL round-off
+        u = np.clip((x - self.origin[0]) / self.resolution, 0.0, n - 1)
         v = np.clip((y - self.origin[1]) / self.resolution, 0.0, n - 1)
         j0 = np.minimum(np.floor(u).astype(np.intp), n - 2)
         i0 = np.minimum(np.floor(v).astype(np.intp), n - 2)
@@ -106,8 +111,8 @@ class Terrain:
     def height_at_clamped(self, x, y) -> np.ndarray:
         """height_at with points beyond the extent taking the nearest edge's height: for a sensor that reaches past
         the DEM (a policy's height scan around a scout at the map's edge), where height_at raises."""
-        xmin, xmax, ymin, ymax = self.extent
-        return self.height_at(np.clip(x, xmin, xmax), np.clip(y, ymin, ymax))
+        x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+        return self._bilinear(self.heights, *self._grid_coords(x, y))
 
     @cached_property
     def _gradient(self) -> tuple[np.ndarray, np.ndarray]:
