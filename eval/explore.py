@@ -23,6 +23,7 @@ RENAV_COSTS = ("combined", "geometric")
 STABILITY_REFERENCES = ("fixed", "gait")  # = scout_env.mission.STABILITY_REFERENCES
 RENAV_WZ_MAX = 0.6  # = MissionConfig.renav_wz_max (not imported here: this module loads no simulator)
 DEPTH_PATTERNS = ("grid", "ground", "grid+far")  # = scout_env.sensors.depth.DEPTH_PATTERNS (likewise)
+HEIGHT_SCAN_SOURCES = ("terrain", "map")  # scout_env.envs.explore.HEIGHT_SCAN_SOURCES (a test keeps them equal)
 
 
 def add_protocol_arguments(ap: argparse.ArgumentParser) -> None:
@@ -54,19 +55,27 @@ def add_protocol_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--depth-pattern", choices=DEPTH_PATTERNS, default=None,
                     help="the depth sensor's rays (DepthSensorConfig.pattern; default 'grid', the 64 x 48 grid; "
                          "'grid+far' adds rays for the 3-5.7 m ground band)")
+    ap.add_argument("--height-scan-source", choices=HEIGHT_SCAN_SOURCES, default=None,
+                    help="where a height-scan policy (--policy trained with --height-scan) reads the ground: the "
+                         "true terrain (default) or the scout's own elevation map (ExploreConfig."
+                         "height_scan_source); policies without the scan ignore it")
 
 
 def apply_exploration_options(kw: dict, args: argparse.Namespace) -> dict:
-    """`kw` (MissionConfig kwargs) with --lambda-i (into kw['explore'], kept otherwise) and --depth-pattern applied;
-    unchanged when neither is given."""
+    """`kw` (MissionConfig kwargs) with --lambda-i and --height-scan-source (into kw['explore'], kept otherwise) and
+    --depth-pattern applied; unchanged when none is given."""
     import dataclasses
 
-    if args.lambda_i is not None:
-        from scout_env.envs.explore import ExploreConfig  # simulator imports: only when the option is used
+    scan_source = getattr(args, "height_scan_source", None)
+    if args.lambda_i is not None or scan_source is not None:
+        from scout_env.envs.explore import ExploreConfig  # simulator imports: only when an option is used
 
         e = kw.get("explore") or ExploreConfig()
-        kw = {**kw, "explore": dataclasses.replace(
-            e, exploration=dataclasses.replace(e.exploration, lambda_i=args.lambda_i))}
+        if args.lambda_i is not None:
+            e = dataclasses.replace(e, exploration=dataclasses.replace(e.exploration, lambda_i=args.lambda_i))
+        if scan_source is not None:
+            e = dataclasses.replace(e, height_scan_source=scan_source)
+        kw = {**kw, "explore": e}
     if args.depth_pattern is not None:
         from scout_env.sensors.depth import DepthSensorConfig
 

@@ -386,12 +386,15 @@ def test_explore_summary_lines_show_the_pose_error_only_under_pose_noise():
 def test_lambda_i_and_depth_pattern_reach_the_mission_config(tmp_path, monkeypatch):
     from scout_env.mission import MissionConfig as RealMissionConfig
     from scout_env.sensors.depth import DEPTH_PATTERNS, DepthSensorConfig
+    from scout_env.envs.explore import HEIGHT_SCAN_SOURCES
     assert explore.DEPTH_PATTERNS == DEPTH_PATTERNS  # the CLI's copy (it imports no simulator) is the library's
+    assert explore.HEIGHT_SCAN_SOURCES == HEIGHT_SCAN_SOURCES
     args = explore.build_parser().parse_args(["--roi", "A", "--seed", "0", "--out", "x", "--lambda-i", "0.1",
-                                              "--depth-pattern", "grid+far"])
+                                              "--depth-pattern", "grid+far", "--height-scan-source", "map"])
     cfg = RealMissionConfig(**explore.mission_kwargs(args))
     assert cfg.explore.exploration.lambda_i == 0.1 and cfg.depth == DepthSensorConfig(pattern="grid+far")
     assert cfg.explore_config().exploration.lambda_i == 0.1  # survives the mission's own settings
+    assert cfg.explore_config().height_scan_source == "map"
     # eval.sweep: the same options on top of the fusion ones, which stay
     planned = {}
     real_plan = sweep.plan_episodes
@@ -403,15 +406,17 @@ def test_lambda_i_and_depth_pattern_reach_the_mission_config(tmp_path, monkeypat
     monkeypatch.setattr(sweep, "plan_episodes", capture)
     with pytest.raises(SystemExit):
         sweep.main(["--rois", "A", "--seeds", "1", "--out", str(tmp_path), "--list", "--t-p0", "0.6",
-                    "--lambda-i", "0", "--depth-pattern", "ground"])
+                    "--lambda-i", "0", "--depth-pattern", "ground", "--height-scan-source", "map"])
     kw = planned["eps"][0].kwargs
     assert kw["explore"].mapping.fusion.t_p0 == 0.6 and kw["explore"].exploration.lambda_i == 0.0
+    assert kw["explore"].height_scan_source == "map"
     assert kw["depth"].pattern == "ground"
 
 
 @pytest.mark.parametrize("argv, message", [
     (["--lambda-i", "-0.1"], "'-0.1' must be >= 0"),
     (["--depth-pattern", "lidar"], "'lidar'"),
+    (["--height-scan-source", "lidar"], "'lidar'"),
 ])
 def test_sensing_options_name_a_bad_value(argv, message, capsys):
     with pytest.raises(SystemExit) as e:

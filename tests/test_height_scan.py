@@ -246,3 +246,73 @@ def test_eval_tracking_hands_the_terrain_to_a_height_scan_policy():
         np.testing.assert_allclose(probe.seen[-1].reshape(-1)[spec.OBS_DIM:],
                                    spec.height_scan(ro.d.qpos, ground).astype(np.float32), rtol=1e-6)
         assert np.isfinite(qpos).all()
+
+
+def test_elevation_map_height_at_reads_the_cell_of_each_point():
+    from scout_env.mapping.config import ElevationConfig
+    from scout_env.mapping.elevation import ElevationMap
+    em = ElevationMap(ElevationConfig(resolution=0.1, size_m=2.0), center_xy=(5.0, -3.0))
+    x0, y0 = em.origin
+    em.elevation[3, 7] = 0.42  # row = y, column = x
+    np.testing.assert_array_equal(em.height_at([x0 + 0.75, x0 + 0.71], [y0 + 0.35, y0 + 0.39]), [0.42, 0.42])
+    h = em.height_at([x0 + 0.85, x0 - 0.05, x0 + 2.05], [y0 + 0.35, y0 + 0.35, y0 + 0.35])
+    assert np.isnan(h).all()  # the unknown neighbour, and points beyond either edge
+
+
+class _FakeStack:
+    """What MappedGround reads of a mapping stack: its mapper, the pose error, the robot's state."""
+
+    def __init__(self, local, err, z):
+        self.attrs = {"mapper": type("M", (), {"local": local})(), "pose_error": np.asarray(err, float)}
+        q = np.zeros(19)
+        q[2] = z
+        self.unwrapped = type("U", (), {"data": type("D", (), {"qpos": q})()})()
+
+    def get_wrapper_attr(self, name):
+        return self.attrs[name]
+
+
+def test_mapped_ground_reads_the_map_in_the_estimate_frame_and_unknown_as_level():
+    from scout_env.mapping.config import ElevationConfig
+    from scout_env.mapping.elevation import ElevationMap
+    from scout_env.mapping.wrappers import MappedGround
+    em = ElevationMap(ElevationConfig(resolution=0.1, size_m=4.0), center_xy=(0.0, 0.0))
+    x0, y0 = em.origin
+    em.elevation[:, :] = np.nan
+    em.elevation[20, 25] = 0.30  # the cell at world x 0.5..0.6, y 0.0..0.1 (origin -2, -2)
+    err = (0.2, -0.1, 0.05)      # the estimate sits 0.2 m east, 0.1 m south and 5 cm above the truth
+    ground = MappedGround(_FakeStack(em, err, z=0.5))
+    # the true point (0.35, 0.15) is (0.55, 0.05) in the map: its height 0.30 less the estimate's 5 cm
+    np.testing.assert_allclose(ground(np.array([0.35]), np.array([0.15])), [0.25])
+    # unknown cells read as level ground under the base: the scan's zero
+    np.testing.assert_allclose(ground(np.array([1.0]), np.array([1.0])), [0.5 - spec.HEIGHT_SCAN_OFFSET])
+
+
+def test_explore_env_feeds_a_height_scan_policy_from_its_map_when_asked(tmp_path):
+    from scout_env.envs.explore import ExploreConfig, ScoutExploreEnv
+    from scout_env.envs.kinematic import KinematicScoutTestDouble
+    from scout_env.mapping.wrappers import MappedGround
+    from scout_env.terrain import TerrainConfig, generate_terrain
+    terrain = generate_terrain(0, TerrainConfig(size=24.0))
+    with pytest.raises(ValueError, match=r"height_scan_source='lidar'.*\('terrain', 'map'\)"):
+        ExploreConfig(height_scan_source="lidar")
+    env = ScoutExploreEnv(ExploreConfig(roi=6.0, height_scan_source="map"), base_env=KinematicScoutTestDouble(terrain))
+    assert isinstance(env.base.unwrapped.scan_ground, MappedGround) and env.base.unwrapped.scan_ground.stack is env.stack
+    plain = ScoutExploreEnv(ExploreConfig(roi=6.0), base_env=KinematicScoutTestDouble(terrain))
+    assert getattr(plain.base.unwrapped, "scan_ground", None) is None
+
+
+def test_scout_locomotion_hands_its_scan_ground_to_the_controller():
+    import mujoco  # noqa: F401
+
+    from scout_env.envs.locomotion import ScoutLocomotionEnv
+    probe = _ScanProbe()
+    env = ScoutLocomotionEnv(terrain_seed=1, controller=PolicyController(probe, backend="torch", height_scan=True))
+    env.reset(seed=0)
+    assert env.controller.ground_at == env.terrain.height_at_clamped
+    mine = lambda x, y: np.full(np.shape(x), -50.0)  # a ground far below: every point reads the clip
+    env.scan_ground = mine
+    env.reset(seed=0)
+    env.step(np.zeros(3))
+    assert env.controller.ground_at is mine
+    np.testing.assert_array_equal(probe.seen[-1].reshape(-1)[spec.OBS_DIM:], spec.HEIGHT_SCAN_CLIP * spec.SCALE_HEIGHT_SCAN)

@@ -22,12 +22,13 @@ import numpy as np
 
 from scout_env.exploration import ROIS, ExplorationConfig, FrontierExplorer, RegionOfInterest
 from scout_env.mapping import MappingConfig, cost_from_traversability, quat_wxyz_to_matrix
-from scout_env.mapping.wrappers import PoseNoiseConfig, mapping_stack, rot_z, yaw_error_of
+from scout_env.mapping.wrappers import MappedGround, PoseNoiseConfig, mapping_stack, rot_z, yaw_error_of
 from scout_env.envs.locomotion import reset_pose_option
 from scout_env.navigation import Navigator, NavigationConfig, world_to_cell
 from scout_env.validation import check_integers, check_numbers
 
 STAGES = {"approach": 0, "explore": 1, "renav": 2}
+HEIGHT_SCAN_SOURCES = ("terrain", "map")  # ExploreConfig.height_scan_source
 FALL_KEEPOUT_COST = 252  # C_nav of T_c = 0 (eq. 12): where the scout fell
 
 # fall records: the commands of the last FALL_CONTEXT_S before a fall, and the ground-truth relief within the
@@ -152,12 +153,19 @@ class ExploreConfig:
     reward_cost_per_s: float = 0.05   # reward = coverage gain (% points) - this * sim seconds
     crop_cells: int = 64              # observation crop: 64 x 64 cells ...
     crop_stride: int = 2              # ... of 0.2 m = 12.8 m around the robot
+    # where a height-scan policy (EnvConfig.height_scan) reads the ground: "terrain" = the true DEM (perfect
+    # perception, as in training), "map" = the scout's own local elevation map (MappedGround); policies without
+    # the scan ignore it
+    height_scan_source: str = "terrain"
     exploration: ExplorationConfig = field(default_factory=ExplorationConfig)
     navigation: NavigationConfig = field(default_factory=NavigationConfig)
     mapping: MappingConfig = field(default_factory=MappingConfig)
     pose_noise: PoseNoiseConfig = field(default_factory=PoseNoiseConfig)
 
     def __post_init__(self):
+        if self.height_scan_source not in HEIGHT_SCAN_SOURCES:
+            raise ValueError(f"ExploreConfig.height_scan_source={self.height_scan_source!r}: expected one of "
+                             f"{HEIGHT_SCAN_SOURCES}")
         check_integers(self, {"approach_retries": 0, "crop_cells": 1, "crop_stride": 1, "hard_going_cost": 0,
                               "safe_pose_max_cost": 0, "safe_pose_fallback_max_cost": 0},
                        {"hard_going_cost": 254, "safe_pose_max_cost": 252, "safe_pose_fallback_max_cost": 252})
@@ -251,6 +259,8 @@ class ScoutExploreEnv(gym.Env):
             raise ValueError("regolith_patches with a base_env: build the base env with its patches instead")
         self.base = base_env
         self.stack = mapping_stack(base_env, config.mapping, config.pose_noise)
+        if config.height_scan_source == "map":
+            base_env.unwrapped.scan_ground = MappedGround(self.stack)
         terrain = base_env.terrain
         self.roi = RegionOfInterest(tuple(config.roi_center), config.roi_side)
         x0, _, y0, _ = self.roi.bounds

@@ -221,6 +221,9 @@ class ScoutLocomotionEnv(gym.Env):
         self.action_space = gym.spaces.Box(COMMAND_LOW, COMMAND_HIGH, dtype=np.float32)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float32)
         self._command = np.zeros(3)
+        # where a height-scan policy reads the ground: ground_at(x, y) -> m, None = the terrain itself (perfect
+        # perception); ScoutExplore-v0 sets its mapped ground here (ExploreConfig.height_scan_source="map")
+        self.scan_ground = None
         self._step_count = 0
         self._feet_ids = self._feet.tolist()
         self._foot_vel6 = np.zeros((len(self._feet_ids), 6))
@@ -278,8 +281,8 @@ class ScoutLocomotionEnv(gym.Env):
         d.qpos[3:7] = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
         d.ctrl[:] = self.model.key("home").ctrl
         mujoco.mj_forward(self.model, d)
-        if hasattr(self.controller, "set_ground"):  # a height-scan policy reads the terrain around the base
-            self.controller.set_ground(self.terrain.height_at_clamped)
+        if hasattr(self.controller, "set_ground"):  # a height-scan policy reads the ground around the base
+            self.controller.set_ground(self.scan_ground or self.terrain.height_at_clamped)
         self.controller.reset(self.model, d)
 
     # --- pictures --------------------------------------------------------------------------

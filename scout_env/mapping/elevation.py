@@ -360,6 +360,17 @@ class ElevationMap:
     def observed(self) -> np.ndarray:
         return np.isfinite(self.elevation)
 
+    def height_at(self, x, y) -> np.ndarray:
+        """Elevation (m) of the cell holding each world point (x, y); NaN where unknown or outside the map."""
+        x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+        col = np.floor(x / self.resolution).astype(np.intp) - self.origin_cell[0]
+        row = np.floor(y / self.resolution).astype(np.intp) - self.origin_cell[1]
+        n = self.n_cells
+        inside = (col >= 0) & (col < n) & (row >= 0) & (row < n)
+        out = np.full(x.shape, np.nan)
+        out[inside] = self.elevation[row[inside], col[inside]]
+        return out
+
     def layers(self) -> dict[str, np.ndarray]:
         """float32 copies of the map layers (NaN = unknown)."""
         return {"elevation": self.elevation.astype(np.float32), "variance": self.variance.astype(np.float32)}

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
+from scout_env.locomotion.spec import HEIGHT_SCAN_OFFSET
 from scout_env.validation import check_numbers
 
 from .config import MappingConfig
@@ -102,6 +103,11 @@ class PoseEstimateWrapper(gym.Wrapper):
         self._yaw_rate = 0.0  # signed gyro bias [rad/s]
         self._t0 = 0.0        # time of the last heading reference: the reset, then each fix
         self._yaw_err0 = 0.0  # the heading error [rad] then: 0 at the reset, the fix's own error after one
+
+    @property
+    def pose_error(self) -> np.ndarray:
+        """The estimate's position error (3,) m now (info["pose_error"] of the latest step)."""
+        return self._drift.copy()
 
     @property
     def gyro_bias_rad_per_s(self) -> float:
@@ -377,6 +383,27 @@ class ProprioceptiveMappingWrapper(gym.Wrapper):
             sample.qpos[:3] += info["pose_error"]
             info["proprio"] = mapper.update_proprio(sample)
         return obs, r, term, trunc, info
+
+
+class MappedGround:
+    """`ground_at(x, y)` for a height-scan policy (`PolicyController.set_ground`) read from the scout's own local
+    elevation map, i.e. what it perceives, instead of the terrain. The true points move into the map's frame by the
+    pose estimate's position error and the heights come back out of it (a heading error is left out, as in
+    ProprioceptiveMappingWrapper); cells not mapped yet (under and behind the body at the start) read as level
+    ground under the base, the scan's zero."""
+
+    def __init__(self, stack):
+        self.stack = stack  # mapping_stack(...): reads its mapper and pose error at each call (both change at reset)
+
+    def __call__(self, x, y) -> np.ndarray:
+        mapper = self.stack.get_wrapper_attr("mapper")
+        qpos = self.stack.unwrapped.data.qpos
+        level = float(qpos[2]) - HEIGHT_SCAN_OFFSET
+        if mapper is None:  # before the first reset
+            return np.full(np.broadcast(x, y).shape, level)
+        err = self.stack.get_wrapper_attr("pose_error")
+        h = mapper.local.height_at(np.asarray(x) + err[0], np.asarray(y) + err[1]) - err[2]
+        return np.where(np.isfinite(h), h, level)
 
 
 def mapping_stack(env, config: MappingConfig = MappingConfig(), pose_noise: PoseNoiseConfig = PoseNoiseConfig()):
