@@ -354,6 +354,9 @@ def parse_args(argv=None):
     p.add_argument("--commands", choices=COMMAND_SETS, default=TrackingConfig.command_set, help=COMMANDS_HELP)
     p.add_argument("--skip-cot", action="store_true",
                    help="only the random-command run: skip the flat-ground CoT, stand, slope and rock tests")
+    p.add_argument("--blind-scan", action="store_true",
+                   help="ablation for a height-scan policy (trained with --height-scan): its scan reads level ground "
+                        "(zeros) everywhere, to see which results need it")
     return check_policy_arguments(p, p.parse_args(argv))
 
 
@@ -363,12 +366,17 @@ def main(argv=None) -> int:
     cfg = TrackingConfig(hold_s=a.hold, command_set=a.commands)
     g = resolve_gravity(a.gravity)
     ctrl = load_policy(a.policy, gravity=a.gravity)
+    if a.blind_scan:
+        if not getattr(ctrl, "height_scan", False):
+            raise SystemExit(f"--blind-scan: the policy {a.policy or 'shipped'} reads no height scan (48 inputs)")
+        ctrl.blind_scan = True
     t0 = time.time()
     out = run_tracking(ctrl, g, a.seed, a.duration, cfg)
     out.update({"commands": {"set": cfg.command_set, "hold_s": cfg.hold_s, "zero_prob": cfg.zero_prob,
                              **({"low": spec.COMMAND_LOW.tolist(), "high": spec.COMMAND_HIGH.tolist()}
                                 if cfg.command_set == "full" else {"turn_in_place_prob": cfg.turn_in_place_prob})},
-                "sim_s": a.duration, "gravity": a.gravity, "policy": str(a.policy or f"shipped ({a.gravity})")})
+                "sim_s": a.duration, "gravity": a.gravity, "policy": str(a.policy or f"shipped ({a.gravity})"),
+                "blind_scan": bool(a.blind_scan)})
     if not a.skip_cot:
         out["straight_walk"] = run_straight_cot(ctrl, g, cfg)
         out["stand"] = run_stand(ctrl, g, cfg)

@@ -316,3 +316,28 @@ def test_scout_locomotion_hands_its_scan_ground_to_the_controller():
     env.step(np.zeros(3))
     assert env.controller.ground_at is mine
     np.testing.assert_array_equal(probe.seen[-1].reshape(-1)[spec.OBS_DIM:], spec.HEIGHT_SCAN_CLIP * spec.SCALE_HEIGHT_SCAN)
+
+
+def test_blind_scan_reads_level_ground_and_the_cli_refuses_a_policy_without_a_scan(tmp_path):
+    import subprocess
+    import sys
+    probe = _ScanProbe()
+    ctrl = PolicyController(probe, backend="torch", height_scan=True)
+    ctrl.set_ground(lambda x, y: np.full(np.shape(x), -50.0))
+    ctrl.blind_scan = True
+    obs = ctrl.observation(*_home_model_data(), np.zeros(3))
+    assert obs.shape == (spec.obs_dim(True),) and not obs[spec.OBS_DIM:].any()
+    r = subprocess.run([sys.executable, "-m", "eval.tracking", "--seed", "1", "--duration", "1", "--blind-scan",
+                        "--json", str(tmp_path / "t.json")], capture_output=True, text=True, timeout=300)
+    assert r.returncode != 0 and "reads no height scan (48 inputs)" in r.stderr
+
+
+def _home_model_data():
+    import mujoco
+
+    from scout_env.scene import build_model
+    m = build_model(None, "moon")
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
+    mujoco.mj_forward(m, d)
+    return m, d

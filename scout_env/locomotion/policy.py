@@ -182,6 +182,8 @@ class PolicyController:
         # environment hands it the terrain by set_ground (ScoutLocomotion-v0 does at every reset)
         self.height_scan = bool(height_scan)
         self.ground_at = None
+        # an ablation (eval.tracking --blind-scan): the scan reads level ground (zeros) wherever the robot is
+        self.blind_scan = False
         # a stateful actor (reset()) has no plain-MLP equivalent
         np_actor = None if (backend == "torch" or hasattr(actor, "reset")) else NumpyActor.from_torch(actor)
         if backend == "numpy" and np_actor is None:
@@ -208,6 +210,8 @@ class PolicyController:
         obs = observation_one(qpos, qvel, np.asarray(command, dtype=np.float64).reshape(3), self.last_action)
         if not self.height_scan:
             return obs
+        if self.blind_scan:
+            return np.concatenate([obs, np.zeros(spec.HEIGHT_SCAN_DIM, dtype=np.float32)])
         if self.ground_at is None:
             raise RuntimeError("this policy reads a height scan (trained with EnvConfig.height_scan) but has no "
                                "terrain: call controller.set_ground(terrain.height_at) first (ScoutLocomotion-v0 "
