@@ -66,7 +66,7 @@ def apply_exploration_options(kw: dict, args: argparse.Namespace) -> dict:
     --depth-pattern applied; unchanged when none is given."""
     import dataclasses
 
-    scan_source = getattr(args, "height_scan_source", None)
+    scan_source = args.height_scan_source
     if args.lambda_i is not None or scan_source is not None:
         from scout_env.envs.explore import ExploreConfig  # simulator imports: only when an option is used
 

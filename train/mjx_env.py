@@ -214,7 +214,7 @@ class MjxLocomotionEnv:
         qpos, qvel = data.qpos, data.qvel
         feet1 = data.site_xpos[self.foot_sites]
         foot_vel = jnp.where(st.fresh, 0.0, (feet1 - feet0) / dt)
-        foot_h = feet1[:, 2] - height_at(heights, self.origin, self.terrain.resolution, feet1[:, 0], feet1[:, 1], jnp)
+        foot_h = feet1[:, 2] - self._ground_at(heights)(feet1[:, 0], feet1[:, 1])
         dist = jnp.min(jnp.where(self.foot_slots, data._impl.contact.dist[:, None], jnp.inf), axis=0)
         contact = dist < e.contact_distance
 
@@ -222,7 +222,7 @@ class MjxLocomotionEnv:
         track = spec.tracking_velocity(qpos, qvel, jnp)
         lin_b, ang_b = spec.base_velocity_body(qpos, qvel, jnp)
         grav = spec.projected_gravity(qpos, jnp)
-        ground = height_at(heights, self.origin, self.terrain.resolution, qpos[0], qpos[1], jnp)
+        ground = self._ground_at(heights)(qpos[0], qpos[1])
         base_h = qpos[2] - ground
         cmd = st.command
         first_contact, air_now, air_time = task.air_time_update(st.air_time, contact, st.last_contact, dt, jnp)
@@ -280,7 +280,7 @@ class MjxLocomotionEnv:
             last_contact=jnp.where(done, False, contact), level=level, col=col,
             track_sum=jnp.where(done, 0.0, track_sum), track_n=jnp.where(done, 0, track_n), key=key, fresh=done)
         obs = self._observe(heights, data, command, last_action, k_obs)
-        h_now = qpos[2] - height_at(heights, self.origin, self.terrain.resolution, qpos[0], qpos[1], jnp)
+        h_now = qpos[2] - self._ground_at(heights)(qpos[0], qpos[1])
         priv = task.privileged_obs(qpos, qvel, h_now, contact, dr, jnp)
         metrics = {f"Reward/{k}": jnp.nan_to_num(v * dt) for k, v in terms.items()}
         metrics.update({
@@ -313,6 +313,6 @@ class MjxLocomotionEnv:
         def one(heights, st, dr):
             obs = self._observe(heights, st.data, st.command, st.last_action, st.key)
             q = st.data.qpos
-            h = q[2] - height_at(heights, self.origin, self.terrain.resolution, q[0], q[1], jnp)
+            h = q[2] - self._ground_at(heights)(q[0], q[1])
             return obs, task.privileged_obs(q, st.data.qvel, h, st.last_contact, dr, jnp)
         return jax.jit(jax.vmap(one, in_axes=(None, 0, 0)))(self.heights, state, self.dr)

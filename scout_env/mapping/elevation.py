@@ -14,6 +14,7 @@ import numba
 import numpy as np
 
 from .config import DepthNoiseConfig, ElevationConfig
+from .global_map import grid_index
 
 
 def depth_noise_std(depth, noise: DepthNoiseConfig = DepthNoiseConfig()) -> np.ndarray:
@@ -363,8 +364,7 @@ class ElevationMap:
     def height_at(self, x, y) -> np.ndarray:
         """Elevation (m) of the cell holding each world point (x, y); NaN where unknown or outside the map."""
         x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
-        col = np.floor(x / self.resolution).astype(np.intp) - self.origin_cell[0]
-        row = np.floor(y / self.resolution).astype(np.intp) - self.origin_cell[1]
+        col, row = grid_index(x, y, self.origin, self.resolution)
         n = self.n_cells
         inside = (col >= 0) & (col < n) & (row >= 0) & (row < n)
         out = np.full(x.shape, np.nan)
