@@ -288,6 +288,48 @@ def test_mapped_ground_reads_the_map_in_the_estimate_frame_and_unknown_as_level(
     np.testing.assert_allclose(ground(np.array([1.0]), np.array([1.0])), [0.5 - spec.HEIGHT_SCAN_OFFSET])
 
 
+def test_foothold_plane_recovers_a_tilted_plane_and_leaves_an_unfixed_direction_level():
+    from scout_env.mapping.wrappers import foothold_plane, plane_height
+    slope = np.tan(np.radians(15.0))
+    feet = np.array([[0.2, 0.15, 0.0], [0.2, -0.15, 0.0], [-0.2, 0.15, 0.0], [-0.2, -0.15, 0.0]]) + (3.0, 1.0, 0.0)
+    feet[:, 2] = 0.2 + slope * feet[:, 0]  # z = 0.2 + tan(15 deg) x
+    plane = foothold_plane(feet)
+    np.testing.assert_allclose(plane[1:3], [slope, 0.0], atol=1e-12)
+    np.testing.assert_allclose(plane_height(plane, [5.0, -1.0], [7.0, 2.0]), 0.2 + slope * np.array([5.0, -1.0]))
+    # two footholds fix the slope along their line only: across it the plane is level through their mean
+    line = foothold_plane([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]])
+    np.testing.assert_allclose(plane_height(line, [1.0, 0.5], [-0.0, 0.5]), [0.5, 0.5], atol=1e-12)
+    np.testing.assert_allclose(plane_height(line, 2.0, 2.0), 2.0, atol=1e-12)
+
+
+def test_mapped_ground_reads_unknown_cells_from_the_footholds():
+    import mujoco
+
+    from scout_env.mapping.config import ElevationConfig
+    from scout_env.mapping.elevation import ElevationMap
+    from scout_env.mapping.wrappers import FOOTHOLD_REACH_M, MappedGround
+    m, d = _home_model_data()
+    em = ElevationMap(ElevationConfig(resolution=0.1, size_m=4.0), center_xy=(0.0, 0.0))
+    em.elevation[:, :] = np.nan  # nothing mapped yet
+    stack = _FakeStack(em, (0.0, 0.0, 0.0), z=0.0)
+    stack.unwrapped = type("U", (), {"model": m, "data": d})()
+    ground = MappedGround(stack)
+    sites = [m.site(f"{leg}_foot").id for leg in ("FL", "FR", "RL", "RR")]
+    soles = d.site_xpos[sites][:, 2] - m.geom_size[m.geom("FL_foot").id, 0]
+    # the home pose stands level: every unknown point reads the soles' height
+    np.testing.assert_allclose(ground(np.array([0.4, -0.3]), np.array([0.2, 0.1])), [soles.mean()] * 2, atol=1e-9)
+    # lift the robot 0.1 m (this scene has no ground, so no foot touches: the first call took every foot where it
+    # was, later ones keep the footholds of feet off the ground): the plane keeps what the feet last felt
+    d.qpos[2] += 0.1
+    mujoco.mj_forward(m, d)
+    np.testing.assert_allclose(ground(np.array([0.4]), np.array([0.2])), [soles.mean()], atol=1e-9)
+    # a respawn far away: footholds beyond FOOTHOLD_REACH_M of the base are replaced by where the feet are
+    d.qpos[0] += 2 * FOOTHOLD_REACH_M
+    mujoco.mj_forward(m, d)
+    x = d.qpos[0] + 0.1
+    np.testing.assert_allclose(ground(np.array([x]), np.array([0.0])), [soles.mean() + 0.1], atol=1e-9)
+
+
 def test_explore_env_feeds_a_height_scan_policy_from_its_map_when_asked(tmp_path):
     from scout_env.envs.explore import ExploreConfig, ScoutExploreEnv
     from scout_env.envs.kinematic import KinematicScoutTestDouble

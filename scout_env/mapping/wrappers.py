@@ -16,6 +16,7 @@ import gymnasium as gym
 import numpy as np
 
 from scout_env.locomotion.spec import HEIGHT_SCAN_OFFSET
+from scout_env.sensors.proprio import LEGS
 from scout_env.validation import check_numbers
 
 from .config import MappingConfig
@@ -385,22 +386,72 @@ class ProprioceptiveMappingWrapper(gym.Wrapper):
         return obs, r, term, trunc, info
 
 
+def foothold_plane(footholds: np.ndarray) -> tuple[float, float, float, float, float]:
+    """Least-squares plane z = z0 + gx (x - cx) + gy (y - cy) through footholds (n, 3), as (z0, gx, gy, cx, cy).
+
+    Centred on the footholds' mean, so where they do not fix a slope (fewer than three, or all in a line) the
+    minimum-norm solution leaves that direction level through their mean height."""
+    p = np.asarray(footholds, dtype=np.float64).reshape(-1, 3)
+    c = p.mean(axis=0)
+    a = np.column_stack([np.ones(len(p)), p[:, 0] - c[0], p[:, 1] - c[1]])
+    (z0, gx, gy), *_ = np.linalg.lstsq(a, p[:, 2], rcond=None)
+    return float(z0), float(gx), float(gy), float(c[0]), float(c[1])
+
+
+def plane_height(plane, x, y) -> np.ndarray:
+    """Height of a `foothold_plane` at (x, y)."""
+    z0, gx, gy, cx, cy = plane
+    return z0 + gx * (np.asarray(x, dtype=np.float64) - cx) + gy * (np.asarray(y, dtype=np.float64) - cy)
+
+
+FOOTHOLD_REACH_M = 0.6  # a foothold farther than this from the base (a respawn) is replaced by the foot's position
+
+
 class MappedGround:
     """`ground_at(x, y)` for a height-scan policy (`PolicyController.set_ground`) read from the scout's own local
     elevation map, i.e. what it perceives, instead of the terrain. The true points move into the map's frame by the
     pose estimate's position error and the heights come back out of it (a heading error is left out, as in
-    ProprioceptiveMappingWrapper); cells not mapped yet (under and behind the body at the start) read as level
-    ground under the base, the scan's zero."""
+    ProprioceptiveMappingWrapper). Cells not mapped yet (under and behind the body at the start, after a respawn)
+    read the plane through the feet's last footholds (`foothold_plane`; what the legs felt), or level ground under
+    the base (the scan's zero) on an env without feet (the kinematic test double)."""
 
     def __init__(self, stack):
         self.stack = stack  # mapping_stack(...): reads its mapper and pose error at each call (both change at reset)
+        self._feet = None   # (model, foot site ids, foot geom ids, foot radius) of the model last seen
+        self.footholds = None  # (4, 3) last ground point under each foot
+        self._time = math.inf
+
+    def _foot_plane(self):
+        env = self.stack.unwrapped
+        model, data = getattr(env, "model", None), env.data
+        if model is None:
+            return None
+        if self._feet is None or self._feet[0] is not model:
+            geoms = np.array([model.geom(f"{leg}_foot").id for leg in LEGS])
+            self._feet = (model, np.array([model.site(f"{leg}_foot").id for leg in LEGS]), geoms,
+                          float(model.geom_size[geoms[0], 0]))
+            self.footholds = None
+        _, sites, geoms, radius = self._feet
+        under = data.site_xpos[sites] - (0.0, 0.0, radius)
+        pairs = data.contact.geom[:data.ncon]
+        touching = np.isin(geoms, pairs) if data.ncon else np.zeros(len(geoms), bool)
+        if self.footholds is None or data.time < self._time:  # first call, or a reset
+            self.footholds = under.copy()
+        far = np.hypot(*(self.footholds[:, :2] - data.qpos[:2]).T) > FOOTHOLD_REACH_M
+        update = touching | far
+        self.footholds[update] = under[update]
+        self._time = data.time
+        return foothold_plane(self.footholds)
 
     def __call__(self, x, y) -> np.ndarray:
         mapper = self.stack.get_wrapper_attr("mapper")
-        qpos = self.stack.unwrapped.data.qpos
-        level = float(qpos[2]) - HEIGHT_SCAN_OFFSET
+        plane = self._foot_plane()
+        if plane is None:
+            level = np.full(np.broadcast(x, y).shape, float(self.stack.unwrapped.data.qpos[2]) - HEIGHT_SCAN_OFFSET)
+        else:
+            level = plane_height(plane, x, y)
         if mapper is None:  # before the first reset
-            return np.full(np.broadcast(x, y).shape, level)
+            return level
         err = self.stack.get_wrapper_attr("pose_error")
         h = mapper.local.height_at(np.asarray(x) + err[0], np.asarray(y) + err[1]) - err[2]
         return np.where(np.isfinite(h), h, level)
