@@ -201,3 +201,21 @@ def test_cli_resumes_a_plain_checkpoint_with_the_height_scan_and_refuses_the_rev
                         "--iterations", "3", "--resume", str(tmp_path / "model.pt")],
                        cwd=REPO, capture_output=True, text=True, timeout=600)
     assert r.returncode != 0 and "takes 118 observations, this recipe's 48" in r.stderr and "--height-scan" in r.stderr
+
+
+def test_cli_collide_adds_robot_geoms_to_the_ground_contacts_and_names_the_choices(tmp_path):
+    from train.config import TINY_TERRAIN, EnvConfig, TrainConfig
+    from train.task import build_training_model
+    from train.terrain_tiles import build_curriculum_terrain
+    _cli(tmp_path, "--iterations", "1", "--collide", "trunk", "head", "FL_foot")
+    ck = torch.load(tmp_path / "model.pt", weights_only=False, map_location="cpu")
+    geoms = tuple(ck["infos"]["config"]["env"]["ground_contact_geoms"])
+    assert geoms == EnvConfig().ground_contact_geoms + ("trunk", "head")  # appended once each, defaults kept
+    cfg = TrainConfig(env=EnvConfig(ground_contact_geoms=geoms), terrain=TINY_TERRAIN)
+    m = build_training_model(cfg, build_curriculum_terrain(cfg.terrain, seed=0))
+    collides = lambda name: bool(m.geom_contype[m.geom(name).id] or m.geom_conaffinity[m.geom(name).id])
+    assert collides("trunk") and collides("head") and not collides("FL_thigh")
+    r = subprocess.run([sys.executable, "-m", "train.locomotion", "--backend", "mujoco", "--collide", "hed",
+                        "--out", str(tmp_path / "b")], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "--collide hed: not a colliding geom" in r.stderr and "trunk, head" in r.stderr
+

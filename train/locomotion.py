@@ -85,6 +85,14 @@ def _terrain_field_override(text: str) -> tuple[str, object]:
 _terrain_field_override.__name__ = "CurriculumTerrainConfig field"
 
 
+def robot_collision_geoms() -> tuple[str, ...]:
+    """Names of the Go2's geoms that can collide (the choices of --collide), in the MJCF's order."""
+    from scout_env.scene import build_model
+    m = build_model(None, "moon")
+    names = (m.geom(i).name for i in range(m.ngeom) if m.geom_contype[i] or m.geom_conaffinity[i])
+    return tuple(n for n in names if n and n != "terrain")  # the scene's ground, not the robot
+
+
 def _with_defaults(stored: dict, defaults: dict) -> dict:
     """A checkpoint's stored config with fields added since it was written filled in from `defaults`."""
     out = dict(defaults)
@@ -152,6 +160,10 @@ def parse_args(argv=None) -> argparse.Namespace:
                         "crater_wall_deg=40, or its column types, --terrain column_types=crater,pyramid,pit; applied "
                         "after --recipe and --tiny-terrain and stored in the checkpoint's config (a resumed slice "
                         "must repeat it to train on the same ground)")
+    p.add_argument("--collide", nargs="+", default=[], metavar="GEOM",
+                   help="let these robot geoms touch the ground in training as well (EnvConfig.ground_contact_geoms; "
+                        "by default only the feet and calves do, for MJX speed), e.g. --collide trunk head; stored "
+                        "in the checkpoint's config, so a resumed slice must repeat it")
     p.add_argument("--quiet", action="store_true", help="no per-iteration progress bar")
     p.add_argument("--distributed", action="store_true",
                    help="one rank of a torchrun job (NCCL on cuda, gloo on cpu); --num-envs is per rank")
@@ -166,6 +178,8 @@ def parse_args(argv=None) -> argparse.Namespace:
         p.error(f"--threads {args.threads}: must be >= 1")
     if args.num_envs < 1:
         p.error(f"--num-envs {args.num_envs}: must be >= 1")
+    if args.collide and (bad := [g for g in args.collide if g not in (known := robot_collision_geoms())]):
+        p.error(f"--collide {' '.join(bad)}: not a colliding geom of the Go2; choose from {', '.join(known)}")
     if args.iterations < 1:
         p.error(f"--iterations {args.iterations}: must be >= 1")
     if args.entropy_coef is not None and not (math.isfinite(args.entropy_coef) and args.entropy_coef >= 0):
@@ -283,6 +297,9 @@ def make_config(args):
         cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, **dict(args.env)))
     if args.height_scan:
         cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, height_scan=True))
+    if args.collide:
+        geoms = tuple(dict.fromkeys(cfg.env.ground_contact_geoms + tuple(args.collide)))  # in order, once each
+        cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, ground_contact_geoms=geoms))
     if args.terrain:
         cfg = dataclasses.replace(cfg, terrain=dataclasses.replace(cfg.terrain, **dict(args.terrain)))
     ppo = {"num_steps_per_env": args.steps_per_env, "entropy_coef": args.entropy_coef,
