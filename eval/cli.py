@@ -68,6 +68,13 @@ def existing_file(text: str) -> str:
     return text
 
 
+def existing_dir(text: str) -> Path:
+    """argparse type of a folder that must exist (an input, e.g. earlier results)."""
+    if not Path(text).is_dir():
+        raise argparse.ArgumentTypeError(f"folder {text!r} does not exist")
+    return Path(text)
+
+
 def _nearest_existing_file(paths) -> Path | None:
     """The nearest existing one of `paths` (a path, then its parents) if it is a file, not a folder: mkdir would
     fail there."""

@@ -29,7 +29,7 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from eval.cli import DefaultsFormatter, existing_file, number, output_dir, policy_gravity_error
+from eval.cli import DefaultsFormatter, existing_dir, existing_file, number, output_dir, policy_gravity_error
 from eval.tracking import COMMAND_SETS, COMMANDS_HELP, TrackingConfig
 
 METRICS = ("mean_abs_err_v", "mean_abs_err_wz", "cot")  # per-seed values compared by paired tests
@@ -120,6 +120,21 @@ def load_finished(run: Run, policy_sha256: str) -> dict | None:
     return stored
 
 
+def reuse_index(folders) -> dict[str, Path]:
+    """Stored runs of earlier comparisons (`--reuse`): settings (as canonical JSON) -> file, from FOLDER/*/s*.json.
+    Matched by settings alone (policy bytes, seed, tracking parameters), so a run is found under any label."""
+    index = {}
+    for folder in folders:
+        for path in sorted(Path(folder).glob("*/s*.json")):
+            try:
+                settings = json.loads(path.read_text()).get("settings")
+            except (json.JSONDecodeError, OSError):
+                continue  # not a result: nothing to reuse from it
+            if settings:
+                index.setdefault(json.dumps(settings, sort_keys=True), path)
+    return index
+
+
 def track_one(run: Run) -> dict:
     """Worker: one random-command run, written to run.out_json; returns the stored dict. An error names the run."""
     try:
@@ -159,9 +174,10 @@ def _init_track_worker() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle: it stops the workers
 
 
-def run_all(runs, workers: int, progress: bool = True) -> tuple[dict[tuple[str, int], dict], int]:
-    """Results of every run by (label, seed), and how many ran: stored ones are read, the others run in
-    `workers` processes. A failed run or a dead worker stops the rest (RuntimeError); finished runs stay on disk."""
+def run_all(runs, workers: int, progress: bool = True, reuse=()) -> tuple[dict[tuple[str, int], dict], int]:
+    """Results of every run by (label, seed), and how many ran: stored ones are read (from the run's own file, or
+    copied to it from a `reuse` folder's run of the same settings), the others run in `workers` processes. A
+    failed run or a dead worker stops the rest (RuntimeError); finished runs stay on disk."""
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
     from concurrent.futures.process import BrokenProcessPool
@@ -174,8 +190,14 @@ def run_all(runs, workers: int, progress: bool = True) -> tuple[dict[tuple[str, 
         raise ValueError(f"workers={workers!r} must be >= 1")
     shas = {(p, g): file_sha256(policy_file(p, g)) for p, g in {(r.policy, r.gravity) for r in runs}}
     results, todo = {}, []
+    index = reuse_index(reuse) if reuse else {}
     for run in runs:
         stored = load_finished(run, shas[(run.policy, run.gravity)])
+        key = json.dumps(_settings(run, shas[(run.policy, run.gravity)]), sort_keys=True)
+        if stored is None and key in index:
+            stored = {**json.loads(index[key].read_text()), "label": run.label}
+            Path(run.out_json).parent.mkdir(parents=True, exist_ok=True)
+            Path(run.out_json).write_text(json.dumps(stored))
         if stored is None:
             todo.append(run)
         else:
@@ -356,6 +378,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=number(int, 1, True, "worker processes"), default=os.cpu_count() or 1,
                    help="worker processes (one core each)")
     p.add_argument("--out", type=output_dir, required=True, help="output folder (new, or one to resume)")
+    p.add_argument("--reuse", nargs="+", default=[], type=existing_dir, metavar="FOLDER",
+                   help="earlier --out folders: a run of the same policy file (by its bytes), seed and settings "
+                        "found there is copied in instead of walked again, under this command's label")
     return p
 
 
@@ -390,7 +415,7 @@ def main(argv=None) -> dict:
     t0 = time.perf_counter()
     signal.signal(signal.SIGTERM, _interrupt)  # a kill ends like Ctrl-C: workers stopped, finished runs kept
     try:
-        results, n_ran = run_all(runs, a.workers)
+        results, n_ran = run_all(runs, a.workers, reuse=a.reuse)
     except ValueError as e:  # a stored run of other settings: nothing has run yet
         ap.error(str(e))
     except (KeyboardInterrupt, RuntimeError) as e:
@@ -411,7 +436,8 @@ def main(argv=None) -> dict:
     text = ["# Policy comparison: random-command tracking", "",
             f"`python -m eval.compare_policies {shlex.join(sys.argv[1:] if argv is None else argv)}`", "",
             f"{len(a.seeds)} terrain seeds x {a.duration:g} s, gravity {a.gravity}, '{a.commands}' commands held "
-            f"{a.hold:g} s; {len(runs)} runs: {ran}, {len(runs) - n_ran} read from earlier runs of this command. "
+            f"{a.hold:g} s; {len(runs)} runs: {ran}, {len(runs) - n_ran} read from earlier runs (this folder's"
+            f"{', or --reuse folders' if a.reuse else ''}). "
             f"Baseline: {labels[0]}.", "", summary_table(summaries), ""]
     for lb, c in comparisons.items():
         text += comparison_lines(labels[0], lb, c)

@@ -4,6 +4,7 @@ import csv
 import hashlib
 import json
 import shutil
+from pathlib import Path
 
 import pytest
 
@@ -94,3 +95,23 @@ def test_default_label_clash_says_pass_labels(tmp_path, capsys):
         main(["--policies", "shipped", "shipped", "--seeds", "1", "--out", str(tmp_path)])
     err = capsys.readouterr().err
     assert "default labels" in err and "pass --labels" in err
+
+
+def test_reuse_copies_a_stored_run_of_the_same_settings_under_the_new_label(tmp_path):
+    from eval.compare_policies import Run, _settings, file_sha256, run_all
+    pol = tmp_path / "p.pt"
+    pol.write_bytes(b"policy bytes")  # never loaded: every run here is found stored
+    old = Run("first", str(pol), "moon", 7, 300.0, 4.0, "navigation", str(tmp_path / "old" / "first" / "s7.json"))
+    Path(old.out_json).parent.mkdir(parents=True)
+    stored = {"label": "first", "settings": _settings(old, file_sha256(pol)), "falls": 2}
+    Path(old.out_json).write_text(json.dumps(stored))
+    (tmp_path / "old" / "first" / "s8.json").write_text("not json")  # unreadable files are skipped
+    new = Run("again", str(pol), "moon", 7, 300.0, 4.0, "navigation", str(tmp_path / "new" / "again" / "s7.json"))
+    results, ran = run_all([new], workers=1, progress=False, reuse=[tmp_path / "old"])
+    assert ran == 0 and results[("again", 7)]["falls"] == 2 and results[("again", 7)]["label"] == "again"
+    assert json.loads(Path(new.out_json).read_text())["settings"] == stored["settings"]  # copied in: resumable
+    # other settings (here the command set) are not a match: that run would have to walk
+    other = Run("full", str(pol), "moon", 7, 300.0, 4.0, "full", str(tmp_path / "new" / "full" / "s7.json"))
+    with pytest.raises(RuntimeError, match=r"full \(policy .*p.pt\), seed 7"):
+        run_all([other], workers=1, progress=False, reuse=[tmp_path / "old"])
+
