@@ -114,7 +114,7 @@ def test_compare_policies_negative_seed_says_seeds_are_non_negative():
 
 @pytest.mark.parametrize("seeds, warned", [("5", True), ("1-4", True), ("1-5", False)])
 def test_compare_policies_warns_below_five_seeds(tmp_path, capsys, monkeypatch, seeds, warned):
-    def stop(runs, workers):
+    def stop(runs, workers, **kw):
         raise ValueError("stopped before running")  # main turns it into a usage error: nothing runs
 
     monkeypatch.setattr(compare_policies, "run_all", stop)
