@@ -192,10 +192,10 @@ def run_all(runs, workers: int, progress: bool = True, reuse=()) -> tuple[dict[t
     results, todo = {}, []
     index = reuse_index(reuse) if reuse else {}
     for run in runs:
-        stored = load_finished(run, shas[(run.policy, run.gravity)])
-        key = json.dumps(_settings(run, shas[(run.policy, run.gravity)]), sort_keys=True)
-        if stored is None and key in index:
-            stored = {**json.loads(index[key].read_text()), "label": run.label}
+        sha = shas[(run.policy, run.gravity)]
+        stored = load_finished(run, sha)
+        if stored is None and (found := index.get(json.dumps(_settings(run, sha), sort_keys=True))) is not None:
+            stored = {**json.loads(found.read_text()), "label": run.label}
             Path(run.out_json).parent.mkdir(parents=True, exist_ok=True)
             Path(run.out_json).write_text(json.dumps(stored))
         if stored is None:
